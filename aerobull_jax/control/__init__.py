@@ -1,0 +1,1 @@
+"""Controllers: pure, jittable functions (gains, measurement, reference, state) -> (command, state)."""

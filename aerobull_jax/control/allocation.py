@@ -1,0 +1,135 @@
+"""Control allocation: desired body wrench -> 8 rotor thrusts and the common tilt alpha.
+
+The vehicle has 5 actuated DoF: it makes Fx with the back rotors' tilt, Fz,
+and the three torques; Fy is left to the attitude loop (roll). The allocation
+works in five virtual inputs
+
+    v = [F_f, V_b, H, F_roll, delta]
+
+- F_f: total front thrust (rotors 1, 2, 6, 7, along +z_B)
+- V_b, H: vertical and horizontal parts of the total back thrust; with all four
+  back rotors at one tilt, ``alpha = atan2(H, V_b)`` and ``T_b = |(H, V_b)|``
+- F_roll = F_left - F_right of the two front pairs (rolling moment)
+- delta: thrust moved from the top to the bottom rotor in each front coaxial
+  pair, in the direction that makes positive yaw drag torque
+
+and the wrench about the CoM, which sits at (d, 0, 0) in the body frame.
+The rotor planes and the frame tip are h_r above it. The map is linear:
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jp
+
+from aerobull_jax.params import Params
+
+EPS = 1e-9
+
+
+def allocation_matrix(d, p: Params):
+    """The 5x5 matrix A(d) with ``[Fx, Fz, tau_x, tau_y, tau_z] = A(d) v``.
+
+    The geometry is that of the seed's Fig. 4: front rotors at x = +L, back rotors at
+    x = -L, pairs at y = +-W, thrust lines h_r above the CoM. The CoM is displaced
+    by d along x_B, so the moment arms are L - d (front) and L + d (back).
+
+    ==========  ======  ======  ====  ======  =========
+    row         F_f     V_b     H     F_roll  delta
+    ==========  ======  ======  ====  ======  =========
+    Fx          0       0       1     0       0
+    Fz          1       1       0     0       0
+    tau_x       0       0       0     W       0
+    tau_y       -(L-d)  L+d     h_r   0       0
+    tau_z       0       0       0     0       4 k_tau
+    ==========  ======  ======  ====  ======  =========
+
+    tau_y: the front thrust ahead of the CoM pitches the nose up (negative about
+    y_B), the back thrust behind it pitches it down, and the forward back thrust
+    above the CoM pitches it down too. tau_z: in each front pair the two rotors
+    spin in opposite directions. Moving delta from one to the other changes
+    the pair's drag torque by 2 k_tau delta. The back pairs share their thrust
+    evenly, so their drag torques cancel at any alpha.
+    """
+    L, W, h, k = p.L, p.W, p.h_r, p.k_tau
+    z = jp.zeros_like(d)
+    one = jp.ones_like(d)
+    return jp.array([
+        [z, z, one, z, z],
+        [one, one, z, z, z],
+        [z, z, z, W * one, z],
+        [-(L - d), L + d, h * one, z, z],
+        [z, z, z, z, 4 * k * one],
+    ])
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Allocation:
+    """Output of ``allocate``: thrusts in N for rotors 1..8, tilt alpha in rad."""
+
+    thrust: jax.Array  # (8,) N, rotor 1..8
+    alpha: jax.Array  # () rad
+    virtual: jax.Array  # (5,) the virtual inputs v, before saturation
+
+
+def allocate(p: Params, wrench, d) -> Allocation:
+    """Rotor thrusts and alpha for a desired body wrench.
+
+    Args:
+      p: vehicle parameters (nominal: the controller's model).
+      wrench: (5,) [Fx (N), Fz (N), tau_x, tau_y, tau_z (N m)] about the CoM, body axes.
+      d: CoM displacement along x_B in m (seed eq. 4, from the measured plate position).
+    """
+    v = jp.linalg.solve(allocation_matrix(d, p), wrench)
+    F_f, V_b, H, F_roll, delta = v
+    # Guarded atan2: alpha is 0 and its gradient finite when no back thrust is asked.
+    small = H * H + V_b * V_b < EPS
+    alpha = jp.where(small, 0.0, jp.arctan2(jp.where(small, 0.0, H), jp.where(small, 1.0, V_b)))
+    alpha = jp.clip(alpha, p.alpha_min, p.alpha_max)
+    # Thrust along the (possibly clipped) tilt direction. When V_b < 0 is asked
+    # at alpha = 90 deg, H is still delivered and the pitch deficit is left to
+    # the wall friction or shows up as attitude error.
+    T_b = jp.maximum(H * jp.sin(alpha) + V_b * jp.cos(alpha), 0.0)
+    back = 0.25 * T_b
+    F_left = 0.5 * (F_f + F_roll)
+    F_right = 0.5 * (F_f - F_roll)
+    # Yaw: see model.ROTORS. In the front-right pair, 1 is CCW (top) and 6 is CW
+    # (bottom); in the front-left pair, 2 is CW (top) and 7 is CCW (bottom). Moving
+    # thrust to the CW rotor of each pair gives positive drag torque (+z).
+    u1 = 0.5 * F_right - delta
+    u6 = 0.5 * F_right + delta
+    u2 = 0.5 * F_left + delta
+    u7 = 0.5 * F_left - delta
+    thrust = jp.stack([u1, u2, back, back, back, u6, u7, back])
+    thrust = jp.clip(thrust, 0.0, p.u_max)
+    return Allocation(thrust=thrust, alpha=alpha, virtual=v)
+
+
+def wrench_of(p: Params, thrust, alpha, d):
+    """Body wrench about the CoM made by given thrusts and tilt (the forward map).
+
+    Used by tests to check ``allocate`` against the physics. Uses the model's
+    per-rotor geometry, rather than the virtual inputs.
+    """
+    from aerobull_jax.model import ROTORS
+
+    s, c = jp.sin(alpha), jp.cos(alpha)
+    F = jp.zeros(3)
+    tau = jp.zeros(3)
+    for i in range(1, 9):
+        front, side, top, sigma = ROTORS[i]
+        u = thrust[i - 1]
+        zoff = (0.5 if top else -0.5) * p.coax_gap
+        if front:
+            axis = jp.array([0.0, 0.0, 1.0])
+            r = jp.array([p.L - d, side * p.W, p.h_r + zoff])
+        else:
+            axis = jp.array([s, 0.0, c])
+            r = jp.array([-p.L - d, side * p.W, p.h_r]) + zoff * axis
+        f = u * axis
+        F = F + f
+        tau = tau + jp.cross(r, f) - sigma * p.k_tau * u * axis
+    return jp.array([F[0], F[2], tau[0], tau[1], tau[2]])

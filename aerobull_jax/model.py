@@ -1,0 +1,237 @@
+"""MJCF variants of AEROBULL, built with ``mujoco.MjSpec``.
+
+Every variant is compiled on the CPU by MuJoCo, so that the derived constants
+(``body_subtreemass``, ``dof_invweight0``, ...) match its masses. Editing
+``body_mass`` on an ``mjx.Model`` would leave them stale; see the project notes.
+Batches of variants are made by stacking such models (``stack_models``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import importlib.resources
+import math
+import numbers
+
+import jax
+import jax.numpy as jp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from aerobull_jax.params import Params
+
+#: Rotor number -> (front?, side y sign, top layer?, spin sigma: +1 CCW).
+#: The layout is written out in mjcf/aerobull.xml.
+ROTORS = {
+    1: (True, -1, True, +1),
+    2: (True, +1, True, -1),
+    3: (False, +1, True, +1),
+    4: (False, -1, True, -1),
+    5: (False, -1, False, +1),
+    6: (True, -1, False, -1),
+    7: (True, +1, False, +1),
+    8: (False, +1, False, -1),
+}
+FRONT = (1, 2, 6, 7)
+BACK = (3, 4, 5, 8)
+
+
+def mjcf_path() -> str:
+    """Path of the packaged ``aerobull.xml``."""
+    return str(importlib.resources.files("aerobull_jax.mjcf").joinpath("aerobull.xml"))
+
+
+@functools.lru_cache(maxsize=1)
+def _xml_text() -> str:
+    with open(mjcf_path()) as f:
+        return f.read()
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """What distinguishes one simulated vehicle/world from the nominal one.
+
+    The controllers never see these values: they are the modelling errors and
+    environment conditions that self-displacement has to cope with.
+    """
+
+    mu: float = 0.5  # -, tip/wall friction coefficient
+    com_offset_x: float = 0.0  # m, base CoM error along x_B
+    com_offset_y: float = 0.0  # m, base CoM error along y_B
+    extra_mass: float = 0.0  # kg, unmodelled payload at the base CoM
+    plate_mass_error: float = 0.0  # kg, plate heavier (+) or lighter (-) than m_S
+
+    def __post_init__(self):
+        vals = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if not all(isinstance(v, numbers.Real) for v in vals.values()):
+            return
+        for name, v in vals.items():
+            if not math.isfinite(v):
+                raise ValueError(f"Variant.{name} must be finite, got {v}")
+        if self.mu < 0:
+            raise ValueError(f"Variant.mu (friction) must be >= 0, got {self.mu}")
+        if self.extra_mass < 0:
+            raise ValueError(f"Variant.extra_mass must be >= 0, got {self.extra_mass}")
+        for name in ("com_offset_x", "com_offset_y"):
+            if abs(vals[name]) > 0.05:
+                raise ValueError(f"Variant.{name} must be within +-0.05 m, got {vals[name]}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Index:
+    """Static addresses into qpos/qvel/ctrl and the contact arrays."""
+
+    qpos_root: int
+    qvel_root: int
+    qpos_tilt: int
+    qvel_tilt: int
+    qpos_plate: int
+    qvel_plate: int
+    act_rotor: tuple  # actuator ids of rotors 1..8, in rotor-number order
+    act_tilt: int
+    act_plate: int
+    tip_pair: int  # contact slot of the tip/wall pair in mjx.Data
+    base_body: int
+    plate_body: int
+
+
+def index(model: mujoco.MjModel) -> Index:
+    def jnt(name):
+        return model.joint(name)
+
+    def act(name):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+
+    return Index(
+        qpos_root=int(jnt("root").qposadr[0]),
+        qvel_root=int(jnt("root").dofadr[0]),
+        qpos_tilt=int(jnt("tilt").qposadr[0]),
+        qvel_tilt=int(jnt("tilt").dofadr[0]),
+        qpos_plate=int(jnt("plate").qposadr[0]),
+        qvel_plate=int(jnt("plate").dofadr[0]),
+        act_rotor=tuple(act(f"rotor{i}") for i in range(1, 9)),
+        act_tilt=act("tilt"),
+        act_plate=act("plate"),
+        tip_pair=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, "tip_wall"),
+        base_body=model.body("base").id,
+        plate_body=model.body("plate").id,
+    )
+
+
+def _rotor_pos(p: Params, i: int):
+    """Rotor i's centre: in the base frame (front) or the tilt frame (back)."""
+    front, side, top, _ = ROTORS[i]
+    z = (0.5 if top else -0.5) * p.coax_gap
+    if front:
+        return [p.L, side * p.W, p.h_r + z]
+    return [0.0, side * p.W, z]
+
+
+def build_spec(params: Params = Params(), variant: Variant = Variant(),
+               iterations: int | None = None, ls_iterations: int | None = None) -> mujoco.MjSpec:
+    """The vehicle and world for ``params``, with ``variant``'s errors applied."""
+    p, v = params, variant
+    spec = mujoco.MjSpec.from_string(_xml_text())
+    spec.option.timestep = p.dt
+    if iterations is not None:
+        spec.option.iterations = int(iterations)
+    if ls_iterations is not None:
+        spec.option.ls_iterations = int(ls_iterations)
+
+    # Geometry, from Params.
+    L, W, h = p.L, p.W, p.h_r
+    spec.geom("rail_left").fromto = [-L, W, h, L, W, h]
+    spec.geom("rail_right").fromto = [-L, -W, h, L, -W, h]
+    spec.geom("cross").fromto = [L, -W, h, L, W, h]
+    spec.geom("spine").fromto = [-L, 0, h, L, 0, h]
+    spec.geom("frame").fromto = [L, 0, h, p.x_tip - p.r_tip, 0, h]
+    spec.geom("tip").pos = [p.x_tip - p.r_tip, 0, h]
+    spec.geom("tip").size = [p.r_tip, 0, 0]
+    spec.site("tip").pos = [p.x_tip, 0, h]
+    spec.body("tilt_frame").pos = [-L, 0, h]
+    spec.geom("tilt_bar").fromto = [0, -W, 0, 0, W, 0]
+    for i in range(1, 9):
+        pos = _rotor_pos(p, i)
+        spec.site(f"rotor{i}").pos = pos
+        spec.geom(f"prop{i}").pos = pos
+        a = spec.actuator(f"rotor{i}")
+        a.gear = [0, 0, 1, 0, 0, -ROTORS[i][3] * p.k_tau]
+        a.ctrlrange = [0, p.u_max]
+    spec.site("arm_mount").pos = [0.5 * p.l_S, 0, -0.01]
+
+    # Actuators of the tilt and the plate.
+    tilt = spec.joint("tilt")
+    tilt.range = [p.alpha_min, p.alpha_max]
+    tilt.armature = p.servo_armature
+    spec.actuator("tilt").ctrlrange = [p.alpha_min, p.alpha_max]
+    _set_position_gains(spec.actuator("tilt"), p.servo_kp, p.servo_kv)
+    plate = spec.joint("plate")
+    plate.range = [0, p.stroke]
+    plate.armature = p.plate_armature
+    spec.actuator("plate").ctrlrange = [0, p.stroke]
+    _set_position_gains(spec.actuator("plate"), p.plate_kp, p.plate_kv)
+
+    # Masses. The base ipos balances the tilt frame so that the nominal CoM is
+    # at O_B with l = 0 (seed: the CoM coincides with the CoG in free flight).
+    m_base = p.m_base + v.extra_mass
+    base = spec.body("base")
+    x_nom = p.m_tilt * L / p.m_base
+    z_nom = -p.m_tilt * h / p.m_base
+    # The payload sits at the nominal base CoM; the offset moves the whole base CoM.
+    base.mass = m_base
+    base.ipos = [x_nom + v.com_offset_x, v.com_offset_y, z_nom]
+    base.inertia = [p.I_base_xx, p.I_base_yy, p.I_base_zz]
+    spec.body("tilt_frame").mass = p.m_tilt
+    m_plate = p.m_S + v.plate_mass_error
+    if m_plate <= 0:
+        raise ValueError(f"Variant.plate_mass_error leaves a plate of {m_plate} kg")
+    pb = spec.body("plate")
+    pb.mass = m_plate
+    pb.inertia = _box_inertia(m_plate, p.l_S, 0.10, 0.02)
+
+    spec.pair("tip_wall").friction = [v.mu, v.mu, 0.005, 0.0001, 0.0001]
+    return spec
+
+
+def _set_position_gains(act, kp, kv):
+    act.gainprm[0] = kp
+    act.biasprm[1] = -kp
+    act.biasprm[2] = -kv
+
+
+def _box_inertia(m, a, b, c):
+    return [m / 12 * (b * b + c * c), m / 12 * (a * a + c * c), m / 12 * (a * a + b * b)]
+
+
+@dataclasses.dataclass(frozen=True)
+class Built:
+    """One compiled variant: the C model, its MJX twin, and static addresses."""
+
+    mj_model: mujoco.MjModel
+    mjx_model: mjx.Model
+    idx: Index
+
+
+def build(params: Params = Params(), variant: Variant = Variant(), *,
+          iterations: int | None = None, ls_iterations: int | None = None) -> Built:
+    """Compile a variant with MuJoCo and put it on the JAX device."""
+    spec = build_spec(params, variant, iterations, ls_iterations)
+    mj_model = spec.compile()
+    return Built(mj_model, mjx.put_model(mj_model), index(mj_model))
+
+
+def stack_models(models) -> mjx.Model:
+    """Stack ``mjx.Model``s of one structure along a new leading batch axis.
+
+    Use it with ``jax.vmap(..., in_axes=(0, ...))``: each sample keeps the
+    derived constants MuJoCo compiled for it.
+    """
+    models = list(models)
+    return jax.tree.map(lambda *xs: jp.stack(xs) if _is_array(xs[0]) else xs[0], *models)
+
+
+def _is_array(x):
+    return isinstance(x, (jax.Array, np.ndarray))

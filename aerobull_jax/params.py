@@ -1,0 +1,179 @@
+"""Physical parameters of AEROBULL, one frozen pytree dataclass.
+
+Every constant of the vehicle lives here, in SI units. Values marked *seed*
+come straight from the seed paper (Hui & Fumagalli, "Advancing Manipulation
+Capabilities of a UAV Featuring Dynamic Center-of-Mass Displacement"). The
+seed does not give L, W, L0, l_S, the rotor height or the actuator speeds; the
+values marked *derived* are chosen so that the seed's Task 1 holds, and the
+derivation is written next to each one.
+
+Derivation of the geometry (body frame x_B toward the wall, z_B up, origin at
+the centre of geometry O_B):
+
+* The seed's planar wrench model (eqs. 1-3) lets the horizontal forces (the
+  tilted back thrust and the wall reaction) act at one height, so they make
+  no pitch moment. We honour that by putting the back-rotor thrust line and the
+  alignment-frame tip at the same height ``h_r`` above O_B.
+* With that, and no friction, moment balance about the CoM gives
+  ``T_back cos(alpha) = m g (L - d) / (2 L)``: alpha = 90 deg exactly when
+  ``d = L`` (the seed's optimal CoM, r_l = 0).
+* The seed reaches alpha of about 90 deg at l = 0.25 m. By eq. 4,
+  d = (m_S/m) l = 0.0721 m. alpha is 89 deg a little before d = L: then
+  ``cos(89 deg) = m g (L - d)/(2 L T_back)``. With a push of about 10 N,
+  that gives d = 0.987 L. So **L = 0.073 m**. The ideal plate position is then
+  ``l = m L / m_S = 0.253 m``.
+* Friction lets the CoM go past L. At alpha = 90 deg, the contact sticks while
+  ``d - L <= mu N L0 / (m g)``. That is 0.049 m for mu = 0.5, N = 10 N and
+  L0 = 0.30 m, far more than the seed's l* = 0.281 m (d - L = 0.008 m) needs.
+  The plate must reach l* = 0.281 m, so the stroke ``L + L0 - l_S/2`` must be
+  at least that. With **L0 = 0.30 m** and **l_S = 0.12 m** the stroke is
+  0.313 m. That leaves 3 cm of travel past the seed's l*.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+
+import jax
+
+G = 9.81  # m/s^2, standard gravity
+
+
+def _field(default, doc, static=False):
+    meta = {"doc": doc}
+    if static:
+        meta["static"] = True
+    return dataclasses.field(default=default, metadata=meta)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Params:
+    """Physical constants of the vehicle, its actuators and the simulation.
+
+    All floats are pytree leaves, so a batch of ``Params`` can be vmapped. The
+    integer fields are static (they fix array shapes or loop counts).
+    """
+
+    # --- masses (seed, Sec. "Simulation Setup") ---
+    m: float = _field(3.12, "kg, total system mass (seed)")
+    m_S: float = _field(0.9, "kg, shifting-mass plate, arm and tool included (seed)")
+    m_tilt: float = _field(0.20, "kg, tilting back-rotor frame: servo horn, 4 motors and props (chosen)")
+
+    # --- geometry (derived, see the module docstring) ---
+    L: float = _field(0.073, "m, O_B to each rotor centre along x_B (derived: alpha = 89 deg near l = 0.25 m)")
+    W: float = _field(0.15, "m, O_B to each rotor centre along y_B (chosen, H-frame half-width)")
+    L0: float = _field(0.30, "m, alignment-frame length beyond the front rotors (derived: friction and stroke allow l* = 0.281 m)")
+    l_S: float = _field(0.12, "m, plate length along x_B (chosen)")
+    h_r: float = _field(0.05, "m, rotor plane and frame tip above O_B (chosen, equal heights as in seed eqs. 1-3)")
+    coax_gap: float = _field(0.03, "m, vertical gap between the two rotors of a coaxial pair (chosen)")
+    r_tip: float = _field(0.012, "m, radius of the alignment-frame tip sphere (chosen)")
+
+    # --- inertias (chosen for a 3 kg H-frame octocopter) ---
+    I_base_xx: float = _field(0.025, "kg m^2, base body inertia about x_B")
+    I_base_yy: float = _field(0.020, "kg m^2, base body inertia about y_B")
+    I_base_zz: float = _field(0.040, "kg m^2, base body inertia about z_B")
+
+    # --- rotors (chosen; T2 = 20 N of the seed's statics fits in the back group) ---
+    u_max: float = _field(7.0, "N, maximum thrust of one rotor (back group: 28 N)")
+    k_tau: float = _field(0.016, "m, rotor drag torque over thrust")
+
+    # --- tilt servo (seed: alpha in [-90, 90] deg) ---
+    alpha_min: float = _field(-math.pi / 2, "rad, lower tilt limit (seed)")
+    alpha_max: float = _field(math.pi / 2, "rad, upper tilt limit (seed); also the PI target")
+    alpha_rate: float = _field(3.0, "rad/s, servo slew rate (chosen, about 170 deg/s)")
+    servo_kp: float = _field(2.0, "N m/rad, servo position gain")
+    servo_kv: float = _field(0.08, "N m s/rad, servo damping")
+    servo_armature: float = _field(1e-3, "kg m^2, reflected gearbox inertia of the servo")
+
+    # --- linear actuator of the plate ---
+    l_rate: float = _field(0.04, "m/s, plate speed limit (chosen, a lead-screw actuator)")
+    plate_kp: float = _field(400.0, "N/m, plate position gain")
+    plate_kv: float = _field(40.0, "N s/m, plate damping")
+    plate_armature: float = _field(0.1, "kg, reflected lead-screw inertia")
+
+    # --- contact (seed: static friction 0.5 at the tip) ---
+    mu: float = _field(0.5, "-, tip/wall friction coefficient (seed)")
+
+    # --- timing ---
+    dt: float = _field(0.002, "s, physics timestep: 5 steps per control tick keep the 20 ms contact time constant resolved")
+    control_hz: int = _field(100, "Hz, controller rate (seed)", static=True)
+
+    # --- the world ---
+    x_wall: float = _field(1.0, "m, world x of the vertical wall surface")
+
+    def __post_init__(self):
+        # Only concrete numbers are checked; JAX rebuilds this class with
+        # tracers during jit and vmap, and those must pass through.
+        vals = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if not all(isinstance(v, numbers.Real) for v in vals.values()):
+            return
+        for name, v in vals.items():
+            if not math.isfinite(v):
+                raise ValueError(f"Params.{name} must be finite, got {v}")
+        positive = ("m", "m_S", "L", "W", "L0", "l_S", "r_tip", "u_max", "k_tau",
+                    "alpha_rate", "l_rate", "dt", "control_hz", "servo_kp", "plate_kp",
+                    "I_base_xx", "I_base_yy", "I_base_zz")
+        for name in positive:
+            if vals[name] <= 0:
+                raise ValueError(f"Params.{name} must be > 0, got {vals[name]}")
+        for name in ("m_tilt", "h_r", "coax_gap", "mu", "servo_kv", "plate_kv",
+                     "servo_armature", "plate_armature"):
+            if vals[name] < 0:
+                raise ValueError(f"Params.{name} must be >= 0, got {vals[name]}")
+        if self.m_S >= self.m:
+            raise ValueError(f"Params.m_S must be < m ({self.m} kg), got {self.m_S}")
+        if self.m_S + self.m_tilt >= self.m:
+            raise ValueError("Params.m_tilt leaves no mass for the base: m_S + m_tilt >= m")
+        if self.stroke < self.l_ideal:
+            raise ValueError(
+                f"Params.L0 gives a plate stroke of {self.stroke:.3f} m, shorter than the ideal "
+                f"l* = m L / m_S = {self.l_ideal:.3f} m (stroke = L + L0 - l_S/2)")
+        if not self.alpha_min < 0 < self.alpha_max <= math.pi / 2 + 1e-9:
+            raise ValueError("Params.alpha_max must be in (0, pi/2] and alpha_min < 0")
+        if self.x_wall <= self.L + self.L0:
+            raise ValueError("Params.x_wall must leave room for the vehicle in front of the wall")
+        steps = 1.0 / (self.control_hz * self.dt)
+        if abs(steps - round(steps)) > 1e-6:
+            raise ValueError(f"Params.dt must divide the control period 1/{self.control_hz} s")
+
+    # --- derived quantities ---
+    @property
+    def stroke(self):
+        """m, plate travel limit ``L + L0 - l_S/2`` (seed, Sec. IV-B)."""
+        return self.L + self.L0 - 0.5 * self.l_S
+
+    @property
+    def l_ideal(self):
+        """m, plate position that puts the CoM on the front rotors, ``m L / m_S`` (seed eq. 4)."""
+        return self.m * self.L / self.m_S
+
+    @property
+    def m_base(self):
+        """kg, mass of the base body (everything except the plate and the tilt frame)."""
+        return self.m - self.m_S - self.m_tilt
+
+    @property
+    def x_tip(self):
+        """m, x_B of the alignment-frame tip's contact point, ``L + L0``."""
+        return self.L + self.L0
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control tick."""
+        return int(round(1.0 / (self.control_hz * self.dt)))
+
+    @property
+    def control_dt(self):
+        """s, control period."""
+        return 1.0 / self.control_hz
+
+    def replace(self, **kw) -> "Params":
+        return dataclasses.replace(self, **kw)
+
+
+def field_docs() -> dict[str, str]:
+    """Field name -> unit and source, for documentation and ``--help``."""
+    return {f.name: f.metadata.get("doc", "") for f in dataclasses.fields(Params)}

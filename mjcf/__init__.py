@@ -1,0 +1,1 @@
+"""MJCF models of AEROBULL, packaged as aerobull_jax.mjcf (see pyproject.toml)."""

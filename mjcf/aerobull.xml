@@ -1,0 +1,134 @@
+<!--
+  AEROBULL: H-shaped coaxial octocopter with tilting back rotors, a shifting-mass
+  plate and a rigid alignment frame, in front of a vertical wall.
+
+  Numbers here are the defaults of aerobull_jax.params.Params. The variant builder
+  (aerobull_jax/model.py) writes the geometry and masses from Params into this
+  spec on every build, and tests/test_model.py checks that the defaults agree.
+
+  Body frame: x_B toward the wall, z_B up, origin at the centre of geometry O_B.
+  Rotor numbering (the seed's Fig. 4 is blank; this follows its text): front
+  rotors 1, 2, 6, 7 are fixed, back rotors 3, 4, 5, 8 tilt together about y_B.
+    top layer:    1 front-right CCW, 2 front-left CW, 3 back-left CCW, 4 back-right CW
+    bottom layer: 6 under 1 (CW),   7 under 2 (CCW), 8 under 3 (CW),  5 under 4 (CCW)
+  so the coaxial pairs (1,6) (2,7) (3,8) (4,5) spin in opposite directions.
+  Each rotor is a site actuator: ctrl is its thrust in N along the site's z
+  axis, and gear[5] = -sigma k_tau is the reaction drag torque about it
+  (sigma = +1 for CCW).
+
+  Contacts are explicit pairs only (every geom has contype = conaffinity = 0):
+  frame tip against the wall, and four feet against the floor.
+-->
+<mujoco model="aerobull">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.002" integrator="Euler" cone="pyramidal" solver="Newton"
+          iterations="20" ls_iterations="10" tolerance="1e-8"/>
+  <size memory="1M"/>
+
+  <visual>
+    <global offwidth="1280" offheight="960"/>
+    <quality shadowsize="2048"/>
+  </visual>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1=".55 .6 .65" rgb2=".45 .5 .55" width="256" height="256"/>
+    <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.1"/>
+    <material name="wall" rgba=".75 .72 .66 1"/>
+    <material name="carbon" rgba=".15 .15 .17 1"/>
+    <material name="plate" rgba=".85 .45 .1 1"/>
+    <material name="prop" rgba=".3 .6 .9 .45"/>
+    <material name="tip" rgba=".9 .1 .1 1"/>
+  </asset>
+
+  <default>
+    <geom contype="0" conaffinity="0" material="carbon"/>
+    <site size="0.008" rgba="1 1 1 0.5" group="3"/>
+    <default class="prop">
+      <geom type="cylinder" size="0.06 0.002" material="prop"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <light name="sun" pos="0 -1 3" dir="0 0.3 -1" directional="true"/>
+    <geom name="floor" type="plane" size="3 3 0.05" material="grid"/>
+    <geom name="wall" type="plane" pos="1.0 0 1.0" zaxis="-1 0 0" size="1.2 1.5 0.05" material="wall"/>
+
+    <body name="base" pos="0 0 1.0">
+      <freejoint name="root"/>
+      <!-- ipos balances the tilt frame so that the CoM sits at O_B when l = 0. -->
+      <inertial pos="0.007227722772 0 -0.004950495050" mass="2.02" diaginertia="0.025 0.02 0.04"/>
+      <geom name="hull" type="box" size="0.05 0.06 0.02"/>
+      <geom name="rail_left" type="capsule" fromto="-0.073 0.15 0.05 0.073 0.15 0.05" size="0.006"/>
+      <geom name="rail_right" type="capsule" fromto="-0.073 -0.15 0.05 0.073 -0.15 0.05" size="0.006"/>
+      <geom name="cross" type="capsule" fromto="0.073 -0.15 0.05 0.073 0.15 0.05" size="0.006"/>
+      <geom name="spine" type="capsule" fromto="-0.073 0 0.05 0.073 0 0.05" size="0.006"/>
+      <!-- alignment frame: from the front rotor line to the tip, at the rotor height h_r -->
+      <geom name="frame" type="capsule" fromto="0.073 0 0.05 0.361 0 0.05" size="0.006"/>
+      <geom name="tip" type="sphere" pos="0.361 0 0.05" size="0.012" material="tip"/>
+      <site name="tip" pos="0.373 0 0.05"/>
+      <!-- front rotors, fixed, axes along +z_B -->
+      <site name="rotor1" pos="0.073 -0.15 0.065"/>
+      <site name="rotor6" pos="0.073 -0.15 0.035"/>
+      <site name="rotor2" pos="0.073 0.15 0.065"/>
+      <site name="rotor7" pos="0.073 0.15 0.035"/>
+      <geom name="prop1" class="prop" pos="0.073 -0.15 0.065"/>
+      <geom name="prop6" class="prop" pos="0.073 -0.15 0.035"/>
+      <geom name="prop2" class="prop" pos="0.073 0.15 0.065"/>
+      <geom name="prop7" class="prop" pos="0.073 0.15 0.035"/>
+      <!-- landing feet -->
+      <geom name="leg1" type="capsule" fromto="0.06 0.08 -0.02 0.06 0.08 -0.09" size="0.004"/>
+      <geom name="leg2" type="capsule" fromto="0.06 -0.08 -0.02 0.06 -0.08 -0.09" size="0.004"/>
+      <geom name="leg3" type="capsule" fromto="-0.06 0.08 -0.02 -0.06 0.08 -0.09" size="0.004"/>
+      <geom name="leg4" type="capsule" fromto="-0.06 -0.08 -0.02 -0.06 -0.08 -0.09" size="0.004"/>
+      <geom name="foot1" type="sphere" pos="0.06 0.08 -0.1" size="0.01"/>
+      <geom name="foot2" type="sphere" pos="0.06 -0.08 -0.1" size="0.01"/>
+      <geom name="foot3" type="sphere" pos="-0.06 0.08 -0.1" size="0.01"/>
+      <geom name="foot4" type="sphere" pos="-0.06 -0.08 -0.1" size="0.01"/>
+
+      <!-- back rotors 3, 4, 5, 8 on one frame, tilting together about y_B by alpha -->
+      <body name="tilt_frame" pos="-0.073 0 0.05">
+        <joint name="tilt" type="hinge" axis="0 1 0" range="-1.5707963268 1.5707963268" armature="0.001"/>
+        <inertial pos="0 0 0" mass="0.2" diaginertia="0.0015 0.0001 0.0015"/>
+        <geom name="tilt_bar" type="capsule" fromto="0 -0.15 0 0 0.15 0" size="0.006"/>
+        <site name="rotor3" pos="0 0.15 0.015"/>
+        <site name="rotor8" pos="0 0.15 -0.015"/>
+        <site name="rotor4" pos="0 -0.15 0.015"/>
+        <site name="rotor5" pos="0 -0.15 -0.015"/>
+        <geom name="prop3" class="prop" pos="0 0.15 0.015"/>
+        <geom name="prop8" class="prop" pos="0 0.15 -0.015"/>
+        <geom name="prop4" class="prop" pos="0 -0.15 0.015"/>
+        <geom name="prop5" class="prop" pos="0 -0.15 -0.015"/>
+      </body>
+
+      <!-- shifting-mass plate on a slide along x_B; its CoM is at x_B = l, z_B = 0 -->
+      <body name="plate" pos="0 0 0">
+        <joint name="plate" type="slide" axis="1 0 0" range="0 0.313" armature="0.1"/>
+        <inertial pos="0 0 0" mass="0.9" diaginertia="0.00078 0.00111 0.00183"/>
+        <geom name="plate" type="box" size="0.06 0.05 0.01" material="plate"/>
+        <site name="arm_mount" pos="0.06 0 -0.01"/>
+      </body>
+    </body>
+  </worldbody>
+
+  <contact>
+    <pair name="tip_wall" geom1="tip" geom2="wall" condim="3" friction="0.5 0.5 0.005 0.0001 0.0001"/>
+    <pair name="foot1_floor" geom1="foot1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
+    <pair name="foot2_floor" geom1="foot2" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
+    <pair name="foot3_floor" geom1="foot3" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
+    <pair name="foot4_floor" geom1="foot4" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
+  </contact>
+
+  <actuator>
+    <!-- thrust in N; gear[5] = -sigma k_tau, sigma = +1 for a CCW rotor -->
+    <general name="rotor1" site="rotor1" gear="0 0 1 0 0 -0.016" ctrlrange="0 7"/>
+    <general name="rotor2" site="rotor2" gear="0 0 1 0 0 0.016" ctrlrange="0 7"/>
+    <general name="rotor3" site="rotor3" gear="0 0 1 0 0 -0.016" ctrlrange="0 7"/>
+    <general name="rotor4" site="rotor4" gear="0 0 1 0 0 0.016" ctrlrange="0 7"/>
+    <general name="rotor5" site="rotor5" gear="0 0 1 0 0 -0.016" ctrlrange="0 7"/>
+    <general name="rotor6" site="rotor6" gear="0 0 1 0 0 0.016" ctrlrange="0 7"/>
+    <general name="rotor7" site="rotor7" gear="0 0 1 0 0 -0.016" ctrlrange="0 7"/>
+    <general name="rotor8" site="rotor8" gear="0 0 1 0 0 0.016" ctrlrange="0 7"/>
+    <position name="tilt" joint="tilt" kp="2" kv="0.08" ctrlrange="-1.5707963268 1.5707963268"/>
+    <position name="plate" joint="plate" kp="400" kv="40" ctrlrange="0 0.313"/>
+  </actuator>
+</mujoco>

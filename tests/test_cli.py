@@ -1,0 +1,61 @@
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from aerobull_jax import cli
+
+
+def test_help_lists_commands(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--help"])
+    assert e.value.code == 0
+    assert "statics" in capsys.readouterr().out
+
+
+def test_statics_help_describes_options(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["statics", "--help"])
+    out = capsys.readouterr().out
+    for opt in ("--out", "--G0", "--T2"):
+        assert opt in out
+
+
+def test_statics_writes_files(tmp_path, capsys):
+    assert cli.main(["statics", "--out", str(tmp_path)]) == 0
+    for f in ("force_com.png", "force_arm.png", "summary.json"):
+        assert (tmp_path / f).stat().st_size > 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["fc_over_T2_at_rl_half"] == pytest.approx(0.661, abs=1e-3)
+    assert s["rl_where_fc_zero"] == pytest.approx(2 / 3)
+    assert s["fc_at_rl_zero_N"] == pytest.approx(20.0)
+
+
+@pytest.mark.parametrize("argv", [
+    ["statics", "--bogus"],
+    ["nonsense"],
+    ["statics", "--G0", "abc"],
+    ["statics", "--G0", "-5"],
+    ["statics", "--T2", "nan"],
+])
+def test_bad_input_is_one_line_and_exit_2(argv, capsys, tmp_path):
+    assert cli.main(argv + ["--out", str(tmp_path)] if argv[0] == "statics" else argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and "\n" not in err and "Traceback" not in err
+
+
+def test_unwritable_out_is_reported(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert cli.main(["statics", "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot write to output folder" in err and "\n" not in err
+
+
+def test_console_script_exit_code(tmp_path):
+    # The installed entry point, as a user runs it.
+    r = subprocess.run([sys.executable, "-m", "aerobull_jax.cli", "statics", "--G0", "0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr

@@ -1,0 +1,155 @@
+import mujoco
+import numpy as np
+import jax
+import jax.numpy as jp
+import pytest
+from mujoco import mjx
+
+from aerobull_jax import model
+from aerobull_jax.control.allocation import allocate, wrench_of
+from aerobull_jax.params import G, Params
+
+
+def _ctrl(idx, nu, thrust, alpha, l):
+    ctrl = np.zeros(nu)
+    ctrl[list(idx.act_rotor)] = thrust
+    ctrl[idx.act_tilt] = alpha
+    ctrl[idx.act_plate] = l
+    return ctrl
+
+
+def test_xml_matches_params_defaults(built):
+    # The packaged XML and the builder agree: the defaults of Params are in the file.
+    raw = mujoco.MjModel.from_xml_path(model.mjcf_path())
+    m = built.mj_model
+    for name in ("body_mass", "body_ipos", "body_inertia", "body_pos", "site_pos", "geom_pos",
+                 "geom_size", "jnt_range", "actuator_gear", "actuator_ctrlrange",
+                 "actuator_gainprm", "actuator_biasprm", "pair_friction", "dof_armature"):
+        np.testing.assert_allclose(getattr(m, name), getattr(raw, name), atol=1e-9, err_msg=name)
+
+
+def test_masses(built, params):
+    m = built.mj_model
+    assert m.body_subtreemass[built.idx.base_body] == pytest.approx(3.12)
+    assert m.body_mass[built.idx.plate_body] == pytest.approx(0.9)
+    assert params.m == 3.12 and params.m_S == 0.9
+
+
+def test_loads_in_mjx(built):
+    d = mjx.make_data(built.mjx_model)
+    d = jax.jit(mjx.forward)(built.mjx_model, d)
+    assert np.all(np.isfinite(np.asarray(d.qacc)))
+
+
+def _hover_qacc_c(built, params):
+    m = built.mj_model
+    d = mujoco.MjData(m)
+    a = allocate(params, jp.array([0.0, params.m * G, 0, 0, 0]), 0.0)
+    d.ctrl[:] = _ctrl(built.idx, m.nu, np.asarray(a.thrust), 0.0, 0.0)
+    mujoco.mj_forward(m, d)
+    return np.asarray(a.thrust), d
+
+
+def test_hover_thrust_balances_weight_in_c(built, params):
+    thrust, d = _hover_qacc_c(built, params)
+    assert thrust.sum() == pytest.approx(params.m * G, rel=1e-5)
+    # A level vehicle with the hover thrusts does not accelerate or rotate.
+    np.testing.assert_allclose(d.qacc[:6], 0.0, atol=1e-4)
+
+
+def test_hover_thrust_balances_weight_in_mjx(built, params):
+    thrust, d_c = _hover_qacc_c(built, params)
+    dx = mjx.make_data(built.mjx_model)
+    dx = dx.replace(ctrl=jp.asarray(d_c.ctrl, dtype=jp.float32))
+    dx = jax.jit(mjx.forward)(built.mjx_model, dx)
+    np.testing.assert_allclose(np.asarray(dx.qacc)[:6], 0.0, atol=2e-3)
+    np.testing.assert_allclose(np.asarray(dx.qacc), d_c.qacc, atol=2e-3)
+
+
+def test_tilt_90_turns_back_thrust_into_plus_x(built, params):
+    m = built.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[built.idx.qpos_tilt] = np.pi / 2
+    thrust = np.zeros(8)
+    thrust[[2, 3, 4, 7]] = 3.0  # rotors 3, 4, 5, 8
+    d.ctrl[:] = _ctrl(built.idx, m.nu, thrust, np.pi / 2, 0.0)
+    mujoco.mj_forward(m, d)
+    f = d.qfrc_actuator[:3]  # world force on the free base (vehicle is level)
+    np.testing.assert_allclose(f, [12.0, 0.0, 0.0], atol=1e-6)
+    for i in (3, 4, 5, 8):
+        zaxis = d.site(f"rotor{i}").xmat.reshape(3, 3)[:, 2]
+        np.testing.assert_allclose(zaxis, [1, 0, 0], atol=1e-9)
+
+
+@pytest.mark.parametrize("l", [0.1, 0.25])
+def test_plate_moves_com_by_mS_over_m(built, params, l):
+    m = built.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[built.idx.qpos_plate] = l
+    mujoco.mj_forward(m, d)
+    com = d.subtree_com[built.idx.base_body] - d.xpos[built.idx.base_body]
+    np.testing.assert_allclose(com, [params.m_S / params.m * l, 0, 0], atol=1e-9)
+
+
+def test_allocation_inverts_the_rotor_geometry(params):
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        d = rng.uniform(0, 0.04)
+        w = np.array([rng.uniform(0, 8), rng.uniform(26, 32), rng.uniform(-.3, .3),
+                      rng.uniform(-.15, .15), rng.uniform(-.05, .05)])
+        a = allocate(params, jp.asarray(w), d)
+        assert np.all(np.asarray(a.thrust) > 0) and np.all(np.asarray(a.thrust) < params.u_max)
+        np.testing.assert_allclose(wrench_of(params, a.thrust, a.alpha, d), w, atol=1e-4)
+
+
+def test_allocation_at_d_equal_L_tilts_to_90(params):
+    # Seed: with the CoM on the front rotors, the back thrust is all horizontal.
+    a = allocate(params, jp.array([10.0, params.m * G, 0, params.h_r * 10.0, 0]), params.L)
+    assert float(a.alpha) == pytest.approx(np.pi / 2, abs=1e-4)
+    assert float(a.thrust[jp.array([2, 3, 4, 7])].sum()) == pytest.approx(10.0, rel=1e-4)
+
+
+def test_allocation_gradient_is_finite_at_zero_wrench(params):
+    g = jax.grad(lambda w: allocate(params, w, 0.0).alpha)(jp.zeros(5))
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_variant_friction_and_asymmetry(params):
+    v = model.Variant(mu=0.8, com_offset_x=0.01, com_offset_y=-0.005, extra_mass=0.2)
+    b = model.build(params, v)
+    m = b.mj_model
+    assert m.pair_friction[b.idx.tip_pair, 0] == pytest.approx(0.8)
+    assert m.body_mass[b.idx.base_body] == pytest.approx(params.m_base + 0.2)
+    nominal = model.build(params).mj_model
+    np.testing.assert_allclose(m.body_ipos[b.idx.base_body] - nominal.body_ipos[b.idx.base_body],
+                               [0.01, -0.005, 0.0], atol=1e-12)
+    # Derived constants match a model edited by hand and re-derived by mj_setConst,
+    # and differ from the stale ones that editing body_mass alone would leave.
+    fresh = model.build(params).mj_model
+    fresh.body_mass[b.idx.base_body] += 0.2
+    fresh.body_ipos[b.idx.base_body] = m.body_ipos[b.idx.base_body]
+    stale_subtree = fresh.body_subtreemass.copy()
+    stale_invweight = fresh.dof_invweight0.copy()
+    d = mujoco.MjData(fresh)
+    mujoco.mj_setConst(fresh, d)
+    for name in ("body_subtreemass", "dof_invweight0", "body_invweight0"):
+        np.testing.assert_allclose(getattr(m, name), getattr(fresh, name), rtol=1e-9, err_msg=name)
+    assert not np.allclose(stale_subtree, m.body_subtreemass)
+    assert not np.allclose(stale_invweight, m.dof_invweight0)
+    # and the mjx twin carries them
+    np.testing.assert_allclose(np.asarray(b.mjx_model.body_subtreemass), m.body_subtreemass, rtol=1e-6)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(mu=-0.1), "mu"), (dict(extra_mass=-1.0), "extra_mass"), (dict(com_offset_x=0.2), "com_offset_x")])
+def test_variant_validation(kw, field):
+    with pytest.raises(ValueError, match=field):
+        model.Variant(**kw)
+
+
+def test_only_intended_contacts(built):
+    m = built.mj_model
+    assert np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)
+    pairs = {frozenset((m.geom(int(m.pair_geom1[i])).name, m.geom(int(m.pair_geom2[i])).name))
+             for i in range(m.npair)}
+    assert pairs == {frozenset(("tip", "wall"))} | {frozenset((f"foot{i}", "floor")) for i in range(1, 5)}
