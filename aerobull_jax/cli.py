@@ -95,6 +95,104 @@ def cmd_statics(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- task 1
+def _progress_bar(label):
+    """A one-line terminal progress display with an ETA: a ``(done, total)`` callback."""
+    start = []
+
+    def show(done, total):
+        done = int(done)
+        if not start:  # the clock starts at the first report, after compilation
+            start.append((time.perf_counter(), done))
+        t0, d0 = start[0]
+        el = time.perf_counter() - t0
+        rate = (done - d0) / el if el > 0 and done > d0 else 0.0
+        eta = (total - done) / rate if rate else float("nan")
+        bar = "#" * int(30 * done / total)
+        end = "\n" if done >= total else ""
+        print(f"\r{label} [{bar:<30}] {done}/{total}  {el:5.1f} s, ETA {eta:5.1f} s", end=end,
+              file=sys.stderr, flush=True)
+
+    return show
+
+
+def _positive(name, x):
+    if x <= 0:
+        raise UserError(f"{name} must be > 0, got {x:g}")
+
+
+def cmd_task1(args) -> int:
+    import numpy as np
+
+    from aerobull_jax import model, plots
+    from aerobull_jax.control.cascade import Gains
+    from aerobull_jax.params import Params
+    from aerobull_jax.tasks import task1
+
+    if args.mu < 0:
+        raise UserError(f"--mu (friction) must be >= 0, got {args.mu:g}")
+    for name in ("k_alpha", "k_alpha_i", "push_force", "sample_hz"):
+        _positive("--" + name.replace("_", "-"), getattr(args, name))
+    if 100.0 % args.sample_hz:
+        raise UserError(f"--sample-hz must divide the 100 Hz control rate, got {args.sample_hz:g}")
+    cfg = task1.Task1Config().replace(f_push=args.push_force)
+    if args.duration is not None:
+        _positive("--duration", args.duration)
+    duration = cfg.duration if args.duration is None else args.duration
+    out = prepare_out(args.out)
+    params = checked(Params)
+    variant = checked(model.Variant, mu=args.mu)
+    gains = Gains().with_sd(args.k_alpha, args.k_alpha_i)
+    _progress(f"task 1 on {args.engine}: mu = {args.mu:g}, k_alpha = {args.k_alpha:g} m/rad, "
+              f"k_alpha_i = {args.k_alpha_i:g} m/(rad s), {duration:g} s simulated")
+    if args.engine == "mjx":
+        _progress("compiling the MJX rollout (about 10 s on a CPU)...")
+    bar = _progress_bar("simulating")
+    run = task1.run(params, variant, gains, cfg, duration=duration, engine=args.engine,
+                    sample_hz=args.sample_hz, progress=bar)
+    m = run.metrics
+    trace = run.trace
+    np.savez_compressed(os.path.join(out, "task1_trace.npz"), **trace)
+    fig = plots.task1_alpha_l(out, trace, task1.zones(trace), m,
+                              title=f"Task 1 ({args.engine}), $\\mu$ = {args.mu:g}")
+    summary = dict(m, mu=args.mu, k_alpha=args.k_alpha, k_alpha_i=args.k_alpha_i,
+                   push_force_N=args.push_force, duration_s=duration, engine=args.engine,
+                   compile_s=run.compile_s, run_s=run.run_s,
+                   L_m=params.L, l_ideal_m=params.l_ideal, stroke_m=params.stroke,
+                   files=[os.path.basename(fig), "task1_trace.npz"])
+    write_summary(out, _jsonable(summary))
+    _print_task1(m, run)
+    print(f"wrote task1_alpha_l.png, task1_trace.npz and summary.json to {out}")
+    return 0
+
+
+def _print_task1(m, run):
+    rows = [("l at alpha = 89 deg [m]", m["l_at_alpha90_m"], "0.25"),
+            ("l* (mean l in Zone 2) [m]", m["l_star_m"], "0.281"),
+            ("alpha in Zone 2 [deg]", m["alpha_zone2_deg"], "about 90"),
+            ("push force in Zone 2 [N]", m["push_force_zone2_N"], "-"),
+            ("l at the end of Zone 3 [m]", m["l_end_zone3_m"], "0")]
+    print(f"{'quantity':<30}{'measured':>10}  seed")
+    for name, v, seed in rows:
+        print(f"{name:<30}{v:>10.4f}  {seed}")
+    flags = [k for k in ("flipped", "slipped", "contact_lost", "nonfinite") if m[k]]
+    print("health: " + (", ".join(flags) if flags else "ok (no flip, slip, contact loss or NaN)"))
+    print(f"compile {run.compile_s:.1f} s, run {run.run_s:.2f} s")
+
+
+def _jsonable(d):
+    import math
+
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            v = None
+        elif hasattr(v, "item"):
+            v = v.item()
+        out[k] = v
+    return out
+
+
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
@@ -112,6 +210,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--T2", type=_finite_float, default=20.0, help="back thrust T2 in N (seed: 20)")
     p.add_argument("--out", default="figures", help="output folder (default: figures)")
     p.set_defaults(func=cmd_statics)
+
+    p = sub.add_parser("task1", help="seed Task 1: push with the frame, self-displace the CoM",
+                       description="Seed Task 1: approach the wall, push with the alignment frame, "
+                                   "move the plate with the PI law of eq. 7 until alpha = 90 deg "
+                                   "(Zones 1-2), then bring it home (Zone 3). Writes "
+                                   "task1_alpha_l.png, task1_trace.npz and summary.json.")
+    p.add_argument("--mu", type=_finite_float, default=0.5, help="tip/wall friction (seed: 0.5)")
+    p.add_argument("--k-alpha", type=_finite_float, default=0.05,
+                   help="proportional gain of eq. 7 in m/rad (default 0.05)")
+    p.add_argument("--k-alpha-i", type=_finite_float, default=0.085,
+                   help="integral gain of eq. 7 in m/(rad s) (default 0.085)")
+    p.add_argument("--push-force", type=_finite_float, default=10.0,
+                   help="push set by the impedance set-point inside the wall, in N (default 10)")
+    p.add_argument("--duration", type=_finite_float, default=None,
+                   help="simulated time in s (default: every phase, 26 s)")
+    p.add_argument("--engine", choices=("mjx", "c"), default="mjx",
+                   help="physics: MJX (jitted, default) or the MuJoCo C engine (oracle)")
+    p.add_argument("--sample-hz", type=_finite_float, default=50.0,
+                   help="trace sample rate in Hz (default 50; the controller runs at 100)")
+    p.add_argument("--out", default="figures/task1", help="output folder (default: figures/task1)")
+    p.set_defaults(func=cmd_task1)
     return parser
 
 

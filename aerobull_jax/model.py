@@ -192,7 +192,14 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     pb.mass = m_plate
     pb.inertia = _box_inertia(m_plate, p.l_S, 0.10, 0.02)
 
-    spec.pair("tip_wall").friction = [v.mu, v.mu, 0.005, 0.0001, 0.0001]
+    pair = spec.pair("tip_wall")
+    pair.friction = [v.mu, v.mu, 0.005, 0.0001, 0.0001]
+    # mu = 0 is a frictionless contact, condim 1. A pyramidal cone with mu = 0 is
+    # degenerate: MJX then loses the contact, and the C engine silently floors mu.
+    # A condim-1 model has fewer constraint rows, so it cannot be stacked in
+    # one batch with models that have friction.
+    if v.mu == 0:
+        pair.condim = 1
     return spec
 
 

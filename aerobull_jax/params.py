@@ -17,17 +17,23 @@ the centre of geometry O_B):
 * With that, and no friction, moment balance about the CoM gives
   ``T_back cos(alpha) = m g (L - d) / (2 L)``: alpha = 90 deg exactly when
   ``d = L`` (the seed's optimal CoM, r_l = 0).
-* The seed reaches alpha of about 90 deg at l = 0.25 m. By eq. 4,
-  d = (m_S/m) l = 0.0721 m. alpha is 89 deg a little before d = L: then
-  ``cos(89 deg) = m g (L - d)/(2 L T_back)``. With a push of about 10 N,
-  that gives d = 0.987 L. So **L = 0.073 m**. The ideal plate position is then
-  ``l = m L / m_S = 0.253 m``.
-* Friction lets the CoM go past L. At alpha = 90 deg, the contact sticks while
+* The seed reaches alpha of about 90 deg at l = 0.25 m, and eq. 4 turns that
+  into d = (m_S/m) l = 0.072 m. In the quasi-static model that alone gives
+  L = 0.072 m. The closed loop reaches alpha = 89 deg a little *before*
+  d = L. The push builds up over the press, and the vehicle sags about 2 cm
+  before its altitude loop recovers. The stuck tip then holds it down with
+  about 0.7 N of friction, which lowers the back thrust's share of the
+  weight (the quasi-static note's friction term). We therefore take
+  **L = 0.076 m**. Then the ideal plate position is ``l = m L / m_S = 0.263 m``,
+  and the simulated Task 1 first reaches 89 deg at l = 0.237 m (seed: 0.25 m).
+  The plate settles at l* = 0.279 m (seed: 0.281 m) with the default
+  gains of ``control.self_displacement``.
+* Friction lets the CoM go past L. At alpha = 90 deg the contact sticks while
   ``d - L <= mu N L0 / (m g)``. That is 0.049 m for mu = 0.5, N = 10 N and
-  L0 = 0.30 m, far more than the seed's l* = 0.281 m (d - L = 0.008 m) needs.
+  L0 = 0.30 m, far more than the seed's l* = 0.281 m (d - L = 0.005 m) needs.
   The plate must reach l* = 0.281 m, so the stroke ``L + L0 - l_S/2`` must be
   at least that. With **L0 = 0.30 m** and **l_S = 0.12 m** the stroke is
-  0.313 m. That leaves 3 cm of travel past the seed's l*.
+  0.316 m, which leaves 3.5 cm of travel past the seed's l*.
 """
 
 from __future__ import annotations
@@ -63,7 +69,7 @@ class Params:
     m_tilt: float = _field(0.20, "kg, tilting back-rotor frame: servo horn, 4 motors and props (chosen)")
 
     # --- geometry (derived, see the module docstring) ---
-    L: float = _field(0.073, "m, O_B to each rotor centre along x_B (derived: alpha = 89 deg near l = 0.25 m)")
+    L: float = _field(0.076, "m, O_B to each rotor centre along x_B (derived: the closed loop reaches alpha = 89 deg near l = 0.25 m)")
     W: float = _field(0.15, "m, O_B to each rotor centre along y_B (chosen, H-frame half-width)")
     L0: float = _field(0.30, "m, alignment-frame length beyond the front rotors (derived: friction and stroke allow l* = 0.281 m)")
     l_S: float = _field(0.12, "m, plate length along x_B (chosen)")
@@ -77,7 +83,7 @@ class Params:
     I_base_zz: float = _field(0.040, "kg m^2, base body inertia about z_B")
 
     # --- rotors (chosen; T2 = 20 N of the seed's statics fits in the back group) ---
-    u_max: float = _field(7.0, "N, maximum thrust of one rotor (back group: 28 N)")
+    u_max: float = _field(10.0, "N, maximum thrust of one rotor (chosen: at d = L the 4 front rotors carry all of m g = 30.6 N, 7.7 N each, plus control margin)")
     k_tau: float = _field(0.016, "m, rotor drag torque over thrust")
 
     # --- tilt servo (seed: alpha in [-90, 90] deg) ---
@@ -98,7 +104,7 @@ class Params:
     mu: float = _field(0.5, "-, tip/wall friction coefficient (seed)")
 
     # --- timing ---
-    dt: float = _field(0.002, "s, physics timestep: 5 steps per control tick keep the 20 ms contact time constant resolved")
+    dt: float = _field(0.002, "s, physics timestep: 5 steps per control tick keep the 20 ms contact time constant resolved", static=True)
     control_hz: int = _field(100, "Hz, controller rate (seed)", static=True)
 
     # --- the world ---

@@ -51,3 +51,41 @@ def force_arm(out_dir, T2=statics.T2, l_Cs=(0.1, 0.15)):
     ax.grid(alpha=0.3)
     ax.legend()
     return _save(fig, os.path.join(out_dir, "force_arm.png"))
+
+
+_ZONE_COLORS = {"zone1": "#fde9c9", "zone2": "#d6ecd2", "zone3": "#d9e4f5"}
+_ZONE_LABELS = {"zone1": "Zone 1", "zone2": "Zone 2", "zone3": "Zone 3"}
+
+
+def _shade_zones(ax, t, zones):
+    for name, mask in zones.items():
+        if not np.any(mask):
+            continue
+        idx = np.flatnonzero(mask)
+        ax.axvspan(t[idx[0]], t[idx[-1]], color=_ZONE_COLORS[name], zorder=0,
+                   label=_ZONE_LABELS[name])
+
+
+def task1_alpha_l(out_dir, trace, zones, metrics, title=None):
+    """Seed Fig. 6: alpha (deg, left) and l (m, right) against time, Zones 1-3 shaded."""
+    t = np.asarray(trace["t"])
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    _shade_zones(ax, t, zones)
+    ax.plot(t, np.degrees(np.asarray(trace["alpha"])), color="tab:blue", label=r"$\alpha$")
+    ax.axhline(90.0, color="tab:blue", ls=":", lw=0.8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(r"tilt angle $\alpha$ [deg]", color="tab:blue")
+    ax.set_ylim(-10, 100)
+    ax2 = ax.twinx()
+    ax2.plot(t, np.asarray(trace["l"]), color="tab:red", label="$l$")
+    l_star = metrics.get("l_star_m")
+    if l_star is not None and np.isfinite(l_star):
+        ax2.axhline(l_star, color="tab:red", ls="--", lw=0.8, label=f"$l^*$ = {l_star:.3f} m")
+    ax2.set_ylabel("plate position $l$ [m]", color="tab:red")
+    ax2.set_ylim(-0.01, 0.35)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=8, ncol=2)
+    ax.set_title(title or "Task 1: CoM self-displacement")
+    ax.grid(alpha=0.3)
+    return _save(fig, os.path.join(out_dir, "task1_alpha_l.png"))

@@ -56,25 +56,25 @@
     <body name="base" pos="0 0 1.0">
       <freejoint name="root"/>
       <!-- ipos balances the tilt frame so that the CoM sits at O_B when l = 0. -->
-      <inertial pos="0.007227722772 0 -0.004950495050" mass="2.02" diaginertia="0.025 0.02 0.04"/>
+      <inertial pos="0.007524752475 0 -0.004950495050" mass="2.02" diaginertia="0.025 0.02 0.04"/>
       <geom name="hull" type="box" size="0.05 0.06 0.02"/>
-      <geom name="rail_left" type="capsule" fromto="-0.073 0.15 0.05 0.073 0.15 0.05" size="0.006"/>
-      <geom name="rail_right" type="capsule" fromto="-0.073 -0.15 0.05 0.073 -0.15 0.05" size="0.006"/>
-      <geom name="cross" type="capsule" fromto="0.073 -0.15 0.05 0.073 0.15 0.05" size="0.006"/>
-      <geom name="spine" type="capsule" fromto="-0.073 0 0.05 0.073 0 0.05" size="0.006"/>
+      <geom name="rail_left" type="capsule" fromto="-0.076 0.15 0.05 0.076 0.15 0.05" size="0.006"/>
+      <geom name="rail_right" type="capsule" fromto="-0.076 -0.15 0.05 0.076 -0.15 0.05" size="0.006"/>
+      <geom name="cross" type="capsule" fromto="0.076 -0.15 0.05 0.076 0.15 0.05" size="0.006"/>
+      <geom name="spine" type="capsule" fromto="-0.076 0 0.05 0.076 0 0.05" size="0.006"/>
       <!-- alignment frame: from the front rotor line to the tip, at the rotor height h_r -->
-      <geom name="frame" type="capsule" fromto="0.073 0 0.05 0.361 0 0.05" size="0.006"/>
-      <geom name="tip" type="sphere" pos="0.361 0 0.05" size="0.012" material="tip"/>
-      <site name="tip" pos="0.373 0 0.05"/>
+      <geom name="frame" type="capsule" fromto="0.076 0 0.05 0.364 0 0.05" size="0.006"/>
+      <geom name="tip" type="sphere" pos="0.364 0 0.05" size="0.012" material="tip"/>
+      <site name="tip" pos="0.376 0 0.05"/>
       <!-- front rotors, fixed, axes along +z_B -->
-      <site name="rotor1" pos="0.073 -0.15 0.065"/>
-      <site name="rotor6" pos="0.073 -0.15 0.035"/>
-      <site name="rotor2" pos="0.073 0.15 0.065"/>
-      <site name="rotor7" pos="0.073 0.15 0.035"/>
-      <geom name="prop1" class="prop" pos="0.073 -0.15 0.065"/>
-      <geom name="prop6" class="prop" pos="0.073 -0.15 0.035"/>
-      <geom name="prop2" class="prop" pos="0.073 0.15 0.065"/>
-      <geom name="prop7" class="prop" pos="0.073 0.15 0.035"/>
+      <site name="rotor1" pos="0.076 -0.15 0.065"/>
+      <site name="rotor6" pos="0.076 -0.15 0.035"/>
+      <site name="rotor2" pos="0.076 0.15 0.065"/>
+      <site name="rotor7" pos="0.076 0.15 0.035"/>
+      <geom name="prop1" class="prop" pos="0.076 -0.15 0.065"/>
+      <geom name="prop6" class="prop" pos="0.076 -0.15 0.035"/>
+      <geom name="prop2" class="prop" pos="0.076 0.15 0.065"/>
+      <geom name="prop7" class="prop" pos="0.076 0.15 0.035"/>
       <!-- landing feet -->
       <geom name="leg1" type="capsule" fromto="0.06 0.08 -0.02 0.06 0.08 -0.09" size="0.004"/>
       <geom name="leg2" type="capsule" fromto="0.06 -0.08 -0.02 0.06 -0.08 -0.09" size="0.004"/>
@@ -86,7 +86,7 @@
       <geom name="foot4" type="sphere" pos="-0.06 -0.08 -0.1" size="0.01"/>
 
       <!-- back rotors 3, 4, 5, 8 on one frame, tilting together about y_B by alpha -->
-      <body name="tilt_frame" pos="-0.073 0 0.05">
+      <body name="tilt_frame" pos="-0.076 0 0.05">
         <joint name="tilt" type="hinge" axis="0 1 0" range="-1.5707963268 1.5707963268" armature="0.001"/>
         <inertial pos="0 0 0" mass="0.2" diaginertia="0.0015 0.0001 0.0015"/>
         <geom name="tilt_bar" type="capsule" fromto="0 -0.15 0 0 0.15 0" size="0.006"/>
@@ -102,7 +102,7 @@
 
       <!-- shifting-mass plate on a slide along x_B; its CoM is at x_B = l, z_B = 0 -->
       <body name="plate" pos="0 0 0">
-        <joint name="plate" type="slide" axis="1 0 0" range="0 0.313" armature="0.1"/>
+        <joint name="plate" type="slide" axis="1 0 0" range="0 0.316" armature="0.1"/>
         <inertial pos="0 0 0" mass="0.9" diaginertia="0.00078 0.00111 0.00183"/>
         <geom name="plate" type="box" size="0.06 0.05 0.01" material="plate"/>
         <site name="arm_mount" pos="0.06 0 -0.01"/>
@@ -120,15 +120,15 @@
 
   <actuator>
     <!-- thrust in N; gear[5] = -sigma k_tau, sigma = +1 for a CCW rotor -->
-    <general name="rotor1" site="rotor1" gear="0 0 1 0 0 -0.016" ctrlrange="0 7"/>
-    <general name="rotor2" site="rotor2" gear="0 0 1 0 0 0.016" ctrlrange="0 7"/>
-    <general name="rotor3" site="rotor3" gear="0 0 1 0 0 -0.016" ctrlrange="0 7"/>
-    <general name="rotor4" site="rotor4" gear="0 0 1 0 0 0.016" ctrlrange="0 7"/>
-    <general name="rotor5" site="rotor5" gear="0 0 1 0 0 -0.016" ctrlrange="0 7"/>
-    <general name="rotor6" site="rotor6" gear="0 0 1 0 0 0.016" ctrlrange="0 7"/>
-    <general name="rotor7" site="rotor7" gear="0 0 1 0 0 -0.016" ctrlrange="0 7"/>
-    <general name="rotor8" site="rotor8" gear="0 0 1 0 0 0.016" ctrlrange="0 7"/>
+    <general name="rotor1" site="rotor1" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
+    <general name="rotor2" site="rotor2" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
+    <general name="rotor3" site="rotor3" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
+    <general name="rotor4" site="rotor4" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
+    <general name="rotor5" site="rotor5" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
+    <general name="rotor6" site="rotor6" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
+    <general name="rotor7" site="rotor7" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
+    <general name="rotor8" site="rotor8" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
     <position name="tilt" joint="tilt" kp="2" kv="0.08" ctrlrange="-1.5707963268 1.5707963268"/>
-    <position name="plate" joint="plate" kp="400" kv="40" ctrlrange="0 0.313"/>
+    <position name="plate" joint="plate" kp="400" kv="40" ctrlrange="0 0.316"/>
   </actuator>
 </mujoco>

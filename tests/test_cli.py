@@ -59,3 +59,36 @@ def test_console_script_exit_code(tmp_path):
     r = subprocess.run([sys.executable, "-m", "aerobull_jax.cli", "statics", "--G0", "0"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+TASK1_KEYS = ("l_at_alpha90_m", "l_star_m", "alpha_zone2_deg", "alpha_max_deg", "push_force_zone2_N",
+              "flipped", "slipped", "nonfinite", "mu", "k_alpha", "k_alpha_i", "compile_s", "run_s")
+
+
+@pytest.mark.parametrize("argv", [
+    ["task1", "--mu", "-0.5"],
+    ["task1", "--k-alpha", "0"],
+    ["task1", "--k-alpha-i", "-1"],
+    ["task1", "--duration", "0"],
+    ["task1", "--engine", "bullet"],
+    ["task1", "--sample-hz", "30"],
+    ["task1", "--push-force", "inf"],
+])
+def test_task1_bad_input(argv, capsys, tmp_path):
+    assert cli.main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_task1_short_run_on_the_c_engine(tmp_path, capsys):
+    # 3 s of approach on the MuJoCo C engine: the CLI path, its files and its keys.
+    assert cli.main(["task1", "--engine", "c", "--duration", "3", "--sample-hz", "10",
+                     "--out", str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for k in TASK1_KEYS:
+        assert k in s, k
+    assert s["engine"] == "c" and s["mu"] == 0.5 and s["flipped"] is False
+    assert s["l_star_m"] is None  # Zone 2 is not reached in 3 s: reported as null, not NaN
+    for f in ("task1_alpha_l.png", "task1_trace.npz"):
+        assert (tmp_path / f).stat().st_size > 0

@@ -89,11 +89,15 @@ def allocate(p: Params, wrench, d) -> Allocation:
     small = H * H + V_b * V_b < EPS
     alpha = jp.where(small, 0.0, jp.arctan2(jp.where(small, 0.0, H), jp.where(small, 1.0, V_b)))
     alpha = jp.clip(alpha, p.alpha_min, p.alpha_max)
-    # Thrust along the (possibly clipped) tilt direction. When V_b < 0 is asked
-    # at alpha = 90 deg, H is still delivered and the pitch deficit is left to
-    # the wall friction or shows up as attitude error.
+    # Thrust along the (possibly clipped) tilt direction: H is still delivered
+    # when V_b < 0 is asked at alpha = 90 deg.
     T_b = jp.maximum(H * jp.sin(alpha) + V_b * jp.cos(alpha), 0.0)
     back = 0.25 * T_b
+    # Vertical priority: what the back group no longer lifts, the front lifts.
+    # Past d = L this drops the pitch command, and the moment (d - L) m g goes
+    # to the wall friction, as in the quasi-static model. Raising F_f instead
+    # would pitch the nose down further (the front rotors are behind the CoM).
+    F_f = F_f + V_b - T_b * jp.cos(alpha)
     F_left = 0.5 * (F_f + F_roll)
     F_right = 0.5 * (F_f - F_roll)
     # Yaw: see model.ROTORS. In the front-right pair, 1 is CCW (top) and 6 is CW

@@ -1,0 +1,71 @@
+"""The full cascade of the seed's Fig. 5: impedance -> attitude -> allocation, plus the
+PI self-displacement of the plate. One pure function of (gains, params, measurement,
+reference, state) that returns (command, new state)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jp
+
+from aerobull_jax.control.allocation import allocate
+from aerobull_jax.control.attitude import AttitudeGains, attitude
+from aerobull_jax.control.impedance import ImpedanceGains, impedance
+from aerobull_jax.control.self_displacement import (SelfDisplacementGains, SelfDisplacementState,
+                                                    self_displacement)
+from aerobull_jax.control.types import Measurement, Reference, rate_limit
+from aerobull_jax.params import Params
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Gains:
+    """Every controller gain, as pytree leaves (vmap and differentiate over them)."""
+
+    impedance: ImpedanceGains = dataclasses.field(default_factory=ImpedanceGains)
+    attitude: AttitudeGains = dataclasses.field(default_factory=AttitudeGains)
+    sd: SelfDisplacementGains = dataclasses.field(default_factory=SelfDisplacementGains)
+
+    def with_sd(self, k_alpha=None, k_alpha_i=None) -> "Gains":
+        sd = self.sd
+        if k_alpha is not None:
+            sd = dataclasses.replace(sd, k_alpha=jp.asarray(k_alpha, dtype=jp.float32))
+        if k_alpha_i is not None:
+            sd = dataclasses.replace(sd, k_alpha_i=jp.asarray(k_alpha_i, dtype=jp.float32))
+        return dataclasses.replace(self, sd=sd)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class CascadeState:
+    z_int: jax.Array  # N, altitude integral
+    e_int: jax.Array  # (3,) rad s, attitude integral
+    alpha_ref: jax.Array  # rad, rate-limited servo command
+    sd: SelfDisplacementState
+
+    @staticmethod
+    def zero():
+        return CascadeState(z_int=jp.zeros(()), e_int=jp.zeros(3), alpha_ref=jp.zeros(()),
+                            sd=SelfDisplacementState.zero())
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Command:
+    thrust: jax.Array  # (8,) N, rotors 1..8
+    alpha: jax.Array  # () rad, servo set-point
+    l: jax.Array  # () m, plate set-point
+
+
+def cascade(gains: Gains, p: Params, meas: Measurement, ref: Reference, state: CascadeState):
+    """One control tick (100 Hz): returns (Command, new CascadeState)."""
+    F_world, z_int = impedance(gains.impedance, p, meas, ref, state.z_int)
+    wrench, e_int = attitude(gains.attitude, p, meas, (F_world, ref.yaw), state.e_int)
+    # The allocation uses the CoM the controller believes in: d = (m_S/m) l (eq. 4).
+    d = p.m_S / p.m * meas.l
+    alloc = allocate(p, wrench, d)
+    alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, p.control_dt)
+    l_ref, sd = self_displacement(gains.sd, p, meas, ref, state.sd)
+    cmd = Command(thrust=alloc.thrust, alpha=alpha_ref, l=l_ref)
+    return cmd, CascadeState(z_int=z_int, e_int=e_int, alpha_ref=alpha_ref, sd=sd)

@@ -1,0 +1,81 @@
+"""CoM self-displacement, seed eq. 7: ``l = k_alpha e_alpha + k_alpha_i * int(e_alpha)``,
+with ``e_alpha = alpha_max - alpha``.
+
+The plate moves until the back rotors reach alpha_max = 90 deg, i.e. until the CoM
+sits on the front rotors and all the back thrust pushes on the wall.
+
+Safety, from the project notes: the law runs only while the frame tip is in
+stable contact (a normal force above ``f_contact`` for ``t_contact``), its
+integrator stops when the command saturates (anti-windup), and the plate
+command is rate-limited like a real linear actuator. Without stable contact
+the plate is sent home, since a displaced CoM in free flight is unsafe.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jp
+
+from aerobull_jax.control.types import Measurement, Reference, rate_limit
+from aerobull_jax.params import Params
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SelfDisplacementGains:
+    """Gains of eq. 7 and of its contact gate.
+
+    Defaults: with the plate limited to 0.04 m/s, the integral runs ahead of the
+    plate while alpha rises. The plate then carries on a little past d = L, and
+    the wall friction holds it there. This is the seed's Zone 2: alpha is at
+    90 deg from l = 0.24 m, and the plate settles at l* = 0.28 m. Below
+    k_alpha_i = 0.08, alpha creeps up to 90 deg too slowly for the 14 s phase.
+    Above 0.1, the plate runs to the end of its stroke, and at low friction
+    it flips.
+    """
+
+    k_alpha: jax.Array = dataclasses.field(default_factory=lambda: jp.array(0.05))  # m/rad
+    k_alpha_i: jax.Array = dataclasses.field(default_factory=lambda: jp.array(0.085))  # m/(rad s)
+    f_contact: jax.Array = dataclasses.field(default_factory=lambda: jp.array(2.0))  # N
+    t_contact: jax.Array = dataclasses.field(default_factory=lambda: jp.array(0.3))  # s
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SelfDisplacementState:
+    e_int: jax.Array  # rad s, integral of e_alpha
+    t_contact: jax.Array  # s, how long the tip has been loaded
+    l_ref: jax.Array  # m, rate-limited plate command
+
+    @staticmethod
+    def zero():
+        z = jp.zeros(())
+        return SelfDisplacementState(e_int=z, t_contact=z, l_ref=z)
+
+
+def contact_timer(t, f_n, f_min, dt):
+    """Seconds of uninterrupted contact with a normal force above f_min (N)."""
+    return jp.where(f_n > f_min, t + dt, 0.0)
+
+
+def self_displacement(gains: SelfDisplacementGains, p: Params, meas: Measurement,
+                      ref: Reference, state: SelfDisplacementState):
+    """Plate command l_ref (m) and the new state."""
+    dt = p.control_dt
+    t_c = contact_timer(state.t_contact, meas.f_n, gains.f_contact, dt)
+    stable = t_c >= gains.t_contact
+    active = ref.sd_enable & stable & ~ref.plate_home
+    e = p.alpha_max - meas.alpha
+    l_raw = gains.k_alpha * e + gains.k_alpha_i * state.e_int
+    # Conditional integration: no winding up against the stroke (or below 0).
+    winding = ((l_raw >= p.stroke) & (e > 0)) | ((l_raw <= 0.0) & (e < 0))
+    e_int = jp.where(active & ~winding, state.e_int + e * dt, state.e_int)
+    e_int = jp.where(ref.plate_home, 0.0, e_int)
+    # A fixed target (a known l* from an earlier calibration run) replaces the
+    # PI law, with the same contact gate and rate limit.
+    l_raw = jp.where(ref.l_fixed >= 0, ref.l_fixed, l_raw)
+    l_cmd = jp.where(active, jp.clip(l_raw, 0.0, p.stroke), 0.0)
+    l_ref = rate_limit(state.l_ref, l_cmd, p.l_rate, dt)
+    return l_ref, SelfDisplacementState(e_int=e_int, t_contact=t_c, l_ref=l_ref)

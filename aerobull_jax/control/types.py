@@ -1,0 +1,65 @@
+"""The measured state and the reference that every controller reads."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jp
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    """What the flight computer measures (all SI, world frame unless noted)."""
+
+    p: jax.Array  # (3,) m, position of O_B
+    R: jax.Array  # (3, 3) body-to-world rotation
+    v: jax.Array  # (3,) m/s, velocity of O_B
+    omega: jax.Array  # (3,) rad/s, angular velocity, body frame
+    alpha: jax.Array  # () rad, back-rotor tilt (servo encoder)
+    l: jax.Array  # () m, plate position (actuator encoder)
+    f_n: jax.Array  # () N, normal force at the frame tip (tip load cell)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """Set-points from the task's phase logic."""
+
+    p: jax.Array  # (3,) m, position set-point (may lie "inside" the wall)
+    v: jax.Array  # (3,) m/s, velocity set-point
+    yaw: jax.Array  # () rad
+    sd_enable: jax.Array  # () bool, self-displacement allowed
+    plate_home: jax.Array  # () bool, drive the plate back to l = 0
+    l_fixed: jax.Array  # () m, plate target instead of the PI law; < 0: use the PI law
+
+
+def hat(w):
+    return jp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def vee(S):
+    return jp.array([S[2, 1], S[0, 2], S[1, 0]])
+
+
+def quat_to_mat(q):
+    """Rotation matrix of a unit quaternion (w, x, y, z), MuJoCo's order."""
+    w, x, y, z = q
+    return jp.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def safe_atan2(y, x, eps=1e-12):
+    """atan2 with a finite gradient at (0, 0), where it returns 0."""
+    small = x * x + y * y < eps
+    return jp.where(small, 0.0, jp.arctan2(jp.where(small, 0.0, y), jp.where(small, 1.0, x)))
+
+
+def rate_limit(prev, target, rate, dt):
+    """Move prev toward target by at most rate*dt (a slew-rate limit)."""
+    step = rate * dt
+    return prev + jp.clip(target - prev, -step, step)

@@ -1,0 +1,297 @@
+"""Closed-loop rollouts: MJX in one ``lax.scan``, and the MuJoCo C engine as an oracle.
+
+Both engines run the *same* jitted controller tick (``tick``): it takes the raw
+qpos/qvel, the time and the tip force, and returns the actuator controls. Only
+the physics differ.
+
+Timing: the controllers run at ``Params.control_hz`` (100 Hz, as in the seed)
+with zero-order hold. The physics step is ``Params.dt`` = 2 ms, 5 steps per
+tick. That is small enough to resolve MuJoCo's default 20 ms contact time
+constant (it needs dt <= tc/2) and the tilt servo (about 40 rad/s).
+
+The trace is sampled every ``ticks_per_sample`` control ticks. Health flags
+(``flipped``, ``slipped``, ``contact_lost``, ``nonfinite``) are checked every
+tick and latch. A flipped or non-finite run freezes at its last good state
+(its "done"), so it cannot slow or poison the rest of a vmapped batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from aerobull_jax.control.types import Measurement, quat_to_mat
+from aerobull_jax.model import Built, Index
+from aerobull_jax.params import Params
+
+
+@dataclasses.dataclass(frozen=True)
+class Health:
+    """Thresholds of the health flags."""
+
+    flip_deg: float = 35.0  # deg, tilt of z_B from vertical that counts as flipped
+    slip_ratio: float = 0.95  # |f_t| / (mu f_n) at which the tip counts as sliding
+    slip_speed: float = 0.01  # m/s, and the tip moves along the wall faster than this
+    f_contact: float = 0.5  # N, least normal force that counts as contact
+    lost_s: float = 0.2  # s, contact missing this long while expected = lost
+    v_diverged: float = 50.0  # m/s or rad/s, any joint velocity above this is a blow-up
+
+
+# ----------------------------------------------------------------------------- measurement
+def measure(idx: Index, qpos, qvel, tip_force) -> Measurement:
+    """Sensor model: exact state, and the tip load cell's normal force.
+
+    ``tip_force`` is the wall's force on the vehicle in world axes (N); the wall
+    normal is -x, so the normal force is its -x component.
+    """
+    r = idx.qpos_root
+    w = idx.qvel_root
+    return Measurement(
+        p=qpos[r:r + 3], R=quat_to_mat(qpos[r + 3:r + 7]), v=qvel[w:w + 3], omega=qvel[w + 3:w + 6],
+        alpha=qpos[idx.qpos_tilt], l=qpos[idx.qpos_plate], f_n=jp.maximum(-tip_force[0], 0.0))
+
+
+def tip_slot(built: Built) -> int:
+    """Index of the tip/wall contact among mjx.Data's (fixed) contacts."""
+    d = jax.jit(mjx.forward)(built.mjx_model, mjx.make_data(built.mjx_model))
+    m = built.mj_model
+    tip, wall = m.geom("tip").id, m.geom("wall").id
+    geoms = np.asarray(d._impl.contact.geom)
+    for i, g in enumerate(geoms):
+        if set(g.tolist()) == {tip, wall}:
+            return i
+    raise RuntimeError("no tip/wall contact slot in the MJX model")
+
+
+def _world_force(frame, fc):
+    """Contact-frame force -> force on the vehicle (world axes), pointing away from the wall."""
+    f = frame.T @ fc
+    # The frame's normal may point either way; the wall always pushes toward -x.
+    return jp.where(frame[0, 0] > 0, -f, f)
+
+
+def tip_force_mjx(d: mjx.Data, slot: int):
+    """Wall force on the frame tip (world axes, N), decoded from the pyramidal cone."""
+    c = d._impl.contact
+    addr = jp.maximum(c.efc_address[slot], 0)
+    f = jax.lax.dynamic_slice(d._impl.efc_force, (addr,), (4,))
+    mu = c.friction[slot]
+    fc = jp.array([f.sum(), mu[0] * (f[0] - f[1]), mu[1] * (f[2] - f[3])])
+    fc = jp.where(c.efc_address[slot] >= 0, fc, 0.0)
+    return _world_force(c.frame[slot], fc)
+
+
+def tip_force_c(m: mujoco.MjModel, d: mujoco.MjData, tip: int, wall: int):
+    """Same as ``tip_force_mjx``, from the C engine's active contacts."""
+    out = np.zeros(3)
+    buf = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if {int(c.geom1), int(c.geom2)} == {tip, wall}:
+            mujoco.mj_contactForce(m, d, i, buf)
+            out += np.asarray(_world_force(c.frame.reshape(3, 3), buf[:3]))
+    return out
+
+
+# ----------------------------------------------------------------------------- health
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Flags:
+    flipped: jax.Array
+    slipped: jax.Array
+    contact_lost: jax.Array
+    nonfinite: jax.Array
+    t_lost: jax.Array  # s, how long contact has been missing while expected
+
+    @staticmethod
+    def zero():
+        f = jp.zeros((), bool)
+        return Flags(f, f, f, f, jp.zeros(()))
+
+    @property
+    def done(self):
+        return self.flipped | self.nonfinite
+
+
+def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Measurement,
+                 qpos, qvel, tip_force, mu, expect_contact) -> Flags:
+    """Latch the health flags after one control tick.
+
+    ``meas`` and ``tip_force`` are the tick's inputs; the flip and blow-up checks
+    use the state *after* the tick (``qpos``, ``qvel``), so a step that diverges
+    is caught before its state is kept.
+    """
+    cos_flip = math.cos(math.radians(health.flip_deg))
+    q = qpos[idx.qpos_root + 3:idx.qpos_root + 7]
+    # z-component of z_B in the world (R[2, 2]) from the quaternion, scaled by |q|^2.
+    zz = q[0] ** 2 - q[1] ** 2 - q[2] ** 2 + q[3] ** 2
+    flipped = zz < cos_flip * jp.sum(q * q)
+    finite = jp.all(jp.isfinite(qpos)) & jp.all(jp.isfinite(qvel))
+    nonfinite = ~finite | jp.any(jp.abs(qvel) > health.v_diverged)
+    # Tip velocity along the wall (y, z), for the slip test.
+    r_tip = jp.array([p.x_tip, 0.0, p.h_r])
+    v_tip = meas.v + meas.R @ jp.cross(meas.omega, r_tip)
+    speed2 = v_tip[1] ** 2 + v_tip[2] ** 2
+    f_t2 = tip_force[1] ** 2 + tip_force[2] ** 2
+    loaded = meas.f_n > health.f_contact
+    sliding = (f_t2 >= (health.slip_ratio * mu * meas.f_n) ** 2) & (speed2 > health.slip_speed ** 2)
+    slipped = loaded & sliding
+    t_lost = jp.where(expect_contact & ~loaded, flags.t_lost + p.control_dt, 0.0)
+    return Flags(flipped=flags.flipped | flipped, slipped=flags.slipped | slipped,
+                 contact_lost=flags.contact_lost | (t_lost > health.lost_s),
+                 nonfinite=flags.nonfinite | nonfinite, t_lost=t_lost)
+
+
+# ----------------------------------------------------------------------------- the trace
+TRACE_FIELDS = ("t", "p", "rpy", "v", "alpha", "alpha_ref", "l", "l_ref", "d", "f_n", "f_t",
+                "thrust", "phase", "flipped", "slipped", "contact_lost", "nonfinite")
+
+
+def rpy(R):
+    """Roll, pitch, yaw (rad) of a rotation matrix, ZYX convention."""
+    pitch = jp.arcsin(jp.clip(-R[2, 0], -1.0, 1.0))
+    roll = jp.arctan2(R[2, 1], R[2, 2])
+    yaw = jp.arctan2(R[1, 0], R[0, 0])
+    return jp.array([roll, pitch, yaw])
+
+
+def sample(p: Params, t, meas: Measurement, tip_force, info, flags: Flags) -> dict:
+    return dict(
+        t=t, p=meas.p, rpy=jax.lax.stop_gradient(rpy(meas.R)), v=meas.v, alpha=meas.alpha,
+        alpha_ref=info["alpha_ref"], l=meas.l, l_ref=info["l_ref"], d=p.m_S / p.m * meas.l,
+        f_n=meas.f_n, f_t=tip_force[2], thrust=info["thrust"], phase=info["phase"],
+        flipped=flags.flipped, slipped=flags.slipped, contact_lost=flags.contact_lost,
+        nonfinite=flags.nonfinite)
+
+
+# ----------------------------------------------------------------------------- policies
+#: A policy tick: (policy_params, Params, t, Measurement, policy_state)
+#:   -> (ctrl (nu,), new policy_state, info dict with "phase", "expect_contact",
+#:       "alpha_ref", "l_ref", "thrust").
+Policy = Callable
+
+
+def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, pstate):
+    meas = measure(idx, qpos, qvel, tip_force)
+    ctrl, pstate, info = policy(pp, p, t, meas, pstate)
+    return meas, ctrl, pstate, info
+
+
+# ----------------------------------------------------------------------------- MJX
+def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample: int,
+                 health: Health = Health(), progress: Callable | None = None):
+    """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0) -> (trace, final)``.
+
+    Pure and jittable; wrap it in ``jax.jit`` and ``jax.vmap`` as needed. The
+    model is an argument, so a stack of variants (``model.stack_models``) can be
+    vmapped. ``trace`` is a dict of arrays with a leading axis of n_samples.
+
+    The controller clock is an integer tick count, not ``data.time``: float32
+    time drifts by milliseconds over a long run, and the phase logic and the C
+    oracle must see the same clock. ``progress(i)``, if given, is called from
+    the compiled loop with the number of samples done (for a terminal display).
+    """
+    idx = built.idx
+    slot = tip_slot(built)
+    tip_pair = idx.tip_pair
+
+    def rollout(mx: mjx.Model, p: Params, pp, data0: mjx.Data, pstate0):
+        substeps = p.substeps
+        mu = mx.pair_friction[tip_pair, 0]
+
+        def physics(d, _):
+            return mjx.step(mx, d), None
+
+        def tick(carry, _):
+            d, pstate, flags, k = carry
+            t = k * p.control_dt
+            f_tip = tip_force_mjx(d, slot)
+            meas, ctrl, pstate_new, info = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
+                                                 f_tip, pstate)
+            d_new, _ = jax.lax.scan(physics, d.replace(ctrl=ctrl), None, length=substeps)
+            flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip,
+                                     mu, info["expect_contact"])
+            # A flipped or non-finite run stops at its last good state.
+            keep = flags_new.done
+            d_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), d, d_new)
+            pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
+            rec = sample(p, t, meas, f_tip, info, flags_new)
+            return (d_new, pstate_new, flags_new, k + 1), rec
+
+        def chunk(carry, i):
+            carry, recs = jax.lax.scan(tick, carry, None, length=ticks_per_sample)
+            if progress is not None:  # about 50 reports a run: each one costs a host round trip
+                every = max(1, n_samples // 50)
+                report = ((i + 1) % every == 0) | (i + 1 == n_samples)
+                jax.lax.cond(report, lambda: jax.debug.callback(progress, i + 1), lambda: None)
+            return carry, jax.tree.map(lambda x: x[-1], recs)
+
+        carry0 = (data0, pstate0, Flags.zero(), jp.zeros((), jp.int32))
+        (d, pstate, flags, _), trace = jax.lax.scan(chunk, carry0, jp.arange(n_samples))
+        return trace, (d, pstate, flags)
+
+    return rollout
+
+
+# ----------------------------------------------------------------------------- MuJoCo C
+def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0,
+              n_samples: int, ticks_per_sample: int, health: Health = Health(),
+              progress: Callable | None = None):
+    """The same closed loop on the MuJoCo C engine (``mj_step``), float64.
+
+    The controller is the same jitted tick the MJX rollout uses; only the
+    physics engine differs. Returns a trace dict of NumPy arrays.
+    """
+    m = built.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos0
+    d.qvel[:] = qvel0
+    mujoco.mj_forward(m, d)
+    idx = built.idx
+    tip, wall = m.geom("tip").id, m.geom("wall").id
+    mu = float(m.pair_friction[idx.tip_pair, 0])
+
+    @jax.jit
+    def step_ctrl(pp, t, qpos, qvel, f_tip, pstate):
+        return _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, pstate)
+
+    @jax.jit
+    def post(flags, meas, qpos, qvel, f_tip, expect, t, info):
+        flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, expect)
+        return flags, sample(p, t, meas, f_tip, info, flags)
+
+    pstate = pstate0
+    flags = Flags.zero()
+    recs = []
+    k = 0
+    for i in range(n_samples):
+        for _ in range(ticks_per_sample):
+            f_tip = tip_force_c(m, d, tip, wall)
+            t = k * p.control_dt
+            k += 1
+            meas, ctrl, pstate_new, info = step_ctrl(pp, np.float32(t), d.qpos.copy(),
+                                                     d.qvel.copy(), f_tip, pstate)
+            if not bool(flags.done):
+                qpos_prev, qvel_prev, act_prev = d.qpos.copy(), d.qvel.copy(), d.act.copy()
+                d.ctrl[:] = np.asarray(ctrl)
+                for _ in range(p.substeps):
+                    mujoco.mj_step(m, d)
+            flags_new, rec = post(flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip,
+                                  info["expect_contact"], t, info)
+            if bool(flags_new.done) and not bool(flags.done):
+                d.qpos[:], d.qvel[:], d.act[:] = qpos_prev, qvel_prev, act_prev
+                mujoco.mj_forward(m, d)
+            if not bool(flags_new.done):
+                pstate = pstate_new
+            flags = flags_new
+        recs.append(jax.tree.map(np.asarray, rec))
+        if progress is not None:
+            progress(i + 1, n_samples)
+    return {k: np.stack([r[k] for r in recs]) for k in recs[0]}

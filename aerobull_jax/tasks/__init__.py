@@ -1,0 +1,1 @@
+"""Tasks of the seed: phase logic (pure, jittable), runners and metrics."""

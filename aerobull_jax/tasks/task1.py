@@ -1,0 +1,222 @@
+"""Seed Task 1: push on the wall with the alignment frame and self-displace the CoM.
+
+Phases (jittable: ``jnp.where`` on traced values, no Python control flow):
+
+0. APPROACH: from hover, a minimum-jerk way-point to a stand-off in front of the wall.
+1. PRESS: the set-point moves "inside" the wall, so that the impedance controller
+   pushes with ``f_push``; wait for stable contact.
+2. SELF_DISPLACE: the PI law (seed eq. 7) moves the plate. Zone 1 is while alpha
+   rises; Zone 2 starts when alpha first reaches 89 deg (seed Fig. 6).
+3. RETURN (Zone 3): the plate goes back to l = 0 and alpha falls.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jp
+import numpy as np
+from mujoco import mjx
+
+from aerobull_jax import model as model_mod
+from aerobull_jax import sim
+from aerobull_jax.control.cascade import CascadeState, Gains, cascade
+from aerobull_jax.control.types import Measurement, Reference
+from aerobull_jax.params import Params
+
+APPROACH, PRESS, SELF_DISPLACE, RETURN = 0, 1, 2, 3
+ALPHA_REACHED_DEG = 89.0  # the seed's "alpha ~ 90 deg"; l_at_alpha90 is read here
+
+
+def _f(x):
+    return dataclasses.field(default_factory=lambda: jp.asarray(x, dtype=jp.float32))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Task1Config:
+    """Way-points and timing of Task 1 (pytree leaves, so they can be batched)."""
+
+    p0: jax.Array = _f([0.0, 0.0, 1.0])  # m, start (hover)
+    gap: jax.Array = _f(0.05)  # m, tip stand-off at the end of the approach
+    t_approach: jax.Array = _f(3.0)  # s
+    t_press: jax.Array = _f(1.0)  # s, ramp of the set-point into the wall
+    t_stable: jax.Array = _f(0.5)  # s, stable contact needed before self-displacement
+    f_push: jax.Array = _f(10.0)  # N, set-point penetration times K_x
+    t_sd: jax.Array = _f(14.0)  # s, Zones 1 and 2
+    t_return: jax.Array = _f(7.0)  # s, Zone 3
+    yaw: jax.Array = _f(0.0)  # rad
+    l_fixed: jax.Array = _f(-1.0)  # m, drive the plate to this l instead of eq. 7; < 0: eq. 7
+
+    def replace(self, **kw) -> "Task1Config":
+        return dataclasses.replace(self, **{k: jp.asarray(v, dtype=jp.float32) for k, v in kw.items()})
+
+    @property
+    def duration(self) -> float:
+        """s, a run long enough for every phase."""
+        return float(self.t_approach + self.t_press + self.t_stable + self.t_sd + self.t_return + 0.5)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Task1State:
+    phase: jax.Array  # int32
+    t_sd_start: jax.Array  # s
+    t_contact: jax.Array  # s
+    cascade: CascadeState
+
+    @staticmethod
+    def zero():
+        return Task1State(phase=jp.zeros((), jp.int32), t_sd_start=jp.zeros(()),
+                          t_contact=jp.zeros(()), cascade=CascadeState.zero())
+
+
+def _minjerk(s):
+    s = jp.clip(s, 0.0, 1.0)
+    return s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
+
+
+def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, st: Task1State):
+    """Task 1's set-point and phase logic. Returns (Reference, new Task1State)."""
+    x_contact = p.x_wall - p.x_tip  # base x at which the tip touches the wall
+    p_pre = jp.array([x_contact - cfg.gap, cfg.p0[1], cfg.p0[2]])
+    s, ds = _minjerk(t / cfg.t_approach)
+    p_app = cfg.p0 + s * (p_pre - cfg.p0)
+    v_app = ds / cfg.t_approach * (p_pre - cfg.p0)
+    depth = cfg.gap + cfg.f_push / gains.impedance.K[0]
+    ramp = jp.clip((t - cfg.t_approach) / cfg.t_press, 0.0, 1.0)
+    p_in = p_pre + jp.array([1.0, 0.0, 0.0]) * depth * ramp
+    in_press = st.phase >= PRESS
+    p_ref = jp.where(in_press, p_in, p_app)
+    v_ref = jp.where(in_press, 0.0, v_app)
+
+    t_contact = jp.where(meas.f_n > gains.sd.f_contact, st.t_contact + p.control_dt, 0.0)
+    to_press = (st.phase == APPROACH) & (t >= cfg.t_approach)
+    to_sd = ((st.phase == PRESS) & (t >= cfg.t_approach + cfg.t_press)
+             & (t_contact >= cfg.t_stable))
+    to_return = (st.phase == SELF_DISPLACE) & (t >= st.t_sd_start + cfg.t_sd)
+    phase = st.phase + to_press.astype(jp.int32) + to_sd.astype(jp.int32) + to_return.astype(jp.int32)
+    t_sd_start = jp.where(to_sd, t, st.t_sd_start)
+    ref = Reference(p=p_ref, v=v_ref, yaw=cfg.yaw, sd_enable=phase == SELF_DISPLACE,
+                    plate_home=phase == RETURN, l_fixed=cfg.l_fixed)
+    return ref, dataclasses.replace(st, phase=phase, t_sd_start=t_sd_start, t_contact=t_contact)
+
+
+def make_policy(idx: model_mod.Index, nu: int):
+    """The Task 1 policy tick for ``sim.make_rollout``: policy params are (Gains, Task1Config)."""
+    rotor = jp.asarray(idx.act_rotor)
+
+    def policy(pp, p: Params, t, meas: Measurement, st: Task1State):
+        gains, cfg = pp
+        ref, st = reference(cfg, gains, p, t, meas, st)
+        cmd, cst = cascade(gains, p, meas, ref, st.cascade)
+        ctrl = (jp.zeros(nu).at[rotor].set(cmd.thrust).at[idx.act_tilt].set(cmd.alpha)
+                .at[idx.act_plate].set(cmd.l))
+        info = dict(phase=st.phase, expect_contact=st.phase >= SELF_DISPLACE,
+                    alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust)
+        return ctrl, dataclasses.replace(st, cascade=cst), info
+
+    return policy
+
+
+def initial_qpos(built: model_mod.Built, cfg: Task1Config) -> np.ndarray:
+    qpos = np.array(built.mj_model.qpos0, dtype=np.float64)
+    r = built.idx.qpos_root
+    qpos[r:r + 3] = np.asarray(cfg.p0)
+    qpos[r + 3:r + 7] = [1.0, 0.0, 0.0, 0.0]
+    return qpos
+
+
+def initial_data(built: model_mod.Built, cfg: Task1Config, mx=None) -> mjx.Data:
+    mx = built.mjx_model if mx is None else mx
+    d = mjx.make_data(mx)
+    return d.replace(qpos=jp.asarray(initial_qpos(built, cfg), dtype=d.qpos.dtype))
+
+
+# ----------------------------------------------------------------------------- metrics
+def zones(trace) -> dict:
+    """Boolean masks of Zones 1, 2 and 3 (seed Fig. 6) over the trace samples."""
+    phase = np.asarray(trace["phase"])
+    alpha_deg = np.degrees(np.asarray(trace["alpha"]))
+    sd = phase == SELF_DISPLACE
+    reached = sd & (alpha_deg >= ALPHA_REACHED_DEG)
+    first = np.argmax(reached) if reached.any() else len(phase)
+    after = np.arange(len(phase)) >= first
+    return {"zone1": sd & ~after, "zone2": sd & after, "zone3": phase == RETURN}
+
+
+def metrics(trace, p: Params) -> dict:
+    """The Task 1 numbers of the seed, measured on a trace (NumPy)."""
+    z = zones(trace)
+    l = np.asarray(trace["l"])
+    alpha_deg = np.degrees(np.asarray(trace["alpha"]))
+    z2, z3 = z["zone2"], z["zone3"]
+    nan = float("nan")
+    out = {
+        "l_at_alpha90_m": float(l[np.argmax(z2)]) if z2.any() else nan,
+        "l_star_m": float(l[z2].mean()) if z2.any() else nan,
+        "l_end_zone2_m": float(l[z2][-1]) if z2.any() else nan,
+        "alpha_zone2_deg": float(alpha_deg[z2].mean()) if z2.any() else nan,
+        "alpha_max_deg": float(np.nanmax(alpha_deg)),
+        "push_force_zone2_N": float(np.asarray(trace["f_n"])[z2].mean()) if z2.any() else nan,
+        "d_star_m": nan,
+        "l_end_zone3_m": float(l[z3][-1]) if z3.any() else nan,
+        "alpha_end_zone3_deg": float(alpha_deg[z3][-1]) if z3.any() else nan,
+        "zone2_reached": bool(z2.any()),
+        "flipped": bool(np.asarray(trace["flipped"])[-1]),
+        "slipped": bool(np.asarray(trace["slipped"])[-1]),
+        "contact_lost": bool(np.asarray(trace["contact_lost"])[-1]),
+        "nonfinite": bool(np.asarray(trace["nonfinite"])[-1]),
+    }
+    out["d_star_m"] = p.m_S / p.m * out["l_star_m"]
+    out["over_displacement_m"] = float(np.max(p.m_S / p.m * l - p.L))
+    return out
+
+
+# ----------------------------------------------------------------------------- runner
+@dataclasses.dataclass
+class Task1Run:
+    trace: dict
+    metrics: dict
+    compile_s: float
+    run_s: float
+    engine: str
+
+
+def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Variant(),
+        gains: Gains | None = None, cfg: Task1Config | None = None, duration: float | None = None,
+        engine: str = "mjx", sample_hz: float = 50.0, progress=None) -> Task1Run:
+    """Run Task 1 once, on MJX (jitted scan) or on the MuJoCo C engine.
+
+    ``progress(done, total)``, if given, is called as trace samples complete.
+    """
+    gains = Gains() if gains is None else gains
+    cfg = Task1Config() if cfg is None else cfg
+    duration = cfg.duration if duration is None else float(duration)
+    built = model_mod.build(params, variant)
+    ticks_per_sample = max(1, int(round(params.control_hz / sample_hz)))
+    n_samples = max(1, int(round(duration * params.control_hz / ticks_per_sample)))
+    policy = make_policy(built.idx, built.mj_model.nu)
+    pp = (gains, cfg)
+    if engine == "c":
+        t0 = time.perf_counter()
+        trace = sim.rollout_c(built, policy, params, pp, initial_qpos(built, cfg),
+                              np.zeros(built.mj_model.nv), Task1State.zero(), n_samples,
+                              ticks_per_sample, progress=progress)
+        run_s = time.perf_counter() - t0
+        return Task1Run(trace, metrics(trace, params), 0.0, run_s, "c")
+    if engine != "mjx":
+        raise ValueError(f"engine must be 'mjx' or 'c', got {engine!r}")
+    hook = None if progress is None else (lambda i: progress(int(i), n_samples))
+    rollout = jax.jit(sim.make_rollout(built, policy, n_samples, ticks_per_sample, progress=hook))
+    d0 = initial_data(built, cfg)
+    t0 = time.perf_counter()
+    compiled = rollout.lower(built.mjx_model, params, pp, d0, Task1State.zero()).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    trace, _ = compiled(built.mjx_model, params, pp, d0, Task1State.zero())
+    trace = jax.tree.map(np.asarray, jax.block_until_ready(trace))
+    run_s = time.perf_counter() - t0
+    return Task1Run(trace, metrics(trace, params), compile_s, run_s, "mjx")

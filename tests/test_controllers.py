@@ -1,0 +1,99 @@
+"""Unit facts of the controllers (no simulation)."""
+
+import jax
+import jax.numpy as jp
+import numpy as np
+import pytest
+
+from aerobull_jax.control.attitude import AttitudeGains, attitude, desired_rotation
+from aerobull_jax.control.impedance import ImpedanceGains, impedance
+from aerobull_jax.control.self_displacement import (SelfDisplacementGains, SelfDisplacementState,
+                                                    self_displacement)
+from aerobull_jax.control.types import Measurement, Reference
+from aerobull_jax.params import G, Params
+
+P = Params()
+
+
+def meas(alpha=0.5, f_n=10.0, l=0.1, R=None, p=(0.0, 0.0, 1.0)):
+    return Measurement(p=jp.asarray(p), R=jp.eye(3) if R is None else R, v=jp.zeros(3),
+                       omega=jp.zeros(3), alpha=jp.asarray(alpha), l=jp.asarray(l),
+                       f_n=jp.asarray(f_n))
+
+
+def ref(sd=True, home=False, l_fixed=-1.0, p=(0.0, 0.0, 1.0)):
+    return Reference(p=jp.asarray(p), v=jp.zeros(3), yaw=jp.asarray(0.0), sd_enable=jp.asarray(sd),
+                     plate_home=jp.asarray(home), l_fixed=jp.asarray(l_fixed))
+
+
+def state(e_int=0.0, t_contact=1.0, l_ref=0.1):
+    return SelfDisplacementState(e_int=jp.asarray(e_int), t_contact=jp.asarray(t_contact),
+                                 l_ref=jp.asarray(l_ref))
+
+
+G_SD = SelfDisplacementGains()
+
+
+def test_pi_law_is_eq_7():
+    e = P.alpha_max - 0.5
+    l_ref, st = self_displacement(G_SD, P, meas(alpha=0.5), ref(), state(e_int=1.0, l_ref=0.3))
+    assert float(st.e_int) == pytest.approx(1.0 + e * P.control_dt)
+    l_cmd = float(G_SD.k_alpha * e + G_SD.k_alpha_i * 1.0)
+    # the command is eq. 7; the plate reference approaches it at the rate limit
+    assert float(l_ref) == pytest.approx(max(l_cmd, 0.3 - P.l_rate * P.control_dt), abs=1e-6)
+
+
+def test_pi_is_gated_on_stable_contact():
+    # No load on the tip: no integration, and the plate is sent home.
+    l_ref, st = self_displacement(G_SD, P, meas(f_n=0.0), ref(), state(e_int=2.0, l_ref=0.2))
+    assert float(st.e_int) == 2.0 and float(st.t_contact) == 0.0
+    assert float(l_ref) == pytest.approx(0.2 - P.l_rate * P.control_dt)
+    # A fresh contact has to last t_contact before the law runs.
+    _, st = self_displacement(G_SD, P, meas(), ref(), state(e_int=2.0, t_contact=0.0))
+    assert float(st.e_int) == 2.0
+
+
+def test_pi_anti_windup_at_the_stroke():
+    big = float(P.stroke / G_SD.k_alpha_i) + 10.0  # command well past the stroke
+    l_ref, st = self_displacement(G_SD, P, meas(alpha=0.2), ref(), state(e_int=big, l_ref=P.stroke))
+    assert float(st.e_int) == pytest.approx(big, rel=1e-6)
+    assert float(l_ref) == pytest.approx(P.stroke)
+
+
+def test_plate_home_resets_and_l_fixed_overrides():
+    _, st = self_displacement(G_SD, P, meas(), ref(home=True), state(e_int=3.0))
+    assert float(st.e_int) == 0.0
+    l_ref, _ = self_displacement(G_SD, P, meas(), ref(l_fixed=0.28), state(l_ref=0.28))
+    assert float(l_ref) == pytest.approx(0.28)
+
+
+def test_pi_gradient_wrt_gains_is_finite():
+    def out(k):
+        g = SelfDisplacementGains(k_alpha=k[0], k_alpha_i=k[1])
+        return self_displacement(g, P, meas(), ref(), state(e_int=0.5, l_ref=0.2))[0]
+    g = jax.grad(out)(jp.array([0.05, 0.085]))
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_impedance_push_equals_stiffness_times_penetration():
+    gains = ImpedanceGains()
+    F, _ = impedance(gains, P, meas(p=(0.62, 0.0, 1.0)), ref(p=(0.87, 0.0, 1.0)), jp.asarray(0.0))
+    assert float(F[0]) == pytest.approx(float(gains.K[0]) * 0.25, rel=1e-5)
+    assert float(F[2]) == pytest.approx(P.m * G, rel=1e-5)
+
+
+def test_attitude_level_hover_needs_no_torque():
+    F = jp.array([0.0, 0.0, P.m * G])
+    w, _ = attitude(AttitudeGains(), P, meas(), (F, jp.asarray(0.0)), jp.zeros(3))
+    np.testing.assert_allclose(np.asarray(w), [0, P.m * G, 0, 0, 0], atol=1e-5)
+
+
+def test_attitude_rolls_toward_lateral_force_and_keeps_pitch_level():
+    Rd = desired_rotation(jp.array([5.0, 3.0, 30.0]), jp.asarray(0.0))
+    z = np.asarray(Rd[:, 2])
+    assert z[1] > 0 and z[0] == pytest.approx(0.0, abs=1e-7)  # +y tilt only
+    # a nose-up error gives a nose-down (positive) pitch torque
+    th = 0.1
+    R = jp.array([[np.cos(th), 0, -np.sin(th)], [0, 1, 0], [np.sin(th), 0, np.cos(th)]])
+    w, _ = attitude(AttitudeGains(), P, meas(R=R), (jp.array([0.0, 0, 30.0]), jp.asarray(0.0)), jp.zeros(3))
+    assert float(w[3]) > 0
