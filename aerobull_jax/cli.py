@@ -155,11 +155,15 @@ def cmd_task1(args) -> int:
     np.savez_compressed(os.path.join(out, "task1_trace.npz"), **trace)
     fig = plots.task1_alpha_l(out, trace, task1.zones(trace), m,
                               title=f"Task 1 ({args.engine}), $\\mu$ = {args.mu:g}")
+    files = [os.path.basename(fig), "task1_trace.npz"]
+    if args.video:
+        v = _video(out, "task1.gif", model.build(params, variant), trace)
+        if v:
+            files.append(v)
     summary = dict(m, mu=args.mu, k_alpha=args.k_alpha, k_alpha_i=args.k_alpha_i,
                    push_force_N=args.push_force, duration_s=duration, engine=args.engine,
                    compile_s=run.compile_s, run_s=run.run_s,
-                   L_m=params.L, l_ideal_m=params.l_ideal, stroke_m=params.stroke,
-                   files=[os.path.basename(fig), "task1_trace.npz"])
+                   L_m=params.L, l_ideal_m=params.l_ideal, stroke_m=params.stroke, files=files)
     write_summary(out, _jsonable(summary))
     _print_task1(m, run)
     print(f"wrote task1_alpha_l.png, task1_trace.npz and summary.json to {out}")
@@ -180,18 +184,191 @@ def _print_task1(m, run):
     print(f"compile {run.compile_s:.1f} s, run {run.run_s:.2f} s")
 
 
-def _jsonable(d):
+def _jsonable(v):
+    """JSON-ready copy: NumPy scalars to Python, NaN and inf to null, recursively."""
     import math
 
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, float) and not math.isfinite(v):
-            v = None
-        elif hasattr(v, "item"):
-            v = v.item()
-        out[k] = v
-    return out
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if hasattr(v, "item"):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
 
+
+def _video(out, name, built, trace):
+    """Write an animated GIF of a trace, or say why not (and skip only it)."""
+    from aerobull_jax import render
+
+    path = os.path.join(out, name)
+    try:
+        render.animation(built.mj_model, trace["qpos"], trace["t"], path)
+    except render.RenderUnavailable as e:
+        _progress(f"skipping {name}: {e}")
+        return None
+    return os.path.basename(path)
+
+
+def _still(path, built, qpos):
+    from aerobull_jax import render
+
+    try:
+        render.still(built.mj_model, qpos, path)
+    except render.RenderUnavailable as e:
+        _progress(f"skipping {os.path.basename(path)}: {e}")
+        return None
+    return path
+
+
+# ----------------------------------------------------------------------------- task 2
+def _check_l_star(params, l_star):
+    from aerobull_jax.tasks import task2
+
+    lo = task2.min_l_star(params)
+    if not lo <= l_star <= params.stroke:
+        raise UserError(f"--l-star must be within [{lo:.3f}, {params.stroke:.3f}] m: the 0.05 m beams of "
+                        f"scenario (a) reach the wall only from there; got {l_star:g}")
+
+
+def run_task2(args, params, l_star, out):
+    """Run Task 2 and write its files; returns its summary dict."""
+    import numpy as np
+
+    from aerobull_jax import model, plots
+    from aerobull_jax.tasks import task2
+
+    _progress(f"task 2: both scenarios in one vmapped MJX rollout, l* = {l_star:.4f} m, "
+              f"arm force {args.force:g} N; compiling (about 15 s on a CPU)...")
+    run = task2.run(params, l_star=l_star, f_arm=args.force, mu=args.mu, sample_hz=args.sample_hz)
+    np.savez_compressed(os.path.join(out, "task2_trace.npz"),
+                        **{f"{k}_{f}": v for k, tr in run.trace.items() for f, v in tr.items()})
+    files = [os.path.basename(plots.task2_joint_torques(out, run.trace, task2.PUSH, run.metrics)),
+             "task2_trace.npz"]
+    sc = task2.scenarios(params, l_star, args.mu)
+    built_a = model.build(params, sc["a"][0])
+    frame = _still(os.path.join(out, "task2_frame.png"), built_a, run.trace["a"]["qpos"][-1])
+    if frame:
+        files.append(os.path.basename(frame))
+    if args.video:
+        for k in task2.SCENARIOS:
+            v = _video(out, f"task2_{k}.gif", model.build(params, sc[k][0]), run.trace[k])
+            if v:
+                files.append(v)
+    summary = dict(run.metrics, l_star_m=l_star, force_N=args.force, mu=args.mu,
+                   compile_s=run.compile_s, run_s=run.run_s, files=files)
+    summary = _jsonable(summary)
+    write_summary(out, summary)
+    print(f"{'scenario':<26}{'tau1 N m':>9}{'tau2 N m':>9}{'peak N m':>9}{'EE N':>7}{'frame N':>8}{'alpha':>7}")
+    for k, name in (("a", "(a) displaced, 0.05 m"), ("b", "(b) non-displaced, 0.2 m")):
+        m = summary[k]
+        print(f"{name:<26}{m['tau1_Nm']:>9.3f}{m['tau2_Nm']:>9.3f}{m['tau_peak_Nm']:>9.3f}"
+              f"{m['ee_force_N']:>7.2f}{m['frame_force_N']:>8.2f}{m['alpha_deg']:>7.1f}")
+    ratio = summary["a"]["tau_peak_Nm"] / summary["b"]["tau_peak_Nm"]
+    print(f"peak torque (a)/(b) = {ratio:.2f}  (seed: (b) reaches 0.4 N m, (a) far less)")
+    sc_a = summary["a"]["statics_check"]
+    print(f"eqs. 5-6 in (a): f_C1 + f_C2 = {sc_a['f_C1_plus_f_C2_N']:.2f} N, "
+          f"sqrt(T2^2 - f_g^2) = {sc_a['f_h_eq6_N']:.2f} N ({100 * sc_a['rel_diff']:+.1f}%)")
+    print(f"compile {run.compile_s:.1f} s, run {run.run_s:.2f} s; wrote {', '.join(files)}, "
+          f"summary.json to {out}")
+    return summary
+
+
+def cmd_task2(args) -> int:
+    from aerobull_jax.params import Params
+
+    _check_task2_args(args)
+    params = checked(Params)
+    out = prepare_out(args.out)
+    if args.l_star is None:
+        l_star = _identify_l_star(args, params)
+    else:
+        _check_l_star(params, args.l_star)
+        l_star = args.l_star
+    run_task2(args, params, l_star, out)
+    return 0
+
+
+def _check_task2_args(args):
+    if args.mu < 0:
+        raise UserError(f"--mu (friction) must be >= 0, got {args.mu:g}")
+    if args.mu == 0:
+        raise UserError("--mu 0: Task 2 needs friction at the wall to hold the displaced CoM")
+    if not 0 < args.force <= 10:
+        raise UserError(f"--force must be in (0, 10] N (the arm servos' limit), got {args.force:g}")
+    _positive("--sample-hz", args.sample_hz)
+    if 100.0 % args.sample_hz:
+        raise UserError(f"--sample-hz must divide the 100 Hz control rate, got {args.sample_hz:g}")
+
+
+def _identify_l_star(args, params):
+    """Task 1's self-displacement identifies l* (the seed's calibration step)."""
+    from aerobull_jax import model
+    from aerobull_jax.tasks import task1
+
+    _progress("no --l-star: running Task 1's self-displacement to identify it...")
+    run = task1.run(params, checked(model.Variant, mu=args.mu))
+    l_star = run.metrics["l_end_zone2_m"]
+    if not run.metrics["zone2_reached"] or run.metrics["flipped"]:
+        raise UserError("Task 1 did not settle at alpha = 90 deg with these settings; give --l-star")
+    _check_l_star(params, l_star)
+    _progress(f"Task 1: the plate settled at l* = {l_star:.4f} m")
+    return l_star
+
+
+# ----------------------------------------------------------------------------- reproduce
+def cmd_reproduce(args) -> int:
+    """Statics, Task 1 and Task 2, every figure, and figures/REPORT.md."""
+    import numpy as np
+
+    from aerobull_jax import model, plots, report, statics
+    from aerobull_jax.control.cascade import Gains
+    from aerobull_jax.params import Params
+    from aerobull_jax.tasks import task1
+
+    t_start = time.perf_counter()
+    out = prepare_out(args.out)
+    params = checked(Params)
+    # statics
+    st = statics.summary()
+    plots.force_com(out)
+    plots.force_arm(out)
+    # task 1
+    out1 = prepare_out(os.path.join(out, "task1"))
+    _progress("Task 1 (MJX): compiling and running...")
+    r1 = task1.run(params, model.Variant(mu=0.5), Gains())
+    np.savez_compressed(os.path.join(out1, "task1_trace.npz"), **r1.trace)
+    plots.task1_alpha_l(out1, r1.trace, task1.zones(r1.trace), r1.metrics, title="Task 1, $\\mu$ = 0.5")
+    write_summary(out1, _jsonable(dict(r1.metrics, mu=0.5, compile_s=r1.compile_s, run_s=r1.run_s)))
+    _print_task1(r1.metrics, r1)
+    # task 2, at Task 1's l*
+    out2 = prepare_out(os.path.join(out, "task2"))
+    l_star = r1.metrics["l_end_zone2_m"]
+    _check_l_star(params, l_star)
+    t2args = argparse.Namespace(force=5.0, mu=0.5, sample_hz=50.0, video=False)
+    s2 = run_task2(t2args, params, l_star, out2)
+    frame = os.path.join(out2, "task2_frame.png")
+    if os.path.exists(frame):
+        import shutil
+
+        shutil.copy(frame, os.path.join(out, "task2_frame.png"))
+    rows = report.rows(st, r1.metrics, s2)
+    total_s = time.perf_counter() - t_start
+    report.write(os.path.join(out, "REPORT.md"), rows, total_s)
+    summary = _jsonable({"statics": st, "task1": r1.metrics, "task2": s2,
+                         "report": [r._asdict() for r in rows],
+                         "all_pass": all(r.passed for r in rows), "wall_s": total_s})
+    write_summary(out, summary)
+    print()
+    print(report.table(rows))
+    print(f"\n{sum(r.passed for r in rows)}/{len(rows)} checks pass; total {total_s:.0f} s; "
+          f"wrote {os.path.join(out, 'REPORT.md')}")
+    return 0 if summary["all_pass"] else 1
+
+
+# ----------------------------------------------------------------------------- parser
 
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
@@ -229,12 +406,38 @@ def build_parser() -> argparse.ArgumentParser:
                    help="physics: MJX (jitted, default) or the MuJoCo C engine (oracle)")
     p.add_argument("--sample-hz", type=_finite_float, default=50.0,
                    help="trace sample rate in Hz (default 50; the controller runs at 100)")
+    p.add_argument("--video", action="store_true", help="also write task1.gif (needs offscreen GL)")
     p.add_argument("--out", default="figures/task1", help="output folder (default: figures/task1)")
     p.set_defaults(func=cmd_task1)
+
+    p = sub.add_parser("task2", help="seed Task 2: the arm pushes, displaced vs non-displaced CoM",
+                       description="Seed Task 2: contact with the alignment frame, move the plate to l*, "
+                                   "and push the wall with the arm. Scenario (a): plate at l*, 0.05 m "
+                                   "beams; (b): plate at 0, 0.2 m beams; both in one vmapped rollout. "
+                                   "Writes task2_joint_torques.png, task2_trace.npz, task2_frame.png "
+                                   "and summary.json.")
+    p.add_argument("--force", type=_finite_float, default=5.0, help="normal force of the arm in N (seed: 5)")
+    p.add_argument("--l-star", type=_finite_float, default=None,
+                   help="plate position of scenario (a) in m (default: identify it with Task 1)")
+    p.add_argument("--mu", type=_finite_float, default=0.5, help="wall friction (seed: 0.5)")
+    p.add_argument("--sample-hz", type=_finite_float, default=50.0, help="trace sample rate in Hz")
+    p.add_argument("--video", action="store_true", help="also write task2_a.gif and task2_b.gif")
+    p.add_argument("--out", default="figures/task2", help="output folder (default: figures/task2)")
+    p.set_defaults(func=cmd_task2)
+
+    p = sub.add_parser("reproduce", help="the main job: statics, Task 1, Task 2 and REPORT.md",
+                       description="Reproduce the seed: the statics figures, Task 1, Task 2 at Task 1's "
+                                   "l*, the rendered still, and REPORT.md: each seed number, the measured "
+                                   "value, the tolerance and pass/fail. Exits 1 if a check fails.")
+    p.add_argument("--out", default="figures", help="output folder (default: figures)")
+    p.set_defaults(func=cmd_reproduce)
     return parser
 
 
 def main(argv=None) -> int:
+    from aerobull_jax import render
+
+    render.choose_backend()  # before anything imports mujoco
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

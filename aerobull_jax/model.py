@@ -63,6 +63,8 @@ class Variant:
     com_offset_y: float = 0.0  # m, base CoM error along y_B
     extra_mass: float = 0.0  # kg, unmodelled payload at the base CoM
     plate_mass_error: float = 0.0  # kg, plate heavier (+) or lighter (-) than m_S
+    arm_L1: float = 0.05  # m, first arm beam (seed Task 2: 0.05 in scenario a, 0.2 in b)
+    arm_L2: float = 0.05  # m, second arm beam
 
     def __post_init__(self):
         vals = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -75,6 +77,9 @@ class Variant:
             raise ValueError(f"Variant.mu (friction) must be >= 0, got {self.mu}")
         if self.extra_mass < 0:
             raise ValueError(f"Variant.extra_mass must be >= 0, got {self.extra_mass}")
+        for name in ("arm_L1", "arm_L2"):
+            if not 0.01 <= vals[name] <= 0.5:
+                raise ValueError(f"Variant.{name} must be within [0.01, 0.5] m, got {vals[name]}")
         for name in ("com_offset_x", "com_offset_y"):
             if abs(vals[name]) > 0.05:
                 raise ValueError(f"Variant.{name} must be within +-0.05 m, got {vals[name]}")
@@ -93,7 +98,11 @@ class Index:
     act_rotor: tuple  # actuator ids of rotors 1..8, in rotor-number order
     act_tilt: int
     act_plate: int
-    tip_pair: int  # contact slot of the tip/wall pair in mjx.Data
+    qpos_arm: int  # first of the two arm hinges (q1, q2 are adjacent)
+    qvel_arm: int
+    act_arm: tuple  # actuator ids of the arm motors (q1, q2)
+    tip_pair: int  # pair id of the frame tip against the wall
+    ee_pair: int  # pair id of the end effector against the wall
     base_body: int
     plate_body: int
 
@@ -115,7 +124,11 @@ def index(model: mujoco.MjModel) -> Index:
         act_rotor=tuple(act(f"rotor{i}") for i in range(1, 9)),
         act_tilt=act("tilt"),
         act_plate=act("plate"),
+        qpos_arm=int(jnt("arm_q1").qposadr[0]),
+        qvel_arm=int(jnt("arm_q1").dofadr[0]),
+        act_arm=(act("arm_q1"), act("arm_q2")),
         tip_pair=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, "tip_wall"),
+        ee_pair=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, "ee_wall"),
         base_body=model.body("base").id,
         plate_body=model.body("plate").id,
     )
@@ -160,7 +173,23 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
         a = spec.actuator(f"rotor{i}")
         a.gear = [0, 0, 1, 0, 0, -ROTORS[i][3] * p.k_tau]
         a.ctrlrange = [0, p.u_max]
-    spec.site("arm_mount").pos = [0.5 * p.l_S, 0, -0.01]
+    # The arm: beams of variant length, light links and a heavy tool.
+    mount = [p.arm_mount_x, 0, p.arm_mount_z]
+    spec.site("arm_mount").pos = mount
+    spec.body("arm_link1").pos = mount
+    L1, L2 = v.arm_L1, v.arm_L2
+    for name, Ln in (("arm_link1", L1), ("arm_link2", L2)):
+        b = spec.body(name)
+        b.mass = p.m_link
+        b.ipos = [0.5 * Ln, 0, 0]
+        b.inertia = [1e-6, p.m_link * Ln * Ln / 12 + 1e-7, p.m_link * Ln * Ln / 12 + 1e-7]
+        spec.geom(name).fromto = [0, 0, 0, Ln, 0, 0]
+    spec.body("arm_link2").pos = [L1, 0, 0]
+    spec.body("tool").pos = [L2, 0, 0]
+    spec.body("tool").mass = p.m_tool
+    spec.geom("ee").size = [p.r_ee, 0, 0]
+    for name in ("arm_q1", "arm_q2"):
+        spec.actuator(name).ctrlrange = [-p.arm_tau_max, p.arm_tau_max]
 
     # Actuators of the tilt and the plate.
     tilt = spec.joint("tilt")
@@ -185,22 +214,50 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     base.ipos = [x_nom + v.com_offset_x, v.com_offset_y, z_nom]
     base.inertia = [p.I_base_xx, p.I_base_yy, p.I_base_zz]
     spec.body("tilt_frame").mass = p.m_tilt
-    m_plate = p.m_S + v.plate_mass_error
+    # m_S counts the plate and the arm. The plate body's CoM is offset so that
+    # plate + stowed arm have their CoM at x_B = l (seed eq. 4 then holds exactly).
+    m_plate = p.m_S - p.m_arm + v.plate_mass_error
     if m_plate <= 0:
         raise ValueError(f"Variant.plate_mass_error leaves a plate of {m_plate} kg")
     pb = spec.body("plate")
     pb.mass = m_plate
+    pb.ipos = [-p.m_arm * stowed_arm_com_x(p, L1, L2) / (p.m_S - p.m_arm), 0, 0]
     pb.inertia = _box_inertia(m_plate, p.l_S, 0.10, 0.02)
 
+    for name in ("tip_wall", "ee_wall"):
+        spec.pair(name).friction = [v.mu, v.mu, 0.005, 0.0001, 0.0001]
     pair = spec.pair("tip_wall")
-    pair.friction = [v.mu, v.mu, 0.005, 0.0001, 0.0001]
     # mu = 0 is a frictionless contact, condim 1. A pyramidal cone with mu = 0 is
     # degenerate: MJX then loses the contact, and the C engine silently floors mu.
     # A condim-1 model has fewer constraint rows, so it cannot be stacked in
     # one batch with models that have friction.
     if v.mu == 0:
         pair.condim = 1
+        spec.pair("ee_wall").condim = 1
     return spec
+
+
+def arm_points(q1, q2, L1, L2):
+    """Plate-frame (x, z) of the elbow and the end effector, relative to the shoulder.
+
+    Both hinges turn about +y_B, so angle q takes a beam from +x_B toward -z_B.
+    """
+    e = np.array([L1 * np.cos(q1), -L1 * np.sin(q1)])
+    return e, e + np.array([L2 * np.cos(q1 + q2), -L2 * np.sin(q1 + q2)])
+
+
+def stowed_arm_com_x(p: Params, L1: float, L2: float) -> float:
+    """m, x_B of the stowed arm's CoM relative to the plate CoG."""
+    elbow, ee = arm_points(p.q_stow1, p.q_stow2, L1, L2)
+    x = p.m_link * 0.5 * elbow[0] + p.m_link * 0.5 * (elbow[0] + ee[0]) + p.m_tool * ee[0]
+    return p.arm_mount_x + x / p.m_arm
+
+
+def stowed_qpos(built: "Built", p: Params) -> np.ndarray:
+    """qpos0 with the arm folded in its stowed pose (the free-flight configuration)."""
+    qpos = np.array(built.mj_model.qpos0, dtype=np.float64)
+    qpos[built.idx.qpos_arm:built.idx.qpos_arm + 2] = [p.q_stow1, p.q_stow2]
+    return qpos
 
 
 def _set_position_gains(act, kp, kv):
@@ -235,10 +292,36 @@ def stack_models(models) -> mjx.Model:
 
     Use it with ``jax.vmap(..., in_axes=(0, ...))``: each sample keeps the
     derived constants MuJoCo compiled for it.
+
+    MJX keeps some NumPy arrays as static metadata. Those must agree, or the
+    batch would run every sample with the first one's. The one exception is
+    ``geom_rbound_hfield`` of geoms that take part in no contact: it is used only
+    for culling collisions, so variants whose arm beams differ can share a batch.
     """
     models = list(models)
-    return jax.tree.map(lambda *xs: jp.stack(xs) if _is_array(xs[0]) else xs[0], *models)
+    flat = [jax.tree_util.tree_flatten(m) for m in models]
+    treedef = flat[0][1]
+    for m, (_, td) in zip(models[1:], flat[1:]):
+        if td != treedef:
+            _check_static_compatible(models[0], m)
+    leaves = [jp.stack(xs) for xs in zip(*(f[0] for f in flat))]
+    return jax.tree_util.tree_unflatten(treedef, leaves)
 
 
-def _is_array(x):
-    return isinstance(x, (jax.Array, np.ndarray))
+def _check_static_compatible(a: mjx.Model, b: mjx.Model):
+    ia, ib = a._impl, b._impl
+    for f in dataclasses.fields(ia):
+        va, vb = getattr(ia, f.name), getattr(ib, f.name)
+        if not isinstance(va, np.ndarray) or np.array_equal(va, vb):
+            continue
+        if f.name == "geom_rbound_hfield":
+            in_pairs = set(np.asarray(a.pair_geom1).tolist()) | set(np.asarray(a.pair_geom2).tolist())
+            differ = set(np.flatnonzero(va != vb).tolist())
+            collides = (np.asarray(a.geom_contype) | np.asarray(a.geom_conaffinity)) != 0
+            if not differ & in_pairs and not collides[list(differ)].any():
+                continue
+        raise ValueError(f"cannot batch these models: their static field {f.name} differs")
+    for f in dataclasses.fields(a):
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(va, np.ndarray) and not np.array_equal(va, vb):
+            raise ValueError(f"cannot batch these models: their static field {f.name} differs")

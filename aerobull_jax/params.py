@@ -96,9 +96,20 @@ class Params:
 
     # --- linear actuator of the plate ---
     l_rate: float = _field(0.04, "m/s, plate speed limit (chosen, a lead-screw actuator)")
-    plate_kp: float = _field(400.0, "N/m, plate position gain")
-    plate_kv: float = _field(40.0, "N s/m, plate damping")
+    plate_kp: float = _field(4000.0, "N/m, plate position gain (a stiff lead screw: the arm's 5 N push moves it 1 mm)")
+    plate_kv: float = _field(120.0, "N s/m, plate damping (about critical for 1 kg)")
     plate_armature: float = _field(0.1, "kg, reflected lead-screw inertia")
+
+    # --- 2-DoF arm on the plate (seed Fig. 8a; masses and pose chosen, arm light, tool heavy) ---
+    m_link: float = _field(0.02, "kg, each of the two arm beams (chosen: a light arm, as the seed assumes)")
+    m_tool: float = _field(0.08, "kg, tool at the end effector (chosen: the seed's 'heavy tool', 4 times a beam; with it, scenario (b) peaks near the seed's 0.4 N m)")
+    r_ee: float = _field(0.01, "m, radius of the end effector's contact sphere")
+    arm_mount_x: float = _field(0.0, "m, shoulder joint along x_B from the plate CoG (chosen: the short arm of Task 2 (a) reaches the wall from l* = 0.27-0.31 m)")
+    arm_mount_z: float = _field(0.10, "m, shoulder height on a post above the plate (derived: level with the EE's contact point h_r + l_C, so the push makes no shoulder torque)")
+    l_C: float = _field(0.05, "m, EE contact above the frame tip's (seed operation guideline; above, so eq. 5's f_g >= 0 balances it)")
+    q_stow1: float = _field(math.pi / 2, "rad, stowed shoulder angle: beam 1 hangs down")
+    q_stow2: float = _field(-(math.pi - 0.4), "rad, stowed elbow angle: beam 2 folds back up")
+    arm_tau_max: float = _field(1.5, "N m, joint torque limit of the arm servos")
 
     # --- contact (seed: static friction 0.5 at the tip) ---
     mu: float = _field(0.5, "-, tip/wall friction coefficient (seed)")
@@ -119,7 +130,8 @@ class Params:
         for name, v in vals.items():
             if not math.isfinite(v):
                 raise ValueError(f"Params.{name} must be finite, got {v}")
-        positive = ("m", "m_S", "L", "W", "L0", "l_S", "r_tip", "u_max", "k_tau",
+        positive = ("m", "m_S", "L", "W", "L0", "l_S", "r_tip", "u_max", "k_tau", "r_ee",
+                    "m_link", "m_tool", "arm_tau_max",
                     "alpha_rate", "l_rate", "dt", "control_hz", "servo_kp", "plate_kp",
                     "I_base_xx", "I_base_yy", "I_base_zz")
         for name in positive:
@@ -131,6 +143,9 @@ class Params:
                 raise ValueError(f"Params.{name} must be >= 0, got {vals[name]}")
         if self.m_S >= self.m:
             raise ValueError(f"Params.m_S must be < m ({self.m} kg), got {self.m_S}")
+        if self.m_arm >= self.m_S:
+            raise ValueError(f"Params.m_tool and m_link: the arm ({self.m_arm} kg) must weigh less "
+                             f"than m_S ({self.m_S} kg), which counts it")
         if self.m_S + self.m_tilt >= self.m:
             raise ValueError("Params.m_tilt leaves no mass for the base: m_S + m_tilt >= m")
         if self.stroke < self.l_ideal:
@@ -155,6 +170,11 @@ class Params:
     def l_ideal(self):
         """m, plate position that puts the CoM on the front rotors, ``m L / m_S`` (seed eq. 4)."""
         return self.m * self.L / self.m_S
+
+    @property
+    def m_arm(self):
+        """kg, arm beams and tool; they are part of m_S."""
+        return 2 * self.m_link + self.m_tool
 
     @property
     def m_base(self):

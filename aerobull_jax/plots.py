@@ -89,3 +89,26 @@ def task1_alpha_l(out_dir, trace, zones, metrics, title=None):
     ax.set_title(title or "Task 1: CoM self-displacement")
     ax.grid(alpha=0.3)
     return _save(fig, os.path.join(out_dir, "task1_alpha_l.png"))
+
+
+def task2_joint_torques(out_dir, traces, push_phase, metrics):
+    """Seed Fig. 8b: |tau_1| and |tau_2| of both scenarios while the arm pushes."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.6))
+    styles = {"a": ("tab:green", "(a) displaced CoM, $L_1=L_2$ = 0.05 m"),
+              "b": ("tab:purple", "(b) non-displaced CoM, $L_1=L_2$ = 0.2 m")}
+    for k, tr in traces.items():
+        t = np.asarray(tr["t"])
+        push = np.asarray(tr["phase"]) >= push_phase - 1  # from the arm's unfolding on
+        t0 = t[np.asarray(tr["phase"]) == push_phase][0] if np.any(np.asarray(tr["phase"]) == push_phase) else t[0]
+        tau = np.abs(np.asarray(tr["tau_arm"]))
+        color, label = styles[k]
+        ax.plot(t[push] - t0, tau[push, 0], color=color, label=label + r", $\tau_1$")
+        ax.plot(t[push] - t0, tau[push, 1], color=color, ls="--", label=r"$\tau_2$")
+    ax.axvline(0.0, color="0.5", lw=0.8, ls=":")
+    ax.set_xlabel("time from the start of the push [s]")
+    ax.set_ylabel("joint torque magnitude [N m]")
+    ax.set_title(r"Task 2: the arm pushes 5 N ($\tau$ peak: "
+                 f"(a) {metrics['a']['tau_peak_Nm']:.3f}, (b) {metrics['b']['tau_peak_Nm']:.3f} N m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="upper left")
+    return _save(fig, os.path.join(out_dir, "task2_joint_torques.png"))

@@ -45,29 +45,38 @@ class Health:
 
 
 # ----------------------------------------------------------------------------- measurement
-def measure(idx: Index, qpos, qvel, tip_force) -> Measurement:
-    """Sensor model: exact state, and the tip load cell's normal force.
+def measure(idx: Index, qpos, qvel, tip_force, ee_force) -> Measurement:
+    """Sensor model: exact state, and the normal forces of the tip and tool load cells.
 
-    ``tip_force`` is the wall's force on the vehicle in world axes (N); the wall
-    normal is -x, so the normal force is its -x component.
+    ``tip_force`` and ``ee_force`` are the wall's forces on the frame tip and on
+    the end effector, in world axes (N). The wall normal is -x, so a normal
+    force is the -x component.
     """
     r = idx.qpos_root
     w = idx.qvel_root
+    a, b = idx.qpos_arm, idx.qvel_arm
     return Measurement(
         p=qpos[r:r + 3], R=quat_to_mat(qpos[r + 3:r + 7]), v=qvel[w:w + 3], omega=qvel[w + 3:w + 6],
-        alpha=qpos[idx.qpos_tilt], l=qpos[idx.qpos_plate], f_n=jp.maximum(-tip_force[0], 0.0))
+        alpha=qpos[idx.qpos_tilt], l=qpos[idx.qpos_plate], f_n=jp.maximum(-tip_force[0], 0.0),
+        q_arm=qpos[a:a + 2], qd_arm=qvel[b:b + 2], f_ee=jp.maximum(-ee_force[0], 0.0))
 
 
-def tip_slot(built: Built) -> int:
-    """Index of the tip/wall contact among mjx.Data's (fixed) contacts."""
+#: The two wall contacts every rollout reads: the frame tip and the end effector.
+WALL_CONTACTS = (("tip", "wall"), ("ee", "wall"))
+
+
+def contact_slots(built: Built) -> tuple:
+    """Indices of the tip/wall and ee/wall contacts among mjx.Data's (fixed) contacts."""
     d = jax.jit(mjx.forward)(built.mjx_model, mjx.make_data(built.mjx_model))
     m = built.mj_model
-    tip, wall = m.geom("tip").id, m.geom("wall").id
-    geoms = np.asarray(d._impl.contact.geom)
-    for i, g in enumerate(geoms):
-        if set(g.tolist()) == {tip, wall}:
-            return i
-    raise RuntimeError("no tip/wall contact slot in the MJX model")
+    geoms = [set(g.tolist()) for g in np.asarray(d._impl.contact.geom)]
+    slots = []
+    for a, b in WALL_CONTACTS:
+        want = {m.geom(a).id, m.geom(b).id}
+        if want not in geoms:
+            raise RuntimeError(f"no {a}/{b} contact slot in the MJX model")
+        slots.append(geoms.index(want))
+    return tuple(slots)
 
 
 def _world_force(frame, fc):
@@ -77,8 +86,8 @@ def _world_force(frame, fc):
     return jp.where(frame[0, 0] > 0, -f, f)
 
 
-def tip_force_mjx(d: mjx.Data, slot: int):
-    """Wall force on the frame tip (world axes, N), decoded from the pyramidal cone."""
+def wall_force_mjx(d: mjx.Data, slot: int):
+    """Wall force on the geom of contact ``slot`` (world axes, N), decoded from the pyramidal cone."""
     c = d._impl.contact
     addr = jp.maximum(c.efc_address[slot], 0)
     f = jax.lax.dynamic_slice(d._impl.efc_force, (addr,), (4,))
@@ -88,16 +97,19 @@ def tip_force_mjx(d: mjx.Data, slot: int):
     return _world_force(c.frame[slot], fc)
 
 
-def tip_force_c(m: mujoco.MjModel, d: mujoco.MjData, tip: int, wall: int):
-    """Same as ``tip_force_mjx``, from the C engine's active contacts."""
-    out = np.zeros(3)
+def wall_forces_c(m: mujoco.MjModel, d: mujoco.MjData, pairs) -> tuple:
+    """Wall forces on the tip and the end effector (world axes, N) from the C engine's
+    active contacts; the C twin of ``wall_force_mjx``."""
+    out = [np.zeros(3) for _ in pairs]
     buf = np.zeros(6)
     for i in range(d.ncon):
         c = d.contact[i]
-        if {int(c.geom1), int(c.geom2)} == {tip, wall}:
-            mujoco.mj_contactForce(m, d, i, buf)
-            out += np.asarray(_world_force(c.frame.reshape(3, 3), buf[:3]))
-    return out
+        g = {int(c.geom1), int(c.geom2)}
+        for k, pair in enumerate(pairs):
+            if g == pair:
+                mujoco.mj_contactForce(m, d, i, buf)
+                out[k] += np.asarray(_world_force(c.frame.reshape(3, 3), buf[:3]))
+    return tuple(out)
 
 
 # ----------------------------------------------------------------------------- health
@@ -151,7 +163,8 @@ def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Meas
 
 # ----------------------------------------------------------------------------- the trace
 TRACE_FIELDS = ("t", "p", "rpy", "v", "alpha", "alpha_ref", "l", "l_ref", "d", "f_n", "f_t",
-                "thrust", "phase", "flipped", "slipped", "contact_lost", "nonfinite")
+                "f_ee", "q_arm", "tau_arm", "thrust", "phase", "qpos", "flipped", "slipped",
+                "contact_lost", "nonfinite")
 
 
 def rpy(R):
@@ -162,11 +175,14 @@ def rpy(R):
     return jp.array([roll, pitch, yaw])
 
 
-def sample(p: Params, t, meas: Measurement, tip_force, info, flags: Flags) -> dict:
-    return dict(
+def sample(p: Params, t, meas: Measurement, tip_force, info, flags: Flags, qpos) -> dict:
+    """One trace record. ``f_t`` is the tip friction along the wall (y, z), in N;
+    ``qpos`` is kept so that a run can be replayed (rendered) afterwards."""
+    return dict(qpos=qpos,
         t=t, p=meas.p, rpy=jax.lax.stop_gradient(rpy(meas.R)), v=meas.v, alpha=meas.alpha,
         alpha_ref=info["alpha_ref"], l=meas.l, l_ref=info["l_ref"], d=p.m_S / p.m * meas.l,
-        f_n=meas.f_n, f_t=tip_force[2], thrust=info["thrust"], phase=info["phase"],
+        f_n=meas.f_n, f_t=tip_force[1:], f_ee=meas.f_ee, q_arm=meas.q_arm,
+        tau_arm=info["tau_arm"], thrust=info["thrust"], phase=info["phase"],
         flipped=flags.flipped, slipped=flags.slipped, contact_lost=flags.contact_lost,
         nonfinite=flags.nonfinite)
 
@@ -174,12 +190,12 @@ def sample(p: Params, t, meas: Measurement, tip_force, info, flags: Flags) -> di
 # ----------------------------------------------------------------------------- policies
 #: A policy tick: (policy_params, Params, t, Measurement, policy_state)
 #:   -> (ctrl (nu,), new policy_state, info dict with "phase", "expect_contact",
-#:       "alpha_ref", "l_ref", "thrust").
+#:       "alpha_ref", "l_ref", "thrust", "tau_arm").
 Policy = Callable
 
 
-def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, pstate):
-    meas = measure(idx, qpos, qvel, tip_force)
+def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate):
+    meas = measure(idx, qpos, qvel, tip_force, ee_force)
     ctrl, pstate, info = policy(pp, p, t, meas, pstate)
     return meas, ctrl, pstate, info
 
@@ -199,7 +215,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     the compiled loop with the number of samples done (for a terminal display).
     """
     idx = built.idx
-    slot = tip_slot(built)
+    tip_slot, ee_slot = contact_slots(built)
     tip_pair = idx.tip_pair
 
     def rollout(mx: mjx.Model, p: Params, pp, data0: mjx.Data, pstate0):
@@ -212,9 +228,10 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
         def tick(carry, _):
             d, pstate, flags, k = carry
             t = k * p.control_dt
-            f_tip = tip_force_mjx(d, slot)
+            f_tip = wall_force_mjx(d, tip_slot)
+            f_ee = wall_force_mjx(d, ee_slot)
             meas, ctrl, pstate_new, info = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
-                                                 f_tip, pstate)
+                                                 f_tip, f_ee, pstate)
             d_new, _ = jax.lax.scan(physics, d.replace(ctrl=ctrl), None, length=substeps)
             flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip,
                                      mu, info["expect_contact"])
@@ -222,7 +239,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             keep = flags_new.done
             d_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), d, d_new)
             pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
-            rec = sample(p, t, meas, f_tip, info, flags_new)
+            rec = sample(p, t, meas, f_tip, info, flags_new, d.qpos)
             return (d_new, pstate_new, flags_new, k + 1), rec
 
         def chunk(carry, i):
@@ -255,17 +272,17 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
     d.qvel[:] = qvel0
     mujoco.mj_forward(m, d)
     idx = built.idx
-    tip, wall = m.geom("tip").id, m.geom("wall").id
+    pairs = [{m.geom(a).id, m.geom(b).id} for a, b in WALL_CONTACTS]
     mu = float(m.pair_friction[idx.tip_pair, 0])
 
     @jax.jit
-    def step_ctrl(pp, t, qpos, qvel, f_tip, pstate):
-        return _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, pstate)
+    def step_ctrl(pp, t, qpos, qvel, f_tip, f_ee, pstate):
+        return _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, f_ee, pstate)
 
     @jax.jit
-    def post(flags, meas, qpos, qvel, f_tip, expect, t, info):
+    def post(flags, meas, qpos, qvel, f_tip, expect, t, info, qpos_tick):
         flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, expect)
-        return flags, sample(p, t, meas, f_tip, info, flags)
+        return flags, sample(p, t, meas, f_tip, info, flags, qpos_tick)
 
     pstate = pstate0
     flags = Flags.zero()
@@ -273,18 +290,19 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
     k = 0
     for i in range(n_samples):
         for _ in range(ticks_per_sample):
-            f_tip = tip_force_c(m, d, tip, wall)
+            f_tip, f_ee = wall_forces_c(m, d, pairs)
             t = k * p.control_dt
             k += 1
             meas, ctrl, pstate_new, info = step_ctrl(pp, np.float32(t), d.qpos.copy(),
-                                                     d.qvel.copy(), f_tip, pstate)
+                                                     d.qvel.copy(), f_tip, f_ee, pstate)
+            qpos_tick = d.qpos.copy()
             if not bool(flags.done):
                 qpos_prev, qvel_prev, act_prev = d.qpos.copy(), d.qvel.copy(), d.act.copy()
                 d.ctrl[:] = np.asarray(ctrl)
                 for _ in range(p.substeps):
                     mujoco.mj_step(m, d)
             flags_new, rec = post(flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip,
-                                  info["expect_contact"], t, info)
+                                  info["expect_contact"], t, info, qpos_tick)
             if bool(flags_new.done) and not bool(flags.done):
                 d.qpos[:], d.qvel[:], d.act[:] = qpos_prev, qvel_prev, act_prev
                 mujoco.mj_forward(m, d)

@@ -17,7 +17,8 @@
   (sigma = +1 for CCW).
 
   Contacts are explicit pairs only (every geom has contype = conaffinity = 0):
-  frame tip against the wall, and four feet against the floor.
+  frame tip against the wall, arm end effector against the wall, and four feet
+  against the floor.
 -->
 <mujoco model="aerobull">
   <compiler angle="radian" autolimits="true"/>
@@ -27,6 +28,7 @@
 
   <visual>
     <global offwidth="1280" offheight="960"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/>
     <quality shadowsize="2048"/>
   </visual>
 
@@ -50,6 +52,8 @@
 
   <worldbody>
     <light name="sun" pos="0 -1 3" dir="0 0.3 -1" directional="true"/>
+    <light name="fill" pos="-1 -1 2" dir="1 0.5 -0.4" directional="true" diffuse="0.5 0.5 0.5"/>
+    <camera name="side" pos="0.62 -1.05 1.22" xyaxes="1 0 0 0 0.25 1" fovy="40"/>
     <geom name="floor" type="plane" size="3 3 0.05" material="grid"/>
     <geom name="wall" type="plane" pos="1.0 0 1.0" zaxis="-1 0 0" size="1.2 1.5 0.05" material="wall"/>
 
@@ -100,18 +104,38 @@
         <geom name="prop5" class="prop" pos="0 -0.15 -0.015"/>
       </body>
 
-      <!-- shifting-mass plate on a slide along x_B; its CoM is at x_B = l, z_B = 0 -->
+      <!-- shifting-mass plate on a slide along x_B. m_S counts the plate, the arm and
+           its tool (seed: the arm is on the plate). The plate body's ipos puts the CoM
+           of plate + stowed arm at x_B = l, so d = (m_S/m) l holds (seed eq. 4). -->
       <body name="plate" pos="0 0 0">
         <joint name="plate" type="slide" axis="1 0 0" range="0 0.316" armature="0.1"/>
-        <inertial pos="0 0 0" mass="0.9" diaginertia="0.00078 0.00111 0.00183"/>
+        <inertial pos="-0.002246644283 0 0" mass="0.78" diaginertia="0.000676 0.000962 0.001586"/>
         <geom name="plate" type="box" size="0.06 0.05 0.01" material="plate"/>
-        <site name="arm_mount" pos="0.06 0 -0.01"/>
+        <site name="arm_mount" pos="0 0 0.1"/>
+        <!-- 2-DoF arm in the x_B-z_B plane (seed Fig. 8a). Both hinges turn about +y_B,
+             so a positive angle turns the link from +x_B toward -z_B. -->
+        <body name="arm_link1" pos="0 0 0.1">
+          <joint name="arm_q1" type="hinge" axis="0 1 0" range="-3.1 3.1" armature="0.0001" damping="0.001"/>
+          <inertial pos="0.025 0 0" mass="0.02" diaginertia="1e-6 4.266666667e-6 4.266666667e-6"/>
+          <geom name="arm_link1" type="capsule" fromto="0 0 0 0.05 0 0" size="0.005" material="plate"/>
+          <body name="arm_link2" pos="0.05 0 0">
+            <joint name="arm_q2" type="hinge" axis="0 1 0" range="-3.1 3.1" armature="0.0001" damping="0.001"/>
+            <inertial pos="0.025 0 0" mass="0.02" diaginertia="1e-6 4.266666667e-6 4.266666667e-6"/>
+            <geom name="arm_link2" type="capsule" fromto="0 0 0 0.05 0 0" size="0.005" material="plate"/>
+            <body name="tool" pos="0.05 0 0">
+              <inertial pos="0 0 0" mass="0.08" diaginertia="1e-5 1e-5 1e-5"/>
+              <geom name="ee" type="sphere" size="0.01" material="tip"/>
+              <site name="ee" pos="0 0 0"/>
+            </body>
+          </body>
+        </body>
       </body>
     </body>
   </worldbody>
 
   <contact>
     <pair name="tip_wall" geom1="tip" geom2="wall" condim="3" friction="0.5 0.5 0.005 0.0001 0.0001"/>
+    <pair name="ee_wall" geom1="ee" geom2="wall" condim="3" friction="0.5 0.5 0.005 0.0001 0.0001"/>
     <pair name="foot1_floor" geom1="foot1" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
     <pair name="foot2_floor" geom1="foot2" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
     <pair name="foot3_floor" geom1="foot3" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
@@ -129,6 +153,9 @@
     <general name="rotor7" site="rotor7" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
     <general name="rotor8" site="rotor8" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
     <position name="tilt" joint="tilt" kp="2" kv="0.08" ctrlrange="-1.5707963268 1.5707963268"/>
-    <position name="plate" joint="plate" kp="400" kv="40" ctrlrange="0 0.316"/>
+    <position name="plate" joint="plate" kp="4000" kv="120" ctrlrange="0 0.316"/>
+    <!-- arm joint torques in N m, limited like small servos -->
+    <motor name="arm_q1" joint="arm_q1" ctrlrange="-1.5 1.5"/>
+    <motor name="arm_q2" joint="arm_q2" ctrlrange="-1.5 1.5"/>
   </actuator>
 </mujoco>

@@ -43,10 +43,10 @@ def task1_default(params, built, task1_setup):
     import jax
     import numpy as np
 
-    from aerobull_jax.control.cascade import Gains
     from aerobull_jax.tasks import task1
 
     s = task1_setup
     d0 = task1.initial_data(built, s["cfg"])
-    trace, _ = s["fn"](built.mjx_model, params, (Gains(), s["cfg"]), d0, task1.Task1State.zero())
+    pp = task1.policy_params(params, cfg=s["cfg"])
+    trace, _ = s["fn"](built.mjx_model, params, pp, d0, task1.Task1State.zero())
     return jax.tree.map(np.asarray, trace)

@@ -92,3 +92,18 @@ def test_task1_short_run_on_the_c_engine(tmp_path, capsys):
     assert s["l_star_m"] is None  # Zone 2 is not reached in 3 s: reported as null, not NaN
     for f in ("task1_alpha_l.png", "task1_trace.npz"):
         assert (tmp_path / f).stat().st_size > 0
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["task2", "--l-star", "0.1"], "--l-star must be within"),
+    (["task2", "--l-star", "0.5"], "--l-star must be within"),
+    (["task2", "--force", "0"], "--force"),
+    (["task2", "--force", "50"], "--force"),
+    (["task2", "--mu", "-1"], "--mu"),
+    (["task2", "--mu", "0"], "friction"),
+    (["reproduce", "--bogus"], "unrecognized arguments"),
+])
+def test_task2_and_reproduce_bad_input(argv, words, capsys, tmp_path):
+    assert cli.main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0]

@@ -18,7 +18,8 @@ P = Params()
 def meas(alpha=0.5, f_n=10.0, l=0.1, R=None, p=(0.0, 0.0, 1.0)):
     return Measurement(p=jp.asarray(p), R=jp.eye(3) if R is None else R, v=jp.zeros(3),
                        omega=jp.zeros(3), alpha=jp.asarray(alpha), l=jp.asarray(l),
-                       f_n=jp.asarray(f_n))
+                       f_n=jp.asarray(f_n), q_arm=jp.zeros(2), qd_arm=jp.zeros(2),
+                       f_ee=jp.asarray(0.0))
 
 
 def ref(sd=True, home=False, l_fixed=-1.0, p=(0.0, 0.0, 1.0)):

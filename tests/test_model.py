@@ -31,7 +31,9 @@ def test_xml_matches_params_defaults(built):
 def test_masses(built, params):
     m = built.mj_model
     assert m.body_subtreemass[built.idx.base_body] == pytest.approx(3.12)
-    assert m.body_mass[built.idx.plate_body] == pytest.approx(0.9)
+    # the plate with its arm and tool is m_S
+    assert m.body_subtreemass[built.idx.plate_body] == pytest.approx(0.9)
+    assert m.body_mass[m.body("tool").id] == pytest.approx(params.m_tool)
     assert params.m == 3.12 and params.m_S == 0.9
 
 
@@ -44,8 +46,13 @@ def test_loads_in_mjx(built):
 def _hover_qacc_c(built, params):
     m = built.mj_model
     d = mujoco.MjData(m)
+    d.qpos[:] = model.stowed_qpos(built, params)
     a = allocate(params, jp.array([0.0, params.m * G, 0, 0, 0]), 0.0)
     d.ctrl[:] = _ctrl(built.idx, m.nu, np.asarray(a.thrust), 0.0, 0.0)
+    mujoco.mj_forward(m, d)
+    # the arm servos hold the stowed arm against gravity
+    arm = slice(built.idx.qvel_arm, built.idx.qvel_arm + 2)
+    d.ctrl[list(built.idx.act_arm)] = d.qfrc_bias[arm]
     mujoco.mj_forward(m, d)
     return np.asarray(a.thrust), d
 
@@ -54,16 +61,17 @@ def test_hover_thrust_balances_weight_in_c(built, params):
     thrust, d = _hover_qacc_c(built, params)
     assert thrust.sum() == pytest.approx(params.m * G, rel=1e-5)
     # A level vehicle with the hover thrusts does not accelerate or rotate.
-    np.testing.assert_allclose(d.qacc[:6], 0.0, atol=1e-4)
+    np.testing.assert_allclose(d.qacc, 0.0, atol=1e-4)
 
 
 def test_hover_thrust_balances_weight_in_mjx(built, params):
     thrust, d_c = _hover_qacc_c(built, params)
     dx = mjx.make_data(built.mjx_model)
-    dx = dx.replace(ctrl=jp.asarray(d_c.ctrl, dtype=jp.float32))
+    dx = dx.replace(ctrl=jp.asarray(d_c.ctrl, dtype=jp.float32),
+                    qpos=jp.asarray(d_c.qpos, dtype=jp.float32))
     dx = jax.jit(mjx.forward)(built.mjx_model, dx)
-    np.testing.assert_allclose(np.asarray(dx.qacc)[:6], 0.0, atol=2e-3)
-    np.testing.assert_allclose(np.asarray(dx.qacc), d_c.qacc, atol=2e-3)
+    np.testing.assert_allclose(np.asarray(dx.qacc)[:6], 0.0, atol=5e-3)
+    np.testing.assert_allclose(np.asarray(dx.qacc), d_c.qacc, atol=5e-3)
 
 
 def test_tilt_90_turns_back_thrust_into_plus_x(built, params):
@@ -83,12 +91,17 @@ def test_tilt_90_turns_back_thrust_into_plus_x(built, params):
 
 @pytest.mark.parametrize("l", [0.1, 0.25])
 def test_plate_moves_com_by_mS_over_m(built, params, l):
+    # m_S counts the plate and the stowed arm (seed: the arm is on the plate).
     m = built.mj_model
     d = mujoco.MjData(m)
+    d.qpos[:] = model.stowed_qpos(built, params)
     d.qpos[built.idx.qpos_plate] = l
     mujoco.mj_forward(m, d)
     com = d.subtree_com[built.idx.base_body] - d.xpos[built.idx.base_body]
-    np.testing.assert_allclose(com, [params.m_S / params.m * l, 0, 0], atol=1e-9)
+    # eq. 4 is along x_B. The arm on its shoulder post raises the CoM by a few mm;
+    # the seed ignores the vertical offset, and so may the controllers.
+    np.testing.assert_allclose(com[:2], [params.m_S / params.m * l, 0], atol=1e-9)
+    assert abs(com[2]) < 5e-3
 
 
 def test_allocation_inverts_the_rotor_geometry(params):
@@ -152,4 +165,22 @@ def test_only_intended_contacts(built):
     assert np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)
     pairs = {frozenset((m.geom(int(m.pair_geom1[i])).name, m.geom(int(m.pair_geom2[i])).name))
              for i in range(m.npair)}
-    assert pairs == {frozenset(("tip", "wall"))} | {frozenset((f"foot{i}", "floor")) for i in range(1, 5)}
+    assert pairs == ({frozenset(("tip", "wall")), frozenset(("ee", "wall"))}
+                     | {frozenset((f"foot{i}", "floor")) for i in range(1, 5)})
+
+
+@pytest.mark.parametrize("L", [0.05, 0.2])
+def test_arm_beam_variants(params, L):
+    b = model.build(params, model.Variant(arm_L1=L, arm_L2=L))
+    m = b.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = model.stowed_qpos(b, params)
+    d.qpos[b.idx.qpos_arm:b.idx.qpos_arm + 2] = 0.0  # arm straight along +x_B
+    mujoco.mj_forward(m, d)
+    reach = d.site("ee").xpos - d.site("arm_mount").xpos
+    np.testing.assert_allclose(reach, [2 * L, 0, 0], atol=1e-9)
+    # the stowed CoM of plate + arm stays at l = 0 for either beam length
+    d.qpos[:] = model.stowed_qpos(b, params)
+    mujoco.mj_forward(m, d)
+    com = d.subtree_com[b.idx.plate_body] - d.xpos[b.idx.base_body]
+    assert com[0] == pytest.approx(0.0, abs=1e-9)

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from aerobull_jax import model, sim
-from aerobull_jax.control.cascade import Gains
 from aerobull_jax.tasks import task1
 
 
@@ -47,8 +46,8 @@ def test_task1_push_force_matches_the_impedance_setpoint(task1_default, params):
 
 def test_mjx_matches_the_mujoco_c_engine(task1_default, task1_setup, params, built):
     s = task1_setup
-    c = sim.rollout_c(built, s["policy"], params, (Gains(), s["cfg"]),
-                      task1.initial_qpos(built, s["cfg"]), np.zeros(built.mj_model.nv),
+    c = sim.rollout_c(built, s["policy"], params, task1.policy_params(params, cfg=s["cfg"]),
+                      task1.initial_qpos(built, s["cfg"], params), np.zeros(built.mj_model.nv),
                       task1.Task1State.zero(), s["n"], s["ticks"])
     mj, mc = task1.metrics(task1_default, params), task1.metrics(c, params)
     assert mc["l_star_m"] == pytest.approx(mj["l_star_m"], rel=0.02)
@@ -66,7 +65,7 @@ def test_over_displacement_flips_without_friction_and_holds_with_it(task1_setup,
     s = task1_setup
     assert params.m_S / params.m * 0.31 > params.L + 0.01
     cfg = s["cfg"].replace(l_fixed=0.31)
-    pp = (Gains(), cfg)
+    pp = task1.policy_params(params, cfg=cfg)
 
     grippy = model.build(params, model.Variant(mu=0.8))
     tr, _ = s["fn"](grippy.mjx_model, params, pp, task1.initial_data(grippy, cfg),

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jp
 
 from aerobull_jax.control.allocation import allocate
+from aerobull_jax.control.arm import ArmGains
 from aerobull_jax.control.attitude import AttitudeGains, attitude
 from aerobull_jax.control.impedance import ImpedanceGains, impedance
 from aerobull_jax.control.self_displacement import (SelfDisplacementGains, SelfDisplacementState,
@@ -26,6 +27,7 @@ class Gains:
     impedance: ImpedanceGains = dataclasses.field(default_factory=ImpedanceGains)
     attitude: AttitudeGains = dataclasses.field(default_factory=AttitudeGains)
     sd: SelfDisplacementGains = dataclasses.field(default_factory=SelfDisplacementGains)
+    arm: ArmGains = dataclasses.field(default_factory=ArmGains)  # the arm's own, decentralized loop
 
     def with_sd(self, k_alpha=None, k_alpha_i=None) -> "Gains":
         sd = self.sd

@@ -20,6 +20,9 @@ class Measurement:
     alpha: jax.Array  # () rad, back-rotor tilt (servo encoder)
     l: jax.Array  # () m, plate position (actuator encoder)
     f_n: jax.Array  # () N, normal force at the frame tip (tip load cell)
+    q_arm: jax.Array  # (2,) rad, arm joint angles (servo encoders)
+    qd_arm: jax.Array  # (2,) rad/s
+    f_ee: jax.Array  # () N, normal force at the end effector (tool load cell)
 
 
 @jax.tree_util.register_dataclass

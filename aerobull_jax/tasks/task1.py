@@ -22,6 +22,7 @@ from mujoco import mjx
 
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim
+from aerobull_jax.control.arm import ArmModel, ArmReference, arm_control
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade
 from aerobull_jax.control.types import Measurement, Reference
 from aerobull_jax.params import Params
@@ -74,12 +75,17 @@ class Task1State:
 
 
 def _minjerk(s):
+    """Minimum-jerk profile on [0, 1] and its derivative."""
     s = jp.clip(s, 0.0, 1.0)
     return s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
 
 
-def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, st: Task1State):
-    """Task 1's set-point and phase logic. Returns (Reference, new Task1State)."""
+def flight_setpoint(cfg: Task1Config, gains: Gains, p: Params, t, pressing):
+    """Position and velocity set-points of the approach, then of the press.
+
+    The approach is a minimum-jerk way-point to a stand-off ``gap`` in front of
+    the wall. The press ramps the set-point to ``f_push / K_x`` inside it.
+    """
     x_contact = p.x_wall - p.x_tip  # base x at which the tip touches the wall
     p_pre = jp.array([x_contact - cfg.gap, cfg.p0[1], cfg.p0[2]])
     s, ds = _minjerk(t / cfg.t_approach)
@@ -88,14 +94,22 @@ def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, s
     depth = cfg.gap + cfg.f_push / gains.impedance.K[0]
     ramp = jp.clip((t - cfg.t_approach) / cfg.t_press, 0.0, 1.0)
     p_in = p_pre + jp.array([1.0, 0.0, 0.0]) * depth * ramp
-    in_press = st.phase >= PRESS
-    p_ref = jp.where(in_press, p_in, p_app)
-    v_ref = jp.where(in_press, 0.0, v_app)
+    return jp.where(pressing, p_in, p_app), jp.where(pressing, 0.0, v_app)
 
-    t_contact = jp.where(meas.f_n > gains.sd.f_contact, st.t_contact + p.control_dt, 0.0)
+
+def contact_started(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, t_contact):
+    """(stable, new contact timer): the press is done and the tip has been loaded for t_stable."""
+    t_contact = jp.where(meas.f_n > gains.sd.f_contact, t_contact + p.control_dt, 0.0)
+    stable = (t >= cfg.t_approach + cfg.t_press) & (t_contact >= cfg.t_stable)
+    return stable, t_contact
+
+
+def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, st: Task1State):
+    """Task 1's set-point and phase logic. Returns (Reference, new Task1State)."""
+    p_ref, v_ref = flight_setpoint(cfg, gains, p, t, st.phase >= PRESS)
+    stable, t_contact = contact_started(cfg, gains, p, t, meas, st.t_contact)
     to_press = (st.phase == APPROACH) & (t >= cfg.t_approach)
-    to_sd = ((st.phase == PRESS) & (t >= cfg.t_approach + cfg.t_press)
-             & (t_contact >= cfg.t_stable))
+    to_sd = (st.phase == PRESS) & stable
     to_return = (st.phase == SELF_DISPLACE) & (t >= st.t_sd_start + cfg.t_sd)
     phase = st.phase + to_press.astype(jp.int32) + to_sd.astype(jp.int32) + to_return.astype(jp.int32)
     t_sd_start = jp.where(to_sd, t, st.t_sd_start)
@@ -104,35 +118,63 @@ def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, s
     return ref, dataclasses.replace(st, phase=phase, t_sd_start=t_sd_start, t_contact=t_contact)
 
 
+def arm_model(params: Params, variant: model_mod.Variant) -> ArmModel:
+    """The arm controller's model of the arm that ``variant`` carries."""
+    f = lambda x: jp.asarray(x, dtype=jp.float32)  # noqa: E731
+    return ArmModel(L1=f(variant.arm_L1), L2=f(variant.arm_L2), m_link=f(params.m_link),
+                    m_tool=f(params.m_tool))
+
+
+def policy_params(params: Params = Params(), variant: model_mod.Variant = model_mod.Variant(),
+                  gains: Gains | None = None, cfg: Task1Config | None = None):
+    """The policy params (Gains, Task1Config, ArmModel) of ``make_policy``'s policy."""
+    return (Gains() if gains is None else gains, Task1Config() if cfg is None else cfg,
+            arm_model(params, variant))
+
+
+def ctrl_vector(idx: model_mod.Index, nu: int, cmd, tau_arm):
+    """Actuator controls from the flight command and the arm torques."""
+    return (jp.zeros(nu).at[jp.asarray(idx.act_rotor)].set(cmd.thrust).at[idx.act_tilt].set(cmd.alpha)
+            .at[idx.act_plate].set(cmd.l).at[jp.asarray(idx.act_arm)].set(tau_arm))
+
+
+def stow_reference(p: Params) -> ArmReference:
+    return ArmReference(force_mode=jp.asarray(False), q=jp.array([p.q_stow1, p.q_stow2]),
+                        f_push=jp.asarray(0.0), z=jp.asarray(0.0))
+
+
 def make_policy(idx: model_mod.Index, nu: int):
-    """The Task 1 policy tick for ``sim.make_rollout``: policy params are (Gains, Task1Config)."""
-    rotor = jp.asarray(idx.act_rotor)
+    """The Task 1 policy tick for ``sim.make_rollout``.
+
+    Policy params are (Gains, Task1Config, ArmModel). The arm stays stowed, held
+    by its own joint PD (seed: in Task 1 the arm stays still).
+    """
 
     def policy(pp, p: Params, t, meas: Measurement, st: Task1State):
-        gains, cfg = pp
+        gains, cfg, arm = pp
         ref, st = reference(cfg, gains, p, t, meas, st)
         cmd, cst = cascade(gains, p, meas, ref, st.cascade)
-        ctrl = (jp.zeros(nu).at[rotor].set(cmd.thrust).at[idx.act_tilt].set(cmd.alpha)
-                .at[idx.act_plate].set(cmd.l))
+        tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, stow_reference(p))
         info = dict(phase=st.phase, expect_contact=st.phase >= SELF_DISPLACE,
-                    alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust)
-        return ctrl, dataclasses.replace(st, cascade=cst), info
+                    alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
+        return ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
     return policy
 
 
-def initial_qpos(built: model_mod.Built, cfg: Task1Config) -> np.ndarray:
-    qpos = np.array(built.mj_model.qpos0, dtype=np.float64)
+def initial_qpos(built: model_mod.Built, cfg: Task1Config, params: Params = Params()) -> np.ndarray:
+    qpos = model_mod.stowed_qpos(built, params)
     r = built.idx.qpos_root
     qpos[r:r + 3] = np.asarray(cfg.p0)
     qpos[r + 3:r + 7] = [1.0, 0.0, 0.0, 0.0]
     return qpos
 
 
-def initial_data(built: model_mod.Built, cfg: Task1Config, mx=None) -> mjx.Data:
+def initial_data(built: model_mod.Built, cfg: Task1Config, params: Params = Params(),
+                 mx=None) -> mjx.Data:
     mx = built.mjx_model if mx is None else mx
     d = mjx.make_data(mx)
-    return d.replace(qpos=jp.asarray(initial_qpos(built, cfg), dtype=d.qpos.dtype))
+    return d.replace(qpos=jp.asarray(initial_qpos(built, cfg, params), dtype=d.qpos.dtype))
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -199,10 +241,10 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
     ticks_per_sample = max(1, int(round(params.control_hz / sample_hz)))
     n_samples = max(1, int(round(duration * params.control_hz / ticks_per_sample)))
     policy = make_policy(built.idx, built.mj_model.nu)
-    pp = (gains, cfg)
+    pp = policy_params(params, variant, gains, cfg)
     if engine == "c":
         t0 = time.perf_counter()
-        trace = sim.rollout_c(built, policy, params, pp, initial_qpos(built, cfg),
+        trace = sim.rollout_c(built, policy, params, pp, initial_qpos(built, cfg, params),
                               np.zeros(built.mj_model.nv), Task1State.zero(), n_samples,
                               ticks_per_sample, progress=progress)
         run_s = time.perf_counter() - t0
@@ -211,7 +253,7 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
         raise ValueError(f"engine must be 'mjx' or 'c', got {engine!r}")
     hook = None if progress is None else (lambda i: progress(int(i), n_samples))
     rollout = jax.jit(sim.make_rollout(built, policy, n_samples, ticks_per_sample, progress=hook))
-    d0 = initial_data(built, cfg)
+    d0 = initial_data(built, cfg, params)
     t0 = time.perf_counter()
     compiled = rollout.lower(built.mjx_model, params, pp, d0, Task1State.zero()).compile()
     compile_s = time.perf_counter() - t0
