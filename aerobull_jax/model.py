@@ -13,6 +13,7 @@ import functools
 import importlib.resources
 import math
 import numbers
+import pathlib
 
 import jax
 import jax.numpy as jp
@@ -39,8 +40,16 @@ BACK = (3, 4, 5, 8)
 
 
 def mjcf_path() -> str:
-    """Path of the packaged ``aerobull.xml``."""
-    return str(importlib.resources.files("aerobull_jax.mjcf").joinpath("aerobull.xml"))
+    """Path of ``aerobull.xml``: the installed package's copy, or the checkout's ``mjcf/``.
+
+    An installed wheel maps the top-level ``mjcf/`` to ``aerobull_jax.mjcf``. Run
+    from a source checkout, ``aerobull_jax`` has no such subpackage, and the file
+    is beside the package instead.
+    """
+    try:
+        return str(importlib.resources.files("aerobull_jax.mjcf").joinpath("aerobull.xml"))
+    except ModuleNotFoundError:
+        return str(pathlib.Path(__file__).resolve().parent.parent / "mjcf" / "aerobull.xml")
 
 
 @functools.lru_cache(maxsize=1)

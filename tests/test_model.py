@@ -184,3 +184,16 @@ def test_arm_beam_variants(params, L):
     mujoco.mj_forward(m, d)
     com = d.subtree_com[b.idx.plate_body] - d.xpos[b.idx.base_body]
     assert com[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_model_builds_from_a_source_checkout():
+    # Run from the repository root, Python imports the source tree, whose MJCF is in
+    # the top-level mjcf/ rather than the installed aerobull_jax.mjcf.
+    import os
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    r = subprocess.run([sys.executable, "-c", "from aerobull_jax import model; model.build()"],
+                       cwd=root, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-500:]
