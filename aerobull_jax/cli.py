@@ -318,6 +318,91 @@ def _identify_l_star(args, params):
     return l_star
 
 
+# ----------------------------------------------------------------------------- sweep
+RANGE_OPTS = ("mu", "com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass", "y0", "z0")
+GAIN_NAMES = ("k_alpha", "k_alpha_i", "K_x", "D_x")
+
+
+def _range(text):
+    """'lo:hi' -> (lo, hi); 'x' -> (x, x)."""
+    parts = text.split(":")
+    if len(parts) not in (1, 2):
+        raise argparse.ArgumentTypeError(f"a range is lo:hi or one value, got {text!r}")
+    vals = tuple(_finite_float(x) for x in parts)
+    return vals * 2 if len(vals) == 1 else vals
+
+
+def _pairs(text, what):
+    out = {}
+    for item in filter(None, text.split(",")):
+        if "=" not in item:
+            raise UserError(f"{what}: expected name=value items, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip().replace("-", "_")] = v.strip()
+    return out
+
+
+def cmd_sweep(args) -> int:
+    from aerobull_jax import plots, sweeps
+    from aerobull_jax.params import Params
+
+    ranges = {k: getattr(args, k) for k in RANGE_OPTS if getattr(args, k) is not None}
+    for k, v in _pairs(args.gains or "", "--gains").items():
+        if k not in GAIN_NAMES:
+            raise UserError(f"--gains: unknown gain {k!r} (known: {', '.join(GAIN_NAMES)})")
+        try:
+            ranges[k] = _range(v)
+        except argparse.ArgumentTypeError as e:
+            raise UserError(f"--gains {k}: {e}") from None
+    grid = {}
+    for k, v in _pairs(args.grid or "", "--grid").items():
+        try:
+            grid[k] = int(v)
+        except ValueError:
+            raise UserError(f"--grid {k}: the number of points must be an integer, got {v!r}") from None
+    if args.samples < 1:
+        raise UserError(f"--samples must be >= 1, got {args.samples}")
+    if args.chunk is not None and args.chunk < 1:
+        raise UserError(f"--chunk must be >= 1, got {args.chunk}")
+    spec = checked(sweeps.SweepSpec, ranges=ranges, samples=args.samples, grid=grid, seed=args.seed,
+                   duration=args.duration)
+    out = prepare_out(args.out)
+    params = checked(Params)
+    _progress(f"sweep: {spec.n} samples over {', '.join(ranges) or 'nothing (all defaults)'}; "
+              f"building the batch...")
+    sw = sweeps.Sweep(spec, params, chunk=args.chunk)
+    n_chunks = -(-spec.n // sw.chunk)
+    _progress(f"{n_chunks} chunk(s) of {sw.chunk} on {len(sw.devices)} {sw.devices[0].platform} "
+              f"device(s); {sw.steps_per_env} physics steps each; compiling (about 15 s)...")
+    bar = _progress_bar("chunks")
+    try:
+        res = sw.run(out, resume=args.resume, progress=bar)
+    except KeyboardInterrupt:
+        print(f"\nerror: interrupted; the finished chunks are kept in {os.path.join(out, 'chunks')}; "
+              f"run the same command with --resume to go on", file=sys.stderr)
+        return 130
+    sweeps.write_table(os.path.join(out, "sweep.npz"), os.path.join(out, "sweep.csv"), res.table)
+    files = ["sweep.npz", "sweep.csv"]
+    files.append(os.path.basename(plots.sweep_lstar_vs_mu(out, res.table, params.l_ideal)))
+    files.append(os.path.basename(plots.sweep_flip_map(out, res.table)))
+    files.append(os.path.basename(plots.sweep_lstar_hist(out, res.table, params.l_ideal)))
+    summary = _jsonable(dict(res.summary, ranges={k: list(v) for k, v in ranges.items()}, grid=grid,
+                             files=files))
+    write_summary(out, summary)
+    q = summary["l_star_quantiles_m"]
+    print(f"{summary['count']} samples: flip probability {summary['flip_probability']:.3f}, "
+          f"slip probability {summary['slip_probability']:.3f}, "
+          f"{summary['nonfinite_count']} non-finite")
+    if q:
+        print(f"l* quantiles [m]: 5% {q['q05']:.4f}, 25% {q['q25']:.4f}, 50% {q['q50']:.4f}, "
+              f"75% {q['q75']:.4f}, 95% {q['q95']:.4f}")
+    tput = summary["env_steps_per_s"]
+    print(f"compile {summary['compile_s'] or 0:.1f} s, run {summary['run_s']:.1f} s"
+          + (f", {tput:,.0f} env-steps/s" if tput else " (every chunk resumed from disk)"))
+    print(f"wrote {', '.join(files)} and summary.json to {out}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args) -> int:
     """Statics, Task 1 and Task 2, every figure, and figures/REPORT.md."""
@@ -425,6 +510,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="figures/task2", help="output folder (default: figures/task2)")
     p.set_defaults(func=cmd_task2)
 
+    p = sub.add_parser("sweep", help="Monte Carlo or grid sweep of Task 1 over friction, mass and gains",
+                       description="Run Task 1's self-displacement for many samples, vmapped and chunked, "
+                                   "and report l*, alpha, settle time, over-displacement and the health "
+                                   "flags of each. Ranges are lo:hi (uniform) or one value. Writes "
+                                   "sweep.npz, sweep.csv, three figures and summary.json.")
+    for k, unit in (("mu", "-"), ("com_offset_x", "m"), ("com_offset_y", "m"),
+                    ("plate_mass_error", "kg"), ("extra_mass", "kg"), ("y0", "m"), ("z0", "m")):
+        p.add_argument("--" + k.replace("_", "-"), dest=k, type=_range, default=None, metavar="LO:HI",
+                       help=f"range of {k} in {unit}")
+    p.add_argument("--gains", default=None, metavar="NAME=LO:HI,...",
+                   help="gain ranges: k_alpha, k_alpha_i (eq. 7), K_x, D_x (impedance along x)")
+    p.add_argument("--samples", type=int, default=64, help="number of random samples (default 64)")
+    p.add_argument("--grid", default=None, metavar="NAME=N,...",
+                   help="sample these ranges on a grid of N points each instead (with --samples "
+                        "random draws of the other ranges at each grid point)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--chunk", type=int, default=None,
+                   help="samples per vmapped chunk (default: 64 per CPU device, 65536 per GPU)")
+    p.add_argument("--duration", type=_finite_float, default=None,
+                   help="simulated time per sample in s (default: up to the end of Zone 2, 19 s)")
+    p.add_argument("--resume", action="store_true", help="keep the chunks already in OUT/chunks")
+    p.add_argument("--out", default="figures/sweep", help="output folder (default: figures/sweep)")
+    p.set_defaults(func=cmd_sweep)
+
     p = sub.add_parser("reproduce", help="the main job: statics, Task 1, Task 2 and REPORT.md",
                        description="Reproduce the seed: the statics figures, Task 1, Task 2 at Task 1's "
                                    "l*, the rendered still, and REPORT.md: each seed number, the measured "
@@ -434,11 +543,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _join_negative_values(argv):
+    """'--com-offset-x -0.01:0.01' -> '--com-offset-x=-0.01:0.01': argparse would take the
+    value for an option."""
+    opts = {"--" + k.replace("_", "-") for k in RANGE_OPTS}
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in opts and i + 1 < len(argv) and argv[i + 1].startswith("-") \
+                and argv[i + 1][1:2] in "0123456789.":
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
 def main(argv=None) -> int:
     from aerobull_jax import render
 
     render.choose_backend()  # before anything imports mujoco
     parser = build_parser()
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:
         args = parser.parse_args(argv)
         return args.func(args)

@@ -202,7 +202,8 @@ def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate):
 
 # ----------------------------------------------------------------------------- MJX
 def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample: int,
-                 health: Health = Health(), progress: Callable | None = None):
+                 health: Health = Health(), progress: Callable | None = None,
+                 fields: tuple | None = None):
     """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0) -> (trace, final)``.
 
     Pure and jittable; wrap it in ``jax.jit`` and ``jax.vmap`` as needed. The
@@ -213,7 +214,9 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     time drifts by milliseconds over a long run, and the phase logic and the C
     oracle must see the same clock. ``progress(i)``, if given, is called from
     the compiled loop with the number of samples done (for a terminal display).
+    ``fields`` keeps only those trace fields (a sweep needs a few, not all).
     """
+    record = TRACE_FIELDS if fields is None else tuple(fields)
     idx = built.idx
     tip_slot, ee_slot = contact_slots(built)
     tip_pair = idx.tip_pair
@@ -240,7 +243,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             d_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), d, d_new)
             pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
             rec = sample(p, t, meas, f_tip, info, flags_new, d.qpos)
-            return (d_new, pstate_new, flags_new, k + 1), rec
+            return (d_new, pstate_new, flags_new, k + 1), {f: rec[f] for f in record}
 
         def chunk(carry, i):
             carry, recs = jax.lax.scan(tick, carry, None, length=ticks_per_sample)

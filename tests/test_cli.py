@@ -107,3 +107,36 @@ def test_task2_and_reproduce_bad_input(argv, words, capsys, tmp_path):
     assert cli.main(argv + ["--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["sweep", "--samples", "0"], "--samples"),
+    (["sweep", "--mu", "-0.1:0.5"], "mu"),
+    (["sweep", "--mu", "0.9:0.5"], "lo <= hi"),
+    (["sweep", "--gains", "k_beta=0.1:0.2"], "unknown gain"),
+    (["sweep", "--chunk", "0"], "--chunk"),
+    (["sweep", "--grid", "mu=x", "--mu", "0.2:0.4"], "integer"),
+    (["sweep", "--com-offset-x", "-0.2:0.01"], "com_offset_x"),
+])
+def test_sweep_bad_input(argv, words, capsys, tmp_path):
+    assert cli.main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+
+
+def test_sweep_small_run_writes_its_files(tmp_path, capsys):
+    # negative range values in the space form, as a user types them
+    assert cli.main(["sweep", "--mu", "0.3:0.9", "--com-offset-x", "-0.01:0.01", "--samples", "3",
+                     "--duration", "6", "--out", str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for k in ("count", "flip_probability", "l_star_quantiles_m", "env_steps_per_s", "compile_s", "run_s"):
+        assert k in s, k
+    assert s["count"] == 3 and s["ranges"]["com_offset_x"] == [-0.01, 0.01]
+    for f in ("sweep.npz", "sweep.csv", "sweep_lstar_vs_mu.png", "sweep_flip_map.png", "sweep_lstar_hist.png"):
+        assert (tmp_path / f).stat().st_size > 0, f
+    rows = (tmp_path / "sweep.csv").read_text().strip().splitlines()
+    assert len(rows) == 4 and rows[0].startswith("mu,com_offset_x")
+    # --resume with every chunk on disk runs nothing and gives the same table
+    assert cli.main(["sweep", "--mu", "0.3:0.9", "--com-offset-x", "-0.01:0.01", "--samples", "3",
+                     "--duration", "6", "--resume", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "sweep.csv").read_text().strip().splitlines() == rows

@@ -71,7 +71,7 @@ def test_over_displacement_flips_without_friction_and_holds_with_it(task1_setup,
     tr, _ = s["fn"](grippy.mjx_model, params, pp, task1.initial_data(grippy, cfg),
                     task1.Task1State.zero())
     held = task1.metrics(jax.tree.map(np.asarray, tr), params)
-    assert not held["flipped"] and held["over_displacement_m"] > 0.01
+    assert not held["flipped"] and held["max_over_displacement_m"] > 0.01
 
     slick = model.build(params, model.Variant(mu=0.0))  # condim 1: a different structure
     fn = jax.jit(sim.make_rollout(slick, s["policy"], s["n"], s["ticks"]))

@@ -178,43 +178,76 @@ def initial_data(built: model_mod.Built, cfg: Task1Config, params: Params = Para
 
 
 # ----------------------------------------------------------------------------- metrics
-def zones(trace) -> dict:
-    """Boolean masks of Zones 1, 2 and 3 (seed Fig. 6) over the trace samples."""
-    phase = np.asarray(trace["phase"])
-    alpha_deg = np.degrees(np.asarray(trace["alpha"]))
+def zone_masks(phase, alpha_deg):
+    """(zone1, zone2, zone3) boolean masks over the samples (seed Fig. 6); JAX arrays.
+
+    Zone 2 begins where alpha first reaches 89 deg while self-displacing.
+    """
     sd = phase == SELF_DISPLACE
     reached = sd & (alpha_deg >= ALPHA_REACHED_DEG)
-    first = np.argmax(reached) if reached.any() else len(phase)
-    after = np.arange(len(phase)) >= first
-    return {"zone1": sd & ~after, "zone2": sd & after, "zone3": phase == RETURN}
+    after = (jp.arange(phase.shape[0]) >= jp.argmax(reached)) & reached.any()
+    return sd & ~after, sd & after, phase == RETURN
+
+
+def zones(trace) -> dict:
+    """The zone masks of a NumPy trace, for plots."""
+    z = zone_masks(jp.asarray(trace["phase"]), jp.degrees(jp.asarray(trace["alpha"])))
+    return {name: np.asarray(m) for name, m in zip(("zone1", "zone2", "zone3"), z)}
+
+
+#: Trace fields that ``metrics_jax`` reads; a sweep records only these.
+METRIC_FIELDS = ("t", "alpha", "l", "phase", "f_n", "flipped", "slipped", "contact_lost", "nonfinite")
+SETTLED_DEG = 88.0  # alpha within 2 deg of 90 counts as settled
+
+
+def metrics_jax(trace, p: Params) -> dict:
+    """Task 1's numbers from one trace, as JAX scalars: jittable and vmappable.
+
+    Missing quantities (Zone 2 never reached) are NaN. ``settle_time_s`` is the
+    time from the start of self-displacement (stable contact) to alpha within
+    2 deg of 90 deg. ``max_over_displacement_m`` is the largest d - L with
+    d = (m_S/m) l, the displacement the controller believes in; an unknown
+    CoM error adds to the true one.
+    """
+    t, phase, l = trace["t"], trace["phase"], trace["l"]
+    alpha_deg = jp.degrees(trace["alpha"])
+    n = t.shape[0]
+    i = jp.arange(n)
+    nan = jp.nan
+    sd = phase == SELF_DISPLACE
+    _, z2, z3 = zone_masks(phase, alpha_deg)
+    any2 = z2.any()
+    first = jp.argmax(z2)
+    cnt2 = jp.maximum(z2.sum(), 1)
+    mean2 = lambda x: jp.where(any2, jp.sum(jp.where(z2, x, 0.0)) / cnt2, nan)  # noqa: E731
+    last2 = jp.max(jp.where(z2, i, -1))
+    last3 = jp.max(jp.where(z3, i, -1))
+    settled = sd & (alpha_deg >= SETTLED_DEG)
+    t_sd0 = t[jp.argmax(sd)]
+    d = p.m_S / p.m * l
+    out = {
+        "l_at_alpha90_m": jp.where(any2, l[first], nan),
+        "l_star_m": mean2(l),
+        "l_end_zone2_m": jp.where(any2, l[last2], nan),
+        "alpha_zone2_deg": mean2(alpha_deg),
+        "alpha_max_deg": jp.max(alpha_deg),
+        "push_force_zone2_N": mean2(trace["f_n"]),
+        "settle_time_s": jp.where(settled.any(), t[jp.argmax(settled)] - t_sd0, nan),
+        "l_end_zone3_m": jp.where(last3 >= 0, l[last3], nan),
+        "alpha_end_zone3_deg": jp.where(last3 >= 0, alpha_deg[last3], nan),
+        "max_over_displacement_m": jp.max(d) - p.L,
+        "zone2_reached": any2,
+    }
+    for k in ("flipped", "slipped", "contact_lost", "nonfinite"):
+        out[k] = trace[k][-1]
+    out["d_star_m"] = p.m_S / p.m * out["l_star_m"]
+    return out
 
 
 def metrics(trace, p: Params) -> dict:
-    """The Task 1 numbers of the seed, measured on a trace (NumPy)."""
-    z = zones(trace)
-    l = np.asarray(trace["l"])
-    alpha_deg = np.degrees(np.asarray(trace["alpha"]))
-    z2, z3 = z["zone2"], z["zone3"]
-    nan = float("nan")
-    out = {
-        "l_at_alpha90_m": float(l[np.argmax(z2)]) if z2.any() else nan,
-        "l_star_m": float(l[z2].mean()) if z2.any() else nan,
-        "l_end_zone2_m": float(l[z2][-1]) if z2.any() else nan,
-        "alpha_zone2_deg": float(alpha_deg[z2].mean()) if z2.any() else nan,
-        "alpha_max_deg": float(np.nanmax(alpha_deg)),
-        "push_force_zone2_N": float(np.asarray(trace["f_n"])[z2].mean()) if z2.any() else nan,
-        "d_star_m": nan,
-        "l_end_zone3_m": float(l[z3][-1]) if z3.any() else nan,
-        "alpha_end_zone3_deg": float(alpha_deg[z3][-1]) if z3.any() else nan,
-        "zone2_reached": bool(z2.any()),
-        "flipped": bool(np.asarray(trace["flipped"])[-1]),
-        "slipped": bool(np.asarray(trace["slipped"])[-1]),
-        "contact_lost": bool(np.asarray(trace["contact_lost"])[-1]),
-        "nonfinite": bool(np.asarray(trace["nonfinite"])[-1]),
-    }
-    out["d_star_m"] = p.m_S / p.m * out["l_star_m"]
-    out["over_displacement_m"] = float(np.max(p.m_S / p.m * l - p.L))
-    return out
+    """``metrics_jax`` of a NumPy trace, as plain Python numbers."""
+    m = metrics_jax({k: jp.asarray(trace[k]) for k in METRIC_FIELDS}, p)
+    return {k: (bool(v) if v.dtype == bool else float(v)) for k, v in m.items()}
 
 
 # ----------------------------------------------------------------------------- runner

@@ -1,0 +1,430 @@
+"""Monte Carlo and grid sweeps of Task 1's self-displacement, vmapped and chunked.
+
+A sweep draws samples of the wall friction, the mass asymmetry, the gains and
+the initial conditions (``SweepSpec``). It runs Task 1 for every sample with
+``jax.vmap`` over a batched ``mjx.Model`` and a batched gain pytree, and
+reports Task 1's metrics per sample.
+
+- Mass-asymmetry samples are compiled by MuJoCo one by one (``MjSpec``, about
+  2 ms each), so their derived constants are right. Only the fields that the
+  sweep varies are stacked (``batch_models``); the rest are shared.
+- Big batches run in chunks. On a CPU, vmap throughput collapses past about 64
+  environments (project notes), so the automatic chunk there is 64 per device.
+  Results do not depend on the chunk size.
+- Every chunk is sharded across the local JAX devices (``jax.sharding``), so one
+  GPU, several GPUs or several CPU devices all work.
+- Each finished chunk is written to disk at once; ``resume=True`` skips the
+  chunks already there. A flagged sample (flipped, NaN) freezes at its last
+  good state in the rollout, so it cannot poison its neighbours.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+
+import jax
+import jax.numpy as jp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from aerobull_jax import model as model_mod
+from aerobull_jax import sim
+from aerobull_jax.control.cascade import Gains
+from aerobull_jax.params import Params
+from aerobull_jax.tasks import task1
+
+#: name -> (default, unit and meaning). Mass parameters need a compiled model per sample.
+PARAMS = {
+    "mu": (0.5, "-, tip/wall friction"),
+    "com_offset_x": (0.0, "m, base CoM error along x_B"),
+    "com_offset_y": (0.0, "m, base CoM error along y_B"),
+    "plate_mass_error": (0.0, "kg, plate mass error"),
+    "extra_mass": (0.0, "kg, unmodelled payload at the base CoM"),
+    "k_alpha": (0.05, "m/rad, proportional gain of eq. 7"),
+    "k_alpha_i": (0.085, "m/(rad s), integral gain of eq. 7"),
+    "K_x": (40.0, "N/m, impedance stiffness along x"),
+    "D_x": (22.0, "N s/m, impedance damping along x"),
+    "y0": (0.0, "m, initial lateral position"),
+    "z0": (1.0, "m, initial altitude"),
+}
+MASS_PARAMS = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
+METRICS = ("l_star_m", "l_at_alpha90_m", "l_end_zone2_m", "alpha_zone2_deg", "settle_time_s",
+           "max_over_displacement_m", "push_force_zone2_N", "flipped", "slipped", "contact_lost",
+           "nonfinite")
+_BOUNDS = {"mu": (1e-3, 2.0), "com_offset_x": (-0.05, 0.05), "com_offset_y": (-0.05, 0.05),
+           "plate_mass_error": (-0.5, 0.5), "extra_mass": (0.0, 1.0), "k_alpha": (0.0, 1.0),
+           "k_alpha_i": (1e-4, 1.0), "K_x": (1.0, 200.0), "D_x": (0.0, 200.0), "y0": (-1.0, 1.0),
+           "z0": (0.3, 3.0)}
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    """What to sample. ``ranges`` maps a name of ``PARAMS`` to (lo, hi): uniform
+    samples, or a grid of ``grid[name]`` points. Names not given keep their default."""
+
+    ranges: dict = dataclasses.field(default_factory=dict)
+    samples: int = 64
+    grid: dict = dataclasses.field(default_factory=dict)
+    seed: int = 0
+    duration: float | None = None  # s; default: Task 1 up to the end of Zone 2
+    table: dict = dataclasses.field(default_factory=dict)  # explicit samples: name -> values
+
+    def __post_init__(self):
+        if self.table:
+            lens = {len(v) for v in self.table.values()}
+            if len(lens) != 1 or 0 in lens:
+                raise ValueError("table: every column needs the same, non-zero length")
+            for name, col in self.table.items():
+                if name not in PARAMS:
+                    raise ValueError(f"unknown sweep parameter {name!r} (known: {', '.join(PARAMS)})")
+                blo, bhi = _BOUNDS[name]
+                if not np.all((np.asarray(col) >= blo) & (np.asarray(col) <= bhi)):
+                    raise ValueError(f"table {name}: values must be within [{blo}, {bhi}]")
+            if self.ranges or self.grid:
+                raise ValueError("give either a table of samples or ranges, not both")
+        for name, r in self.ranges.items():
+            if name not in PARAMS:
+                raise ValueError(f"unknown sweep parameter {name!r} (known: {', '.join(PARAMS)})")
+            lo, hi = r
+            if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+                raise ValueError(f"{name}: range {lo}:{hi} must be finite with lo <= hi")
+            blo, bhi = _BOUNDS[name]
+            if lo < blo or hi > bhi:
+                raise ValueError(f"{name}: range {lo}:{hi} is outside [{blo}, {bhi}]"
+                                 + (" (mu = 0 needs a frictionless model of its own)" if name == "mu" else ""))
+        for name, k in self.grid.items():
+            if name not in self.ranges:
+                raise ValueError(f"grid parameter {name!r} has no range")
+            if int(k) < 1:
+                raise ValueError(f"grid {name}: the number of points must be >= 1, got {k}")
+        if not self.grid and int(self.samples) < 1:
+            raise ValueError(f"samples must be >= 1, got {self.samples}")
+        if self.duration is not None and not self.duration > 0:
+            raise ValueError(f"duration must be > 0, got {self.duration}")
+
+    @property
+    def n(self) -> int:
+        if self.table:
+            return len(next(iter(self.table.values())))
+        if self.grid:
+            return int(np.prod([int(k) for k in self.grid.values()])) * (int(self.samples) if self.random_names else 1)
+        return int(self.samples)
+
+    @property
+    def random_names(self):
+        return [k for k in self.ranges if k not in self.grid]
+
+    def draw(self) -> dict:
+        """name -> (n,) float64 array of every parameter, in a fixed order."""
+        if self.table:
+            return {k: np.asarray(self.table.get(k, np.full(self.n, PARAMS[k][0])), dtype=np.float64)
+                    for k in PARAMS}
+        rng = np.random.default_rng(self.seed)
+        if self.grid:
+            axes = [np.linspace(*self.ranges[k], int(self.grid[k])) for k in self.grid]
+            pts = np.array(list(itertools.product(*axes)))
+            reps = int(self.samples) if self.random_names else 1
+            pts = np.repeat(pts, reps, axis=0)
+            out = {k: pts[:, i] for i, k in enumerate(self.grid)}
+        else:
+            out = {}
+        n = self.n
+        for name in PARAMS:  # fixed order: the same seed gives the same samples
+            if name in out:
+                continue
+            if name in self.ranges:
+                lo, hi = self.ranges[name]
+                out[name] = rng.uniform(lo, hi, n)
+            else:
+                out[name] = np.full(n, PARAMS[name][0])
+        return {k: out[k] for k in PARAMS}
+
+    def fingerprint(self) -> str:
+        blob = json.dumps({"table": {k: list(map(float, v)) for k, v in sorted(self.table.items())},
+                           "ranges": {k: list(v) for k, v in sorted(self.ranges.items())},
+                           "grid": dict(sorted(self.grid.items())), "samples": self.samples,
+                           "seed": self.seed, "duration": self.duration}, sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# ----------------------------------------------------------------------------- model batches
+def _model_fields(mj_model, names):
+    out = {}
+    for n in names:
+        if n.startswith("stat."):
+            out[n] = np.asarray(getattr(mj_model.stat, n[5:]))
+        else:
+            out[n] = np.asarray(getattr(mj_model, n))
+    return out
+
+
+def varied_fields(params: Params, spec: SweepSpec, mjx_model) -> list:
+    """The mjx.Model fields that differ across the sweep's samples.
+
+    Found by compiling probe variants at the ends of every range, and comparing
+    every array of the MjModel with the nominal one.
+    """
+    nominal = model_mod.build_spec(params, model_mod.Variant()).compile()
+    names = [n for n in dir(nominal) if not n.startswith("_")
+             and isinstance(getattr(nominal, n), np.ndarray)]
+    probes = []
+    ends = {k: (min(v), max(v)) for k, v in spec.table.items()} if spec.table else spec.ranges
+    # Any value off the default changes the model, even if every sample has it.
+    varied = [k for k in (*MASS_PARAMS, "mu") if k in ends
+              and (ends[k][0] != PARAMS[k][0] or ends[k][1] != PARAMS[k][0])]
+    for pick in (0, 1):
+        kw = {k: ends[k][pick] for k in varied}
+        if kw:
+            probes.append(model_mod.build_spec(params, model_mod.Variant(**kw)).compile())
+    mx_fields = {f.name for f in dataclasses.fields(mjx_model)}
+    out = []
+    for n in names:
+        if any(not np.array_equal(getattr(nominal, n), getattr(m, n)) for m in probes):
+            if n in mx_fields:
+                out.append(n)
+            # otherwise MJX has no such field (e.g. dof_length): nothing to batch
+    for s in ("meaninertia", "meanmass", "meansize", "extent", "center"):
+        if any(not np.array_equal(getattr(nominal.stat, s), getattr(m.stat, s)) for m in probes):
+            out.append("stat." + s)
+    return out
+
+
+def batch_models(base: model_mod.Built, params: Params, variants, fields):
+    """A batched mjx.Model and its vmap in_axes: ``fields`` stacked, the rest shared.
+
+    Each variant is compiled by MuJoCo, so derived constants (subtree masses,
+    inverse weights, ...) are its own.
+    """
+    mx = base.mjx_model
+    if not fields:
+        return mx, jax.tree.map(lambda _: None, mx)
+    only_friction = set(fields) == {"pair_friction"}
+    cols = {f: [] for f in fields}
+    for v in variants:
+        if only_friction:  # friction has no derived constants: no compile needed
+            pf = np.array(base.mj_model.pair_friction)
+            pf[[base.idx.tip_pair, base.idx.ee_pair], 0:2] = v.mu
+            cols["pair_friction"].append(pf)
+            continue
+        m = model_mod.build_spec(params, v).compile()
+        for f, a in _model_fields(m, fields).items():
+            cols[f].append(a)
+    top, stat = {}, {}
+    for f, arrs in cols.items():
+        ref = getattr(mx.stat, f[5:]) if f.startswith("stat.") else getattr(mx, f)
+        stacked = jp.asarray(np.stack(arrs), dtype=jp.asarray(ref).dtype)
+        (stat if f.startswith("stat.") else top)[f[5:] if f.startswith("stat.") else f] = stacked
+    axes = jax.tree.map(lambda _: None, mx)
+    mx_b = mx.replace(**top)
+    axes = axes.replace(**{k: 0 for k in top})
+    if stat:
+        mx_b = mx_b.replace(stat=mx.stat.replace(**stat))
+        axes = axes.replace(stat=axes.stat.replace(**{k: 0 for k in stat}))
+    return mx_b, axes
+
+
+def take(tree, axes, i):
+    """Sample i of a batched pytree with vmap ``axes`` (None: shared)."""
+    return jax.tree.map(lambda a, x: x if a is None else x[i], axes, tree,
+                        is_leaf=lambda a: a is None)
+
+
+# ----------------------------------------------------------------------------- the sweep
+def auto_chunk(n: int, n_devices: int, platform: str) -> int:
+    """Samples per chunk: 64 per CPU device (the vmap throughput cliff), 65536 per GPU."""
+    per = 64 if platform == "cpu" else 65536
+    return max(n_devices, min(per * n_devices, _round_up(n, n_devices)))
+
+
+def _round_up(x, k):
+    return -(-x // k) * k
+
+
+@dataclasses.dataclass
+class SweepResult:
+    table: dict  # name -> (n,) parameters and metrics
+    summary: dict
+
+
+class Sweep:
+    """A compiled sweep runner for one spec: build once, run chunks."""
+
+    def __init__(self, spec: SweepSpec, params: Params = Params(), chunk: int | None = None,
+                 devices=None, sample_hz: float = 10.0):
+        self.spec, self.params = spec, params
+        self.devices = list(jax.devices() if devices is None else devices)
+        nd = len(self.devices)
+        self.chunk = auto_chunk(spec.n, nd, self.devices[0].platform) if chunk is None else int(chunk)
+        if self.chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
+        self.chunk = _round_up(self.chunk, nd)  # every device gets a whole share
+        self.samples = spec.draw()
+        self.base = model_mod.build(params, model_mod.Variant())
+        self.fields = varied_fields(params, spec, self.base.mjx_model)
+        cfg = task1.Task1Config().replace(t_return=0.0)
+        self.cfg = cfg
+        duration = cfg.duration if spec.duration is None else spec.duration
+        self.ticks = max(1, int(round(params.control_hz / sample_hz)))
+        self.n_trace = max(1, int(round(duration * params.control_hz / self.ticks)))
+        self.steps_per_env = self.n_trace * self.ticks * params.substeps
+        policy = task1.make_policy(self.base.idx, self.base.mj_model.nu)
+        rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks,
+                                   fields=task1.METRIC_FIELDS)
+
+        def one(mx, pp, d0):
+            trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero())
+            return task1.metrics_jax(trace, params)
+
+        _, self.mx_axes = batch_models(self.base, params, [model_mod.Variant()], self.fields)
+        self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0)))
+        self.mesh = Mesh(np.array(self.devices), ("batch",))
+        self.compile_s = None
+
+    # inputs of one chunk
+    def _variants(self, idx):
+        s = self.samples
+        return [model_mod.Variant(mu=float(s["mu"][i]), com_offset_x=float(s["com_offset_x"][i]),
+                                  com_offset_y=float(s["com_offset_y"][i]),
+                                  plate_mass_error=float(s["plate_mass_error"][i]),
+                                  extra_mass=float(s["extra_mass"][i])) for i in idx]
+
+    def inputs(self, idx):
+        s = self.samples
+        n = len(idx)
+        mx, _ = batch_models(self.base, self.params, self._variants(idx), self.fields)
+        f32 = lambda a: jp.asarray(np.asarray(a), dtype=jp.float32)  # noqa: E731
+        bcast = lambda tree: jax.tree.map(lambda x: jp.broadcast_to(x, (n,) + jp.shape(x)), tree)  # noqa: E731
+        g = bcast(Gains())
+        K = g.impedance.K.at[:, 0].set(f32(s["K_x"][idx]))
+        D = g.impedance.D.at[:, 0].set(f32(s["D_x"][idx]))
+        g = dataclasses.replace(g, impedance=dataclasses.replace(g.impedance, K=K, D=D),
+                                sd=dataclasses.replace(g.sd, k_alpha=f32(s["k_alpha"][idx]),
+                                                       k_alpha_i=f32(s["k_alpha_i"][idx])))
+        cfg = bcast(self.cfg)
+        p0 = np.stack([np.zeros(n), s["y0"][idx], s["z0"][idx]], axis=1)
+        cfg = dataclasses.replace(cfg, p0=f32(p0))
+        arm = bcast(task1.arm_model(self.params, model_mod.Variant()))
+        qpos = np.repeat(task1.initial_qpos(self.base, self.cfg, self.params)[None], n, axis=0)
+        qpos[:, self.base.idx.qpos_root:self.base.idx.qpos_root + 3] = p0
+        d0 = jax.vmap(lambda q: task1.initial_data(self.base, self.cfg, self.params).replace(qpos=q))(
+            jp.asarray(qpos, dtype=jp.float32))
+        return self._shard(mx, self.mx_axes), self._shard((g, cfg, arm), 0), self._shard(d0, 0)
+
+    def _shard(self, tree, axes):
+        batched = NamedSharding(self.mesh, PartitionSpec("batch"))
+        shared = NamedSharding(self.mesh, PartitionSpec())
+        if not isinstance(axes, int):
+            return jax.tree.map(lambda a, x: jax.device_put(x, shared if a is None else batched),
+                                axes, tree, is_leaf=lambda a: a is None)
+        return jax.device_put(tree, batched)
+
+    def run_chunk(self, idx):
+        """Metrics (dict of (len(idx),) arrays) of the samples ``idx``."""
+        idx = np.asarray(idx)
+        pad = self.chunk - len(idx)
+        full = np.concatenate([idx, np.repeat(idx[-1:], pad)]) if pad > 0 else idx
+        args = self.inputs(full)
+        if self.compile_s is None:
+            t0 = time.perf_counter()
+            self._compiled = self._fn.lower(*args).compile()
+            self.compile_s = time.perf_counter() - t0
+        out = jax.block_until_ready(self._compiled(*args))
+        return {k: np.asarray(v)[:len(idx)] for k, v in out.items()}
+
+    def run(self, out_dir: str | None = None, resume: bool = False, progress=None) -> SweepResult:
+        """Run every chunk; with ``out_dir``, keep each finished chunk on disk."""
+        n = self.spec.n
+        chunks = [np.arange(i, min(i + self.chunk, n)) for i in range(0, n, self.chunk)]
+        fp = self.spec.fingerprint()
+        cdir = None if out_dir is None else os.path.join(out_dir, "chunks")
+        if cdir:
+            os.makedirs(cdir, exist_ok=True)
+        results = [None] * len(chunks)
+        if resume and cdir:
+            for c in range(len(chunks)):
+                path = os.path.join(cdir, f"chunk_{c:05d}.npz")
+                if os.path.exists(path):
+                    z = np.load(path)
+                    if str(z["fingerprint"]) == fp and int(z["chunk"]) == self.chunk:
+                        results[c] = {k: z[k] for k in METRICS}
+        todo = [c for c in range(len(chunks)) if results[c] is None]
+        done0 = len(chunks) - len(todo)
+        run_s = 0.0
+        for j, c in enumerate(todo):
+            t0 = time.perf_counter()
+            first = self.compile_s is None
+            results[c] = self.run_chunk(chunks[c])
+            dt = time.perf_counter() - t0 - (self.compile_s if first else 0.0)
+            run_s += dt
+            if cdir:
+                tmp = os.path.join(cdir, f".chunk_{c:05d}.tmp.npz")
+                np.savez(tmp, fingerprint=fp, chunk=self.chunk, **results[c])
+                os.replace(tmp, os.path.join(cdir, f"chunk_{c:05d}.npz"))
+            if progress is not None:
+                progress(done0 + j + 1, len(chunks))
+        table = dict(self.samples)
+        for k in METRICS:
+            table[k] = np.concatenate([r[k] for r in results])
+        ran = sum(len(chunks[c]) for c in todo)
+        return SweepResult(table=table, summary=self._summary(table, ran, run_s))
+
+    def _summary(self, table, ran, run_s):
+        ok = ~(table["flipped"] | table["nonfinite"]) & np.isfinite(table["l_star_m"])
+        ls = table["l_star_m"][ok]
+        q = {f"q{int(100 * p):02d}": float(np.quantile(ls, p)) for p in (0.05, 0.25, 0.5, 0.75, 0.95)} if ok.any() else {}
+        return {
+            "count": int(len(table["mu"])), "flip_probability": float(np.mean(table["flipped"])),
+            "slip_probability": float(np.mean(table["slipped"])),
+            "nonfinite_count": int(np.sum(table["nonfinite"])),
+            "zone2_reached_fraction": float(np.mean(np.isfinite(table["l_star_m"]))),
+            "l_star_quantiles_m": q,
+            "env_steps_per_s": (ran * self.steps_per_env / run_s) if run_s > 0 else None,
+            "steps_per_env": self.steps_per_env, "compile_s": self.compile_s, "run_s": run_s,
+            "chunk": self.chunk, "devices": len(self.devices),
+            "platform": self.devices[0].platform, "varied_model_fields": self.fields,
+            "fingerprint": self.spec.fingerprint(), "seed": self.spec.seed,
+        }
+
+
+FLAGS = ("flipped", "slipped", "contact_lost", "nonfinite")
+
+
+def assert_same_results(a: dict, b: dict, rtol=2e-4, atol=2e-5):
+    """Two sweep tables agree, to float tolerance, wherever the physics is not chaotic.
+
+    Once a tip slips, the run is chaotic: a different batch shape rounds
+    floats differently, and that can decide whether the vehicle then pitches
+    past the flip threshold. So ``slipped`` must agree everywhere. The other
+    flags must agree where nothing slipped, and the metrics where no flag
+    is set.
+    """
+    np.testing.assert_array_equal(a["slipped"], b["slipped"], err_msg="slipped")
+    calm = ~np.asarray(a["slipped"])
+    for k in FLAGS:
+        np.testing.assert_array_equal(np.asarray(a[k])[calm], np.asarray(b[k])[calm], err_msg=k)
+    ok = ~np.any([a[k] for k in FLAGS], axis=0)
+    for k in METRICS:
+        if k not in FLAGS:
+            np.testing.assert_allclose(np.asarray(a[k])[ok], np.asarray(b[k])[ok], rtol=rtol, atol=atol,
+                                       equal_nan=True, err_msg=k)
+
+
+def write_table(path_npz: str, path_csv: str, table: dict):
+    np.savez_compressed(path_npz, **table)
+    names = list(table)
+    with open(path_csv, "w") as f:
+        f.write(",".join(names) + "\n")
+        for i in range(len(table[names[0]])):
+            f.write(",".join(_fmt(table[k][i]) for k in names) + "\n")
+
+
+def _fmt(x):
+    if isinstance(x, (bool, np.bool_)):
+        return "1" if x else "0"
+    return "" if not np.isfinite(x) else f"{float(x):.6g}"
