@@ -195,7 +195,7 @@ def varied_fields(params: Params, spec: SweepSpec, mjx_model) -> list:
     return out
 
 
-def batch_models(base: model_mod.Built, params: Params, variants, fields):
+def batch_models(base: model_mod.Built, params: Params, variants, fields, options=None):
     """A batched mjx.Model and its vmap in_axes: ``fields`` stacked, the rest shared.
 
     Each variant is compiled by MuJoCo, so derived constants (subtree masses,
@@ -212,7 +212,7 @@ def batch_models(base: model_mod.Built, params: Params, variants, fields):
             pf[[base.idx.tip_pair, base.idx.ee_pair], 0:2] = v.mu
             cols["pair_friction"].append(pf)
             continue
-        m = model_mod.build_spec(params, v).compile()
+        m = model_mod.build_spec(params, v, **(options or {})).compile()
         for f, a in _model_fields(m, fields).items():
             cols[f].append(a)
     top, stat = {}, {}
@@ -256,8 +256,11 @@ class Sweep:
     """A compiled sweep runner for one spec: build once, run chunks."""
 
     def __init__(self, spec: SweepSpec, params: Params = Params(), chunk: int | None = None,
-                 devices=None, sample_hz: float = 10.0):
+                 devices=None, sample_hz: float = 10.0, iterations: int | None = None,
+                 ls_iterations: int | None = None):
         self.spec, self.params = spec, params
+        # solver options (None: the MJCF's), for speed studies
+        self.options = {"iterations": iterations, "ls_iterations": ls_iterations}
         self.devices = list(jax.devices() if devices is None else devices)
         nd = len(self.devices)
         self.chunk = auto_chunk(spec.n, nd, self.devices[0].platform) if chunk is None else int(chunk)
@@ -265,7 +268,7 @@ class Sweep:
             raise ValueError(f"chunk must be >= 1, got {self.chunk}")
         self.chunk = _round_up(self.chunk, nd)  # every device gets a whole share
         self.samples = spec.draw()
-        self.base = model_mod.build(params, model_mod.Variant())
+        self.base = model_mod.build(params, model_mod.Variant(), **self.options)
         self.fields = varied_fields(params, spec, self.base.mjx_model)
         cfg = task1.Task1Config().replace(t_return=0.0)
         self.cfg = cfg
@@ -297,7 +300,7 @@ class Sweep:
     def inputs(self, idx):
         s = self.samples
         n = len(idx)
-        mx, _ = batch_models(self.base, self.params, self._variants(idx), self.fields)
+        mx, _ = batch_models(self.base, self.params, self._variants(idx), self.fields, self.options)
         f32 = lambda a: jp.asarray(np.asarray(a), dtype=jp.float32)  # noqa: E731
         bcast = lambda tree: jax.tree.map(lambda x: jp.broadcast_to(x, (n,) + jp.shape(x)), tree)  # noqa: E731
         g = bcast(Gains())

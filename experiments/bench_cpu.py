@@ -1,0 +1,81 @@
+"""Benchmark: batched MJX against MuJoCo C + NumPy on this CPU, side by side in one run.
+
+MJX: Task 1 (the full cascade, eq. 7 and the arm's PD) vmapped over B
+environments; B > 64 runs in chunks of 64, as ``aerobull sweep`` does. The peer:
+the same controllers in NumPy (experiments/c_reference.py), stepping
+``mujoco.mj_step``, one process per CPU core (multiprocessing). Both simulate the
+same seconds of Task 1 (approach, press, contact). Medians of --repeats; ratios
+in the last column. Also prints compile time and peak memory.
+
+    python experiments/bench_cpu.py [--batches 1,16,64,256,1024] [--seconds 6]
+"""
+
+import argparse
+import multiprocessing as mp
+import os
+import resource
+import statistics
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+
+def _c_worker(args):
+    import c_reference
+
+    seconds, n_runs = args
+    steps = 0
+    t0 = time.perf_counter()
+    for i in range(n_runs):
+        steps += c_reference.run(mu=0.3 + 0.6 * i / max(n_runs, 1), seconds=seconds)["steps"]
+    return steps, time.perf_counter() - t0
+
+
+def c_reference_throughput(seconds, procs, runs_per_proc):
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(procs) as pool:
+        pool.map(_c_worker, [(0.2, 1)] * procs)  # warm-up: imports and the first model build
+        t0 = time.perf_counter()
+        res = pool.map(_c_worker, [(seconds, runs_per_proc)] * procs)
+        wall = time.perf_counter() - t0
+    return sum(s for s, _ in res) / wall
+
+
+def mjx_throughput(B, seconds, chunk):
+    import jax
+
+    from aerobull_jax import sweeps
+
+    spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=B, duration=seconds)
+    sw = sweeps.Sweep(spec, chunk=min(chunk, B))
+    r = sw.run()
+    return r.summary["env_steps_per_s"], sw.compile_s, sw.chunk
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batches", default="1,16,64,256,1024")
+    ap.add_argument("--seconds", type=float, default=6.0)
+    ap.add_argument("--chunk", type=int, default=64)
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args()
+    procs = os.cpu_count()
+    c = [c_reference_throughput(a.seconds, procs, 2) for _ in range(a.repeats)]
+    c_med = statistics.median(c)
+    print(f"CPU: {procs} cores; {a.seconds:g} s of Task 1 per environment; median of {a.repeats}")
+    print(f"MuJoCo C + NumPy, {procs} processes: {c_med:,.0f} steps/s "
+          f"(runs: {', '.join(f'{x:,.0f}' for x in c)})")
+    print(f"{'B':>6}{'chunk':>7}{'MJX env-steps/s':>17}{'ratio to C':>12}{'compile s':>11}")
+    for B in (int(x) for x in a.batches.split(",")):
+        runs = [mjx_throughput(B, a.seconds, a.chunk) for _ in range(a.repeats)]
+        tput = statistics.median(r[0] for r in runs)
+        print(f"{B:>6}{runs[0][2]:>7}{tput:>17,.0f}{tput / c_med:>12.2f}{runs[0][1]:>11.1f}", flush=True)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak memory of the MJX process: {peak:,.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
