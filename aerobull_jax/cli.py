@@ -121,6 +121,17 @@ def _positive(name, x):
         raise UserError(f"{name} must be > 0, got {x:g}")
 
 
+def _check_mu(mu):
+    if mu < 0:
+        raise UserError(f"--mu (friction) must be >= 0, got {mu:g}")
+
+
+def _check_sample_hz(hz):
+    _positive("--sample-hz", hz)
+    if 100.0 % hz:
+        raise UserError(f"--sample-hz must divide the 100 Hz control rate, got {hz:g}")
+
+
 def cmd_task1(args) -> int:
     import numpy as np
 
@@ -129,12 +140,10 @@ def cmd_task1(args) -> int:
     from aerobull_jax.params import Params
     from aerobull_jax.tasks import task1
 
-    if args.mu < 0:
-        raise UserError(f"--mu (friction) must be >= 0, got {args.mu:g}")
-    for name in ("k_alpha", "k_alpha_i", "push_force", "sample_hz"):
+    _check_mu(args.mu)
+    for name in ("k_alpha", "k_alpha_i", "push_force"):
         _positive("--" + name.replace("_", "-"), getattr(args, name))
-    if 100.0 % args.sample_hz:
-        raise UserError(f"--sample-hz must divide the 100 Hz control rate, got {args.sample_hz:g}")
+    _check_sample_hz(args.sample_hz)
     cfg = task1.Task1Config().replace(f_push=args.push_force)
     if args.duration is not None:
         _positive("--duration", args.duration)
@@ -292,15 +301,12 @@ def cmd_task2(args) -> int:
 
 
 def _check_task2_args(args):
-    if args.mu < 0:
-        raise UserError(f"--mu (friction) must be >= 0, got {args.mu:g}")
+    _check_mu(args.mu)
     if args.mu == 0:
         raise UserError("--mu 0: Task 2 needs friction at the wall to hold the displaced CoM")
     if not 0 < args.force <= 10:
         raise UserError(f"--force must be in (0, 10] N (the arm servos' limit), got {args.force:g}")
-    _positive("--sample-hz", args.sample_hz)
-    if 100.0 % args.sample_hz:
-        raise UserError(f"--sample-hz must divide the 100 Hz control rate, got {args.sample_hz:g}")
+    _check_sample_hz(args.sample_hz)
 
 
 def _identify_l_star(args, params):

@@ -35,7 +35,18 @@ def _c_worker(args):
 
 
 def c_reference_throughput(seconds, procs, runs_per_proc):
+    # One BLAS thread per process: the peer gets one core each, not threads that fight.
+    for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[k] = "1"
     ctx = mp.get_context("spawn")
+    try:
+        return _pool_run(ctx, seconds, procs, runs_per_proc)
+    finally:
+        for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.pop(k, None)
+
+
+def _pool_run(ctx, seconds, procs, runs_per_proc):
     with ctx.Pool(procs) as pool:
         pool.map(_c_worker, [(0.2, 1)] * procs)  # warm-up: imports and the first model build
         t0 = time.perf_counter()
@@ -63,7 +74,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
     procs = os.cpu_count()
-    c = [c_reference_throughput(a.seconds, procs, 2) for _ in range(a.repeats)]
+    c = [c_reference_throughput(a.seconds, procs, 4) for _ in range(a.repeats)]
     c_med = statistics.median(c)
     print(f"CPU: {procs} cores; {a.seconds:g} s of Task 1 per environment; median of {a.repeats}")
     print(f"MuJoCo C + NumPy, {procs} processes: {c_med:,.0f} steps/s "
