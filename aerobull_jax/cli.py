@@ -175,7 +175,7 @@ def cmd_task1(args) -> int:
                    L_m=params.L, l_ideal_m=params.l_ideal, stroke_m=params.stroke, files=files)
     write_summary(out, _jsonable(summary))
     _print_task1(m, run)
-    print(f"wrote task1_alpha_l.png, task1_trace.npz and summary.json to {out}")
+    print(f"wrote {', '.join(files)} and summary.json to {out}")
     return 0
 
 
