@@ -18,8 +18,6 @@ import statistics
 import sys
 import time
 
-import numpy as np
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -56,8 +54,6 @@ def _pool_run(ctx, seconds, procs, runs_per_proc):
 
 
 def mjx_throughput(B, seconds, chunk):
-    import jax
-
     from aerobull_jax import sweeps
 
     spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=B, duration=seconds)

@@ -7,7 +7,7 @@ from mujoco import mjx
 
 from aerobull_jax import model
 from aerobull_jax.control.allocation import allocate, wrench_of
-from aerobull_jax.params import G, Params
+from aerobull_jax.params import G
 
 
 def _ctrl(idx, nu, thrust, alpha, l):

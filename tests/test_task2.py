@@ -9,7 +9,7 @@ import pytest
 from aerobull_jax import model
 from aerobull_jax.control.arm import ArmModel, fk, gravity_torque, ik
 from aerobull_jax.params import G, Params
-from aerobull_jax.tasks import task1, task2
+from aerobull_jax.tasks import task2
 
 P = Params()
 

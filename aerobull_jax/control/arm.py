@@ -67,9 +67,8 @@ def fk(arm: ArmModel, q):
 def gravity_torque(arm: ArmModel, q, g_xz):
     """N m, joint torques that hold the arm still against gravity g_xz (m/s^2, plate x-z)."""
     q1, q12 = q[0], q[0] + q[1]
-    u1 = jp.array([jp.cos(q1), -jp.sin(q1)])
-    u2 = jp.array([jp.cos(q12), -jp.sin(q12)])
-    d1 = jp.array([-jp.sin(q1), -jp.cos(q1)])  # d(u1)/dq1
+    # derivatives of the beams' unit vectors (cos q, -sin q) with respect to their angles
+    d1 = jp.array([-jp.sin(q1), -jp.cos(q1)])
     d2 = jp.array([-jp.sin(q12), -jp.cos(q12)])
     # Jacobians of the three point masses: beam 1 middle, beam 2 middle, tool.
     J1 = jp.stack([0.5 * arm.L1 * d1, jp.zeros(2)], axis=1)
