@@ -69,21 +69,27 @@ def _progress(msg):
 
 
 # ----------------------------------------------------------------------------- statics
-def cmd_statics(args) -> int:
+def run_statics(out, params, G0, T2) -> dict:
+    """The statics figures in ``out``; returns the statics summary (with the file names)."""
     from aerobull_jax import plots, statics
+
+    t0 = time.perf_counter()
+    s = statics.summary(G0, T2)
+    s["L_m"] = params.L
+    s["l_ideal_m"] = float(statics.l_ideal(params.L, params.m_S, params.m))
+    s["files"] = [os.path.basename(plots.force_com(out, G0, T2)),
+                  os.path.basename(plots.force_arm(out, T2))]
+    s["run_s"] = time.perf_counter() - t0
+    return s
+
+
+def cmd_statics(args) -> int:
     from aerobull_jax.params import Params
 
     if args.G0 <= 0 or args.T2 <= 0:
         raise UserError("aerobull statics: --G0 and --T2 must be > 0")
     out = prepare_out(args.out)
-    t0 = time.perf_counter()
-    s = statics.summary(args.G0, args.T2)
-    p = checked(Params)
-    s["L_m"] = p.L
-    s["l_ideal_m"] = float(statics.l_ideal(p.L, p.m_S, p.m))
-    s["files"] = [os.path.basename(plots.force_com(out, args.G0, args.T2)),
-                  os.path.basename(plots.force_arm(out, args.T2))]
-    s["run_s"] = time.perf_counter() - t0
+    s = run_statics(out, checked(Params), args.G0, args.T2)
     write_summary(out, s)
     print(f"f_c(r_l=0.5) = {s['fc_at_rl_half_N']:.3f} N = {s['fc_over_T2_at_rl_half']:.3f} T2"
           f"   (seed: 0.65 T2)")
@@ -133,23 +139,29 @@ def _check_sample_hz(hz):
 
 
 def cmd_task1(args) -> int:
-    import numpy as np
-
-    from aerobull_jax import model, plots
-    from aerobull_jax.control.cascade import Gains
     from aerobull_jax.params import Params
-    from aerobull_jax.tasks import task1
 
     _check_mu(args.mu)
     for name in ("k_alpha", "k_alpha_i", "push_force"):
         _positive("--" + name.replace("_", "-"), getattr(args, name))
     _check_sample_hz(args.sample_hz)
-    cfg = task1.Task1Config().replace(f_push=args.push_force)
     if args.duration is not None:
         _positive("--duration", args.duration)
-    duration = cfg.duration if args.duration is None else args.duration
     out = prepare_out(args.out)
-    params = checked(Params)
+    run_task1(args, checked(Params), out)
+    return 0
+
+
+def run_task1(args, params, out) -> dict:
+    """Run Task 1 and write its files; returns its summary dict."""
+    import numpy as np
+
+    from aerobull_jax import model, plots
+    from aerobull_jax.control.cascade import Gains
+    from aerobull_jax.tasks import task1
+
+    cfg = task1.Task1Config().replace(f_push=args.push_force)
+    duration = cfg.duration if args.duration is None else args.duration
     variant = checked(model.Variant, mu=args.mu)
     gains = Gains().with_sd(args.k_alpha, args.k_alpha_i)
     _progress(f"task 1 on {args.engine}: mu = {args.mu:g}, k_alpha = {args.k_alpha:g} m/rad, "
@@ -173,10 +185,11 @@ def cmd_task1(args) -> int:
                    push_force_N=args.push_force, duration_s=duration, engine=args.engine,
                    compile_s=run.compile_s, run_s=run.run_s,
                    L_m=params.L, l_ideal_m=params.l_ideal, stroke_m=params.stroke, files=files)
-    write_summary(out, _jsonable(summary))
+    summary = _jsonable(summary)
+    write_summary(out, summary)
     _print_task1(m, run)
     print(f"wrote {', '.join(files)} and summary.json to {out}")
-    return 0
+    return summary
 
 
 def _print_task1(m, run):
@@ -412,43 +425,29 @@ def cmd_sweep(args) -> int:
 # ----------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args) -> int:
     """Statics, Task 1 and Task 2, every figure, and figures/REPORT.md."""
-    import numpy as np
-
-    from aerobull_jax import model, plots, report, statics
-    from aerobull_jax.control.cascade import Gains
+    from aerobull_jax import report, statics
     from aerobull_jax.params import Params
-    from aerobull_jax.tasks import task1
 
     t_start = time.perf_counter()
     out = prepare_out(args.out)
     params = checked(Params)
-    # statics
-    st = statics.summary()
-    plots.force_com(out)
-    plots.force_arm(out)
-    # task 1
-    out1 = prepare_out(os.path.join(out, "task1"))
-    _progress("Task 1 (MJX): compiling and running...")
-    r1 = task1.run(params, model.Variant(mu=0.5), Gains())
-    np.savez_compressed(os.path.join(out1, "task1_trace.npz"), **r1.trace)
-    plots.task1_alpha_l(out1, r1.trace, task1.zones(r1.trace), r1.metrics, title="Task 1, $\\mu$ = 0.5")
-    write_summary(out1, _jsonable(dict(r1.metrics, mu=0.5, compile_s=r1.compile_s, run_s=r1.run_s)))
-    _print_task1(r1.metrics, r1)
-    # task 2, at Task 1's l*
+    st = run_statics(out, params, statics.G0, statics.T2)
+    # Task 1 and Task 2 with the defaults of their commands, as a user runs them
+    defaults = {name: build_parser().parse_args([name]) for name in ("task1", "task2")}
+    s1 = run_task1(defaults["task1"], params, prepare_out(os.path.join(out, "task1")))
     out2 = prepare_out(os.path.join(out, "task2"))
-    l_star = r1.metrics["l_end_zone2_m"]
+    l_star = s1["l_end_zone2_m"]  # where Task 1's plate settled
     _check_l_star(params, l_star)
-    t2args = argparse.Namespace(force=5.0, mu=0.5, sample_hz=50.0, video=False)
-    s2 = run_task2(t2args, params, l_star, out2)
+    s2 = run_task2(defaults["task2"], params, l_star, out2)
     frame = os.path.join(out2, "task2_frame.png")
     if os.path.exists(frame):
         import shutil
 
         shutil.copy(frame, os.path.join(out, "task2_frame.png"))
-    rows = report.rows(st, r1.metrics, s2)
+    rows = report.rows(st, s1, s2)
     total_s = time.perf_counter() - t_start
     report.write(os.path.join(out, "REPORT.md"), rows, total_s)
-    summary = _jsonable({"statics": st, "task1": r1.metrics, "task2": s2,
+    summary = _jsonable({"statics": st, "task1": s1, "task2": s2,
                          "report": [r._asdict() for r in rows],
                          "all_pass": all(r.passed for r in rows), "wall_s": total_s})
     write_summary(out, summary)
@@ -458,8 +457,6 @@ def cmd_reproduce(args) -> int:
           f"wrote {os.path.join(out, 'REPORT.md')}")
     return 0 if summary["all_pass"] else 1
 
-
-# ----------------------------------------------------------------------------- parser
 
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
