@@ -37,6 +37,8 @@ ROTORS = {
 }
 FRONT = (1, 2, 6, 7)
 BACK = (3, 4, 5, 8)
+#: Contact pairs against the wall; a variant's mu is their friction.
+WALL_PAIRS = ("tip_wall", "ee_wall")
 
 
 def mjcf_path() -> str:
@@ -233,16 +235,15 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     pb.ipos = [-p.m_arm * stowed_arm_com_x(p, L1, L2) / (p.m_S - p.m_arm), 0, 0]
     pb.inertia = _box_inertia(m_plate, p.l_S, 0.10, 0.02)
 
-    for name in ("tip_wall", "ee_wall"):
+    for name in WALL_PAIRS:
         spec.pair(name).friction = [v.mu, v.mu, 0.005, 0.0001, 0.0001]
-    pair = spec.pair("tip_wall")
     # mu = 0 is a frictionless contact, condim 1. A pyramidal cone with mu = 0 is
     # degenerate: MJX then loses the contact, and the C engine silently floors mu.
     # A condim-1 model has fewer constraint rows, so it cannot be stacked in
     # one batch with models that have friction.
     if v.mu == 0:
-        pair.condim = 1
-        spec.pair("ee_wall").condim = 1
+        for name in WALL_PAIRS:
+            spec.pair(name).condim = 1
     return spec
 
 

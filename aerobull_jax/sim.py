@@ -1,8 +1,8 @@
 """Closed-loop rollouts: MJX in one ``lax.scan``, and the MuJoCo C engine as an oracle.
 
-Both engines run the *same* jitted controller tick (``tick``): it takes the raw
-qpos/qvel, the time and the tip force, and returns the actuator controls. Only
-the physics differ.
+Both engines run the *same* controller tick (``_tick``): it takes the raw
+qpos/qvel, the time and the wall forces on the tip and the end effector, and
+returns the actuator controls. Only the physics differ.
 
 Timing: the controllers run at ``Params.control_hz`` (100 Hz, as in the seed)
 with zero-order hold. The physics step is ``Params.dt`` = 2 ms, 5 steps per
@@ -185,6 +185,12 @@ def sample(p: Params, t, meas: Measurement, tip_force, info, flags: Flags, qpos)
         tau_arm=info["tau_arm"], thrust=info["thrust"], phase=info["phase"],
         flipped=flags.flipped, slipped=flags.slipped, contact_lost=flags.contact_lost,
         nonfinite=flags.nonfinite)
+
+
+def sampling(p: Params, duration: float, sample_hz: float) -> tuple:
+    """(control ticks per trace sample, trace samples) for ``duration`` s sampled at ``sample_hz``."""
+    ticks = max(1, int(round(p.control_hz / sample_hz)))
+    return ticks, max(1, int(round(duration * p.control_hz / ticks)))
 
 
 # ----------------------------------------------------------------------------- policies

@@ -30,6 +30,7 @@ import time
 
 import jax
 import jax.numpy as jp
+import mujoco
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -203,13 +204,14 @@ def batch_models(base: model_mod.Built, params: Params, variants, fields, option
     """
     mx = base.mjx_model
     if not fields:
-        return mx, jax.tree.map(lambda _: None, mx)
+        return mx, model_axes(mx, fields)
     only_friction = set(fields) == {"pair_friction"}
+    wall = [mujoco.mj_name2id(base.mj_model, mujoco.mjtObj.mjOBJ_PAIR, n) for n in model_mod.WALL_PAIRS]
     cols = {f: [] for f in fields}
     for v in variants:
         if only_friction:  # friction has no derived constants: no compile needed
             pf = np.array(base.mj_model.pair_friction)
-            pf[[base.idx.tip_pair, base.idx.ee_pair], 0:2] = v.mu
+            pf[wall, 0:2] = v.mu
             cols["pair_friction"].append(pf)
             continue
         m = model_mod.build_spec(params, v, **(options or {})).compile()
@@ -220,13 +222,21 @@ def batch_models(base: model_mod.Built, params: Params, variants, fields, option
         ref = getattr(mx.stat, f[5:]) if f.startswith("stat.") else getattr(mx, f)
         stacked = jp.asarray(np.stack(arrs), dtype=jp.asarray(ref).dtype)
         (stat if f.startswith("stat.") else top)[f[5:] if f.startswith("stat.") else f] = stacked
-    axes = jax.tree.map(lambda _: None, mx)
     mx_b = mx.replace(**top)
-    axes = axes.replace(**{k: 0 for k in top})
     if stat:
         mx_b = mx_b.replace(stat=mx.stat.replace(**stat))
+    return mx_b, model_axes(mx, fields)
+
+
+def model_axes(mx, fields):
+    """vmap in_axes of a model batched by ``batch_models``: 0 for ``fields``, None elsewhere."""
+    axes = jax.tree.map(lambda _: None, mx)
+    top = [f for f in fields if not f.startswith("stat.")]
+    stat = [f[5:] for f in fields if f.startswith("stat.")]
+    axes = axes.replace(**{k: 0 for k in top})
+    if stat:
         axes = axes.replace(stat=axes.stat.replace(**{k: 0 for k in stat}))
-    return mx_b, axes
+    return axes
 
 
 def take(tree, axes, i):
@@ -273,8 +283,7 @@ class Sweep:
         cfg = task1.Task1Config().replace(t_return=0.0)
         self.cfg = cfg
         duration = cfg.duration if spec.duration is None else spec.duration
-        self.ticks = max(1, int(round(params.control_hz / sample_hz)))
-        self.n_trace = max(1, int(round(duration * params.control_hz / self.ticks)))
+        self.ticks, self.n_trace = sim.sampling(params, duration, sample_hz)
         self.steps_per_env = self.n_trace * self.ticks * params.substeps
         policy = task1.make_policy(self.base.idx, self.base.mj_model.nu)
         rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks,
@@ -284,7 +293,8 @@ class Sweep:
             trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero())
             return task1.metrics_jax(trace, params)
 
-        _, self.mx_axes = batch_models(self.base, params, [model_mod.Variant()], self.fields)
+        self.mx_axes = model_axes(self.base.mjx_model, self.fields)
+        self._d0 = task1.initial_data(self.base, self.cfg, params)
         self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0)))
         self.mesh = Mesh(np.array(self.devices), ("batch",))
         self.compile_s = None
@@ -315,8 +325,7 @@ class Sweep:
         arm = bcast(task1.arm_model(self.params, model_mod.Variant()))
         qpos = np.repeat(task1.initial_qpos(self.base, self.cfg, self.params)[None], n, axis=0)
         qpos[:, self.base.idx.qpos_root:self.base.idx.qpos_root + 3] = p0
-        d0 = jax.vmap(lambda q: task1.initial_data(self.base, self.cfg, self.params).replace(qpos=q))(
-            jp.asarray(qpos, dtype=jp.float32))
+        d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=jp.float32))
         return self._shard(mx, self.mx_axes), self._shard((g, cfg, arm), 0), self._shard(d0, 0)
 
     def _shard(self, tree, axes):

@@ -74,7 +74,7 @@ class Task1State:
                           t_contact=jp.zeros(()), cascade=CascadeState.zero())
 
 
-def _minjerk(s):
+def minjerk(s):
     """Minimum-jerk profile on [0, 1] and its derivative."""
     s = jp.clip(s, 0.0, 1.0)
     return s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
@@ -88,7 +88,7 @@ def flight_setpoint(cfg: Task1Config, gains: Gains, p: Params, t, pressing):
     """
     x_contact = p.x_wall - p.x_tip  # base x at which the tip touches the wall
     p_pre = jp.array([x_contact - cfg.gap, cfg.p0[1], cfg.p0[2]])
-    s, ds = _minjerk(t / cfg.t_approach)
+    s, ds = minjerk(t / cfg.t_approach)
     p_app = cfg.p0 + s * (p_pre - cfg.p0)
     v_app = ds / cfg.t_approach * (p_pre - cfg.p0)
     depth = cfg.gap + cfg.f_push / gains.impedance.K[0]
@@ -271,8 +271,7 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
     cfg = Task1Config() if cfg is None else cfg
     duration = cfg.duration if duration is None else float(duration)
     built = model_mod.build(params, variant)
-    ticks_per_sample = max(1, int(round(params.control_hz / sample_hz)))
-    n_samples = max(1, int(round(duration * params.control_hz / ticks_per_sample)))
+    ticks_per_sample, n_samples = sim.sampling(params, duration, sample_hz)
     policy = make_policy(built.idx, built.mj_model.nu)
     pp = policy_params(params, variant, gains, cfg)
     if engine == "c":

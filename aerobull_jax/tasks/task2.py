@@ -88,7 +88,7 @@ def ee_target(p: Params, l, gap):
 def arm_reference(cfg: Task2Config, p: Params, arm: ArmModel, t, meas: Measurement, st: Task2State):
     stow = jp.array([p.q_stow1, p.q_stow2])
     q_pre = ik(arm, ee_target(p, meas.l, cfg.ee_gap))
-    s, _ = task1._minjerk((t - st.t_phase) / cfg.t_extend)
+    s, _ = task1.minjerk((t - st.t_phase) / cfg.t_extend)
     q_des = jp.where(st.phase == EXTEND, stow + s * (q_pre - stow), stow)
     ramp = jp.clip((t - st.t_phase) / cfg.t_ramp, 0.0, 1.0)
     pushing = st.phase == PUSH
@@ -130,7 +130,7 @@ def make_policy(idx: model_mod.Index, nu: int):
 
 
 # ----------------------------------------------------------------------------- metrics
-def metrics(trace, p: Params, cfg_l_target: float) -> dict:
+def metrics(trace, p: Params) -> dict:
     """Steady-state and peak numbers of one scenario's trace (NumPy)."""
     t = np.asarray(trace["t"])
     phase = np.asarray(trace["phase"])
@@ -213,9 +213,7 @@ def run(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu
     builts = {k: model_mod.build(params, v) for k, (v, _) in sc.items()}
     cfgs = {k: c.replace(f_arm=f_arm) for k, (_, c) in sc.items()}
     b0 = builts["a"]
-    ticks = max(1, int(round(params.control_hz / sample_hz)))
-    duration = cfgs["a"].duration
-    n = max(1, int(round(duration * params.control_hz / ticks)))
+    ticks, n = sim.sampling(params, cfgs["a"].duration, sample_hz)
     policy = make_policy(b0.idx, b0.mj_model.nu)
     rollout = sim.make_rollout(b0, policy, n, ticks)
     batched = jax.jit(jax.vmap(rollout, in_axes=(0, None, 0, 0, None)))
@@ -231,7 +229,7 @@ def run(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu
     trace = jax.tree.map(np.asarray, jax.block_until_ready(trace))
     run_s = time.perf_counter() - t0
     traces = {k: jax.tree.map(lambda x: x[i], trace) for i, k in enumerate(SCENARIOS)}
-    mets = {k: metrics(traces[k], params, float(cfgs[k].l_target)) for k in SCENARIOS}
+    mets = {k: metrics(traces[k], params) for k in SCENARIOS}
     return Task2Run(traces, mets, compile_s, run_s, l_star)
 
 
