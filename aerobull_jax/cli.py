@@ -422,6 +422,137 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- tune
+def _dist(text):
+    """'uniform:lo:hi' or a single value -> (lo, hi)."""
+    parts = text.split(":")
+    if parts[0] == "uniform" and len(parts) == 3:
+        lo, hi = (_finite_float(x) for x in parts[1:])
+    elif len(parts) == 1:
+        lo = hi = _finite_float(parts[0])
+    else:
+        raise argparse.ArgumentTypeError(f"a distribution is uniform:LO:HI or one value, got {text!r}")
+    return lo, hi
+
+
+def _gain_pair(text):
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected k_alpha,k_alpha_i, got {text!r}")
+    k = tuple(_finite_float(x) for x in parts)
+    if min(k) <= 0:
+        raise argparse.ArgumentTypeError(f"gains must be > 0, got {text!r}")
+    return k
+
+
+def cmd_tune(args) -> int:
+    if args.x64:  # before any array exists
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+    import dataclasses
+
+    import numpy as np
+
+    from aerobull_jax import plots, sweeps, tuning
+    from aerobull_jax.params import Params
+
+    for name in ("samples", "eval_samples"):
+        if getattr(args, name) < 1:
+            raise UserError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.steps < 0:
+        raise UserError(f"--steps must be >= 0, got {args.steps}")
+    _positive("--lr", args.lr)
+    _positive("--clip", args.clip)
+    _positive("--fd-h", args.fd_h)
+    if args.duration is not None:
+        _positive("--duration", args.duration)
+    lo, hi = args.mu_dist
+    _check_mu(lo)
+    ranges = {"mu": (lo, hi)}
+    for k in ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass"):
+        if getattr(args, k) is not None:
+            ranges[k] = getattr(args, k)
+    train = checked(sweeps.SweepSpec, ranges=ranges, samples=args.samples, seed=args.seed,
+                    duration=args.duration)
+    held_out = checked(sweeps.SweepSpec, ranges=ranges, samples=args.eval_samples,
+                       seed=args.seed + 1_000_003, duration=args.duration)
+    out = prepare_out(args.out)
+    params = checked(Params, **({} if args.l_rate is None else {"l_rate": args.l_rate}))
+    theta0 = tuning.theta_of(*args.init)
+    _progress(f"tune ({args.mode}): {args.samples} training samples over {', '.join(ranges)}, "
+              f"{args.steps} adam steps; compiling the objective and its gradient...")
+    tuner = tuning.Tuner(train, params, mode=args.mode)
+    t0 = time.perf_counter()
+    tuner.value_and_grad(theta0)
+    compile_s = time.perf_counter() - t0
+
+    def show(step, loss, gains, gn, masked):
+        print(f"step {step:3d}  loss {loss:.5f}  k_alpha {gains['k_alpha']:.4f}  "
+              f"k_alpha_i {gains['k_alpha_i']:.4f}  |grad| {gn:.3g}"
+              + (f"  masked {masked}" if masked else ""), flush=True)
+
+    t0 = time.perf_counter()
+    res = tuner.optimize(theta0, steps=args.steps, lr=args.lr, clip=args.clip, progress=show)
+    tune_s = time.perf_counter() - t0
+    theta1 = res["theta_best"]
+    _progress("checking the gradient against central finite differences...")
+    fd = tuner.fd_check(theta0, h=args.fd_h)
+    timing = tuning.time_gradient(tuner, theta0, repeats=2)
+    initial, tuned = tuning.gains_of(theta0), tuning.gains_of(theta1)
+    # held-out evaluation: the same distribution, samples not used in training
+    _progress(f"evaluating on {args.eval_samples} held-out samples...")
+    ev = tuning.evaluate(held_out, params, [initial, tuned])
+    before, after = ev
+    change = tuning.physics_change(train, params, initial) if args.mode == "rev" else None
+    fig_traces = tuning.before_after_traces(params, [initial, tuned], mus=(lo, 0.5 * (lo + hi), hi),
+                                            duration=args.duration)
+    files = [os.path.basename(plots.tune_loss(out, res["history"])),
+             os.path.basename(plots.tune_before_after(out, fig_traces, initial, tuned))]
+    med = lambda x: float(np.nanmedian(x)) if np.isfinite(x).any() else None  # noqa: E731
+    summary = {
+        "mode": args.mode, "dtype": "float64" if args.x64 else "float32",
+        "initial_gains": initial, "tuned_gains": tuned,
+        "initial_loss": res["history"]["loss"][0], "final_loss": res["loss_best"],
+        "loss_reduction": 1.0 - res["loss_best"] / res["history"]["loss"][0],
+        "settle_time_before_s": med(before["settle_time_s"]),
+        "settle_time_after_s": med(after["settle_time_s"]),
+        "settled_before": int(np.isfinite(before["settle_time_s"]).sum()),
+        "settled_after": int(np.isfinite(after["settle_time_s"]).sum()),
+        "flip_count_eval": int(after["flipped"].sum()),
+        "over_displacement_before_m": med(before["max_over_displacement_m"]),
+        "over_displacement_after_m": med(after["max_over_displacement_m"]),
+        "flip_count_eval_before": int(before["flipped"].sum()),
+        "eval_samples": args.eval_samples,
+        "grad_fd_rel_err": fd["rel_err"], "grad_fd": fd,
+        "grad_eval_s": timing["grad_s"], "loss_eval_s": timing["loss_s"],
+        "grad_over_forward": timing["ratio"], "compile_s": compile_s, "tune_s": tune_s,
+        "rev_physics_change": change,
+        "skipped_steps": res["skipped"], "masked_last": res["history"]["masked"][-1],
+        "history": res["history"], "weights": dataclasses.asdict(tuner.weights),
+        "l_rate_m_per_s": params.l_rate,
+        "train": {"ranges": {k: list(v) for k, v in ranges.items()}, "samples": args.samples,
+                  "seed": args.seed, "duration_s": tuner.sweep.n_trace * tuner.sweep.ticks
+                  * params.control_dt},
+        "files": files,
+    }
+    summary = _jsonable(summary)
+    write_summary(out, summary)
+    print(f"loss {summary['initial_loss']:.5f} -> {summary['final_loss']:.5f} "
+          f"({100 * summary['loss_reduction']:.0f}% lower); gains k_alpha {initial['k_alpha']:.4f} -> "
+          f"{tuned['k_alpha']:.4f}, k_alpha_i {initial['k_alpha_i']:.4f} -> {tuned['k_alpha_i']:.4f}")
+    num = lambda x, scale=1.0: "-" if x is None else f"{scale * x:.2f}"  # noqa: E731
+    print(f"held-out ({args.eval_samples} samples): median settle time "
+          f"{num(summary['settle_time_before_s'])} s -> {num(summary['settle_time_after_s'])} s, "
+          f"flips {summary['flip_count_eval_before']} -> {summary['flip_count_eval']}, median max d - L "
+          f"{num(summary['over_displacement_before_m'], 1e3)} -> "
+          f"{num(summary['over_displacement_after_m'], 1e3)} mm")
+    print(f"gradient vs finite differences: relative error {fd['rel_err']:.2e}; one gradient "
+          f"{timing['grad_s']:.2f} s = {timing['ratio']:.2f} x one forward rollout")
+    print(f"wrote {', '.join(files)} and summary.json to {out}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- reproduce
 def cmd_reproduce(args) -> int:
     """Statics, Task 1 and Task 2, every figure, and figures/REPORT.md."""
@@ -537,6 +668,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="figures/sweep", help="output folder (default: figures/sweep)")
     p.set_defaults(func=cmd_sweep)
 
+    p = sub.add_parser("tune", help="tune k_alpha, k_alpha_i by gradient descent (optax), robust over friction",
+                       description="Gradient-based tuning of the self-displacement gains of eq. 7 with "
+                                   "adam: the objective (aerobull_jax/tuning.py) scores Zones 1-2 of Task 1, "
+                                   "averaged over a batch of friction and mass-asymmetry samples. Writes "
+                                   "tune_loss.png, tune_before_after.png and summary.json.")
+    p.add_argument("--mu-dist", type=_dist, default=(0.2, 0.8), metavar="uniform:LO:HI",
+                   help="training distribution of the wall friction (default uniform:0.2:0.8)")
+    for k, unit in (("com_offset_x", "m"), ("com_offset_y", "m"), ("plate_mass_error", "kg"),
+                    ("extra_mass", "kg")):
+        p.add_argument("--" + k.replace("_", "-"), dest=k, type=_range, default=None, metavar="LO:HI",
+                       help=f"uniform range of {k} in {unit} (default: none)")
+    p.add_argument("--samples", type=int, default=16, help="training samples (default 16)")
+    p.add_argument("--eval-samples", type=int, default=64, help="held-out samples (default 64)")
+    p.add_argument("--steps", type=int, default=50, help="adam steps (default 50)")
+    p.add_argument("--lr", type=_finite_float, default=0.05, help="adam step size in log-gain (default 0.05)")
+    p.add_argument("--clip", type=_finite_float, default=1.0, help="gradient clipping norm (default 1)")
+    p.add_argument("--mode", choices=("fwd", "rev"), default="fwd",
+                   help="forward mode through the full solver (default), or reverse mode with "
+                        "1 solver iteration")
+    p.add_argument("--init", type=_gain_pair, default=(0.05, 0.085), metavar="K_ALPHA,K_ALPHA_I",
+                   help="initial gains (default 0.05,0.085)")
+    p.add_argument("--seed", type=int, default=0, help="training-sample seed (default 0)")
+    p.add_argument("--duration", type=_finite_float, default=None,
+                   help="simulated time per sample in s (default: to the end of Zone 2, 19 s)")
+    p.add_argument("--fd-h", type=_finite_float, default=1e-2,
+                   help="finite-difference step in log-gain (default 0.01)")
+    p.add_argument("--l-rate", type=_finite_float, default=None,
+                   help="plate speed limit in m/s (default 0.04; it sets the fastest possible settle)")
+    p.add_argument("--x64", action="store_true", help="run in float64 (slower; for gradient checks)")
+    p.add_argument("--out", default="figures/tune", help="output folder (default: figures/tune)")
+    p.set_defaults(func=cmd_tune)
+
     p = sub.add_parser("reproduce", help="the main job: statics, Task 1, Task 2 and REPORT.md",
                        description="Reproduce the seed: the statics figures, Task 1, Task 2 at Task 1's "
                                    "l*, the rendered still, and REPORT.md: each seed number, the measured "
@@ -549,7 +712,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _join_negative_values(argv):
     """'--com-offset-x -0.01:0.01' -> '--com-offset-x=-0.01:0.01': argparse would take the
     value for an option."""
-    opts = {"--" + k.replace("_", "-") for k in RANGE_OPTS}
+    opts = {"--" + k.replace("_", "-") for k in RANGE_OPTS} | {"--mu-dist"}
     out, i = [], 0
     while i < len(argv):
         if argv[i] in opts and i + 1 < len(argv) and argv[i + 1].startswith("-") \
@@ -563,9 +726,10 @@ def _join_negative_values(argv):
 
 
 def main(argv=None) -> int:
-    from aerobull_jax import render
+    from aerobull_jax import devices, render
 
     render.choose_backend()  # before anything imports mujoco
+    devices.expose_cpu_cores()  # before JAX starts: a CPU sweep shards over every core
     parser = build_parser()
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:

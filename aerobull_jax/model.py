@@ -39,6 +39,8 @@ FRONT = (1, 2, 6, 7)
 BACK = (3, 4, 5, 8)
 #: Contact pairs against the wall; a variant's mu is their friction.
 WALL_PAIRS = ("tip_wall", "ee_wall")
+#: Landing-gear pairs against the floor, kept only with ``floor_contacts=True``.
+FLOOR_PAIRS = tuple(f"foot{i}_floor" for i in range(1, 5))
 
 
 def mjcf_path() -> str:
@@ -155,10 +157,21 @@ def _rotor_pos(p: Params, i: int):
 
 
 def build_spec(params: Params = Params(), variant: Variant = Variant(),
-               iterations: int | None = None, ls_iterations: int | None = None) -> mujoco.MjSpec:
-    """The vehicle and world for ``params``, with ``variant``'s errors applied."""
+               iterations: int | None = None, ls_iterations: int | None = None,
+               floor_contacts: bool = False) -> mujoco.MjSpec:
+    """The vehicle and world for ``params``, with ``variant``'s errors applied.
+
+    ``floor_contacts`` keeps the four foot/floor pairs of the MJCF. Every task
+    starts in hover and never lands, so by default they are dropped: MJX
+    evaluates every pair on every step, whether or not it touches, and these
+    four were 16 of the 28 constraint rows, about 30% of a CPU step. A run
+    that falls toward the floor is flagged instead (``sim.Health.floor_z``).
+    """
     p, v = params, variant
     spec = mujoco.MjSpec.from_string(_xml_text())
+    if not floor_contacts:
+        for name in FLOOR_PAIRS:
+            spec.delete(spec.pair(name))
     spec.option.timestep = p.dt
     if iterations is not None:
         spec.option.iterations = int(iterations)
@@ -204,7 +217,8 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
 
     # Actuators of the tilt and the plate.
     tilt = spec.joint("tilt")
-    tilt.range = [p.alpha_min, p.alpha_max]
+    # the stops sit beyond the servo's range, so that alpha = alpha_max is held by the servo
+    tilt.range = [p.alpha_min - p.tilt_stop_margin, p.alpha_max + p.tilt_stop_margin]
     tilt.armature = p.servo_armature
     spec.actuator("tilt").ctrlrange = [p.alpha_min, p.alpha_max]
     _set_position_gains(spec.actuator("tilt"), p.servo_kp, p.servo_kv)
@@ -290,9 +304,10 @@ class Built:
 
 
 def build(params: Params = Params(), variant: Variant = Variant(), *,
-          iterations: int | None = None, ls_iterations: int | None = None) -> Built:
-    """Compile a variant with MuJoCo and put it on the JAX device."""
-    spec = build_spec(params, variant, iterations, ls_iterations)
+          iterations: int | None = None, ls_iterations: int | None = None,
+          floor_contacts: bool = False) -> Built:
+    """Compile a variant with MuJoCo and put it on the JAX device (see ``build_spec``)."""
+    spec = build_spec(params, variant, iterations, ls_iterations, floor_contacts)
     mj_model = spec.compile()
     return Built(mj_model, mjx.put_model(mj_model), index(mj_model))
 

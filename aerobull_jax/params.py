@@ -89,6 +89,7 @@ class Params:
     # --- tilt servo (seed: alpha in [-90, 90] deg) ---
     alpha_min: float = _field(-math.pi / 2, "rad, lower tilt limit (seed)")
     alpha_max: float = _field(math.pi / 2, "rad, upper tilt limit (seed); also the PI target")
+    tilt_stop_margin: float = _field(math.radians(2.0), "rad, mechanical tilt stops this far beyond the commanded [alpha_min, alpha_max] (a servo held on its stop chatters, and so do its gradients)")
     alpha_rate: float = _field(3.0, "rad/s, servo slew rate (chosen, about 170 deg/s)")
     servo_kp: float = _field(2.0, "N m/rad, servo position gain")
     servo_kv: float = _field(0.08, "N m s/rad, servo damping")
@@ -99,6 +100,7 @@ class Params:
     plate_kp: float = _field(4000.0, "N/m, plate position gain (a stiff lead screw: the arm's 5 N push moves it 1 mm)")
     plate_kv: float = _field(120.0, "N s/m, plate damping (about critical for 1 kg)")
     plate_armature: float = _field(0.1, "kg, reflected lead-screw inertia")
+    l_margin: float = _field(0.002, "m, software limit of the plate command short of the far end stop (a servo held against a stop chatters, and so do its gradients)")
 
     # --- 2-DoF arm on the plate (seed Fig. 8a; masses and pose chosen, arm light, tool heavy) ---
     m_link: float = _field(0.02, "kg, each of the two arm beams (chosen: a light arm, as the seed assumes)")
@@ -138,7 +140,7 @@ class Params:
             if vals[name] <= 0:
                 raise ValueError(f"Params.{name} must be > 0, got {vals[name]}")
         for name in ("m_tilt", "h_r", "coax_gap", "mu", "servo_kv", "plate_kv",
-                     "servo_armature", "plate_armature"):
+                     "servo_armature", "plate_armature", "l_margin", "tilt_stop_margin"):
             if vals[name] < 0:
                 raise ValueError(f"Params.{name} must be >= 0, got {vals[name]}")
         if self.m_S >= self.m:
@@ -152,6 +154,9 @@ class Params:
             raise ValueError(
                 f"Params.L0 gives a plate stroke of {self.stroke:.3f} m, shorter than the ideal "
                 f"l* = m L / m_S = {self.l_ideal:.3f} m (stroke = L + L0 - l_S/2)")
+        if self.l_max < self.l_ideal:
+            raise ValueError(f"Params.l_margin leaves a plate command limit of {self.l_max:.3f} m, "
+                             f"short of the ideal l* = {self.l_ideal:.3f} m")
         if not self.alpha_min < 0 < self.alpha_max <= math.pi / 2 + 1e-9:
             raise ValueError("Params.alpha_max must be in (0, pi/2] and alpha_min < 0")
         if self.x_wall <= self.L + self.L0:
@@ -165,6 +170,11 @@ class Params:
     def stroke(self):
         """m, plate travel limit ``L + L0 - l_S/2`` (seed, Sec. IV-B)."""
         return self.L + self.L0 - 0.5 * self.l_S
+
+    @property
+    def l_max(self):
+        """m, largest plate command: the stroke less the software margin ``l_margin``."""
+        return self.stroke - self.l_margin
 
     @property
     def l_ideal(self):

@@ -11,8 +11,10 @@ constant (it needs dt <= tc/2) and the tilt servo (about 40 rad/s).
 
 The trace is sampled every ``ticks_per_sample`` control ticks. Health flags
 (``flipped``, ``slipped``, ``contact_lost``, ``nonfinite``) are checked every
-tick and latch. A flipped or non-finite run freezes at its last good state
-(its "done"), so it cannot slow or poison the rest of a vmapped batch.
+tick and latch; ``flipped`` means the vehicle is lost, tilted past
+``Health.flip_deg`` or down near the floor. A flipped or non-finite run
+freezes at its last good state (its "done"), so it cannot slow or poison the
+rest of a vmapped batch.
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ class Health:
     """Thresholds of the health flags."""
 
     flip_deg: float = 35.0  # deg, tilt of z_B from vertical that counts as flipped
+    # m, base height that also counts as flipped (lost): the feet would be 5 cm off the
+    # floor, and the floor contacts are off in the tasks (model.build_spec)
+    floor_z: float = 0.15
     slip_ratio: float = 0.95  # |f_t| / (mu f_n) at which the tip counts as sliding
     slip_speed: float = 0.01  # m/s, and the tip moves along the wall faster than this
     f_contact: float = 0.5  # N, least normal force that counts as contact
@@ -144,7 +149,7 @@ def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Meas
     q = qpos[idx.qpos_root + 3:idx.qpos_root + 7]
     # z-component of z_B in the world (R[2, 2]) from the quaternion, scaled by |q|^2.
     zz = q[0] ** 2 - q[1] ** 2 - q[2] ** 2 + q[3] ** 2
-    flipped = zz < cos_flip * jp.sum(q * q)
+    flipped = (zz < cos_flip * jp.sum(q * q)) | (qpos[idx.qpos_root + 2] < health.floor_z)
     finite = jp.all(jp.isfinite(qpos)) & jp.all(jp.isfinite(qvel))
     nonfinite = ~finite | jp.any(jp.abs(qvel) > health.v_diverged)
     # Tip velocity along the wall (y, z), for the slip test.
@@ -209,7 +214,7 @@ def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate):
 # ----------------------------------------------------------------------------- MJX
 def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample: int,
                  health: Health = Health(), progress: Callable | None = None,
-                 fields: tuple | None = None):
+                 fields: tuple | None = None, remat: bool = False):
     """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0) -> (trace, final)``.
 
     Pure and jittable; wrap it in ``jax.jit`` and ``jax.vmap`` as needed. The
@@ -221,6 +226,9 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     oracle must see the same clock. ``progress(i)``, if given, is called from
     the compiled loop with the number of samples done (for a terminal display).
     ``fields`` keeps only those trace fields (a sweep needs a few, not all).
+    ``remat`` rematerializes each control tick under reverse-mode autodiff, so
+    the tape holds one carry per tick instead of every intermediate of its
+    physics steps.
     """
     record = TRACE_FIELDS if fields is None else tuple(fields)
     idx = built.idx
@@ -251,8 +259,10 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             rec = sample(p, t, meas, f_tip, info, flags_new, d.qpos)
             return (d_new, pstate_new, flags_new, k + 1), {f: rec[f] for f in record}
 
+        tick_fn = jax.checkpoint(tick) if remat else tick
+
         def chunk(carry, i):
-            carry, recs = jax.lax.scan(tick, carry, None, length=ticks_per_sample)
+            carry, recs = jax.lax.scan(tick_fn, carry, None, length=ticks_per_sample)
             if progress is not None:  # about 50 reports a run: each one costs a host round trip
                 every = max(1, n_samples // 50)
                 report = ((i + 1) % every == 0) | (i + 1 == n_samples)

@@ -165,13 +165,14 @@ def _model_fields(mj_model, names):
     return out
 
 
-def varied_fields(params: Params, spec: SweepSpec, mjx_model) -> list:
+def varied_fields(params: Params, spec: SweepSpec, mjx_model, options=None) -> list:
     """The mjx.Model fields that differ across the sweep's samples.
 
     Found by compiling probe variants at the ends of every range, and comparing
     every array of the MjModel with the nominal one.
     """
-    nominal = model_mod.build_spec(params, model_mod.Variant()).compile()
+    options = options or {}
+    nominal = model_mod.build_spec(params, model_mod.Variant(), **options).compile()
     names = [n for n in dir(nominal) if not n.startswith("_")
              and isinstance(getattr(nominal, n), np.ndarray)]
     probes = []
@@ -182,7 +183,7 @@ def varied_fields(params: Params, spec: SweepSpec, mjx_model) -> list:
     for pick in (0, 1):
         kw = {k: ends[k][pick] for k in varied}
         if kw:
-            probes.append(model_mod.build_spec(params, model_mod.Variant(**kw)).compile())
+            probes.append(model_mod.build_spec(params, model_mod.Variant(**kw), **options).compile())
     mx_fields = {f.name for f in dataclasses.fields(mjx_model)}
     out = []
     for n in names:
@@ -267,10 +268,12 @@ class Sweep:
 
     def __init__(self, spec: SweepSpec, params: Params = Params(), chunk: int | None = None,
                  devices=None, sample_hz: float = 10.0, iterations: int | None = None,
-                 ls_iterations: int | None = None):
+                 ls_iterations: int | None = None, floor_contacts: bool = False,
+                 remat: bool = False):
         self.spec, self.params = spec, params
-        # solver options (None: the MJCF's), for speed studies
-        self.options = {"iterations": iterations, "ls_iterations": ls_iterations}
+        # model options (None: the MJCF's solver settings), for speed studies
+        self.options = {"iterations": iterations, "ls_iterations": ls_iterations,
+                        "floor_contacts": floor_contacts}
         self.devices = list(jax.devices() if devices is None else devices)
         nd = len(self.devices)
         self.chunk = auto_chunk(spec.n, nd, self.devices[0].platform) if chunk is None else int(chunk)
@@ -279,7 +282,7 @@ class Sweep:
         self.chunk = _round_up(self.chunk, nd)  # every device gets a whole share
         self.samples = spec.draw()
         self.base = model_mod.build(params, model_mod.Variant(), **self.options)
-        self.fields = varied_fields(params, spec, self.base.mjx_model)
+        self.fields = varied_fields(params, spec, self.base.mjx_model, self.options)
         cfg = task1.Task1Config().replace(t_return=0.0)
         self.cfg = cfg
         duration = cfg.duration if spec.duration is None else spec.duration
@@ -287,7 +290,8 @@ class Sweep:
         self.steps_per_env = self.n_trace * self.ticks * params.substeps
         policy = task1.make_policy(self.base.idx, self.base.mj_model.nu)
         rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks,
-                                   fields=task1.METRIC_FIELDS)
+                                   fields=task1.METRIC_FIELDS, remat=remat)
+        self.rollout = rollout  # (mx, params, pp, d0, state0) -> (trace, final); tuning reuses it
 
         def one(mx, pp, d0):
             trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero())
@@ -311,7 +315,8 @@ class Sweep:
         s = self.samples
         n = len(idx)
         mx, _ = batch_models(self.base, self.params, self._variants(idx), self.fields, self.options)
-        f32 = lambda a: jp.asarray(np.asarray(a), dtype=jp.float32)  # noqa: E731
+        # JAX's default float: float32, or float64 under jax_enable_x64 (gradient checks)
+        f32 = lambda a: jp.asarray(np.asarray(a), dtype=float)  # noqa: E731
         bcast = lambda tree: jax.tree.map(lambda x: jp.broadcast_to(x, (n,) + jp.shape(x)), tree)  # noqa: E731
         g = bcast(Gains())
         K = g.impedance.K.at[:, 0].set(f32(s["K_x"][idx]))
@@ -325,7 +330,7 @@ class Sweep:
         arm = bcast(task1.arm_model(self.params, model_mod.Variant()))
         qpos = np.repeat(task1.initial_qpos(self.base, self.cfg, self.params)[None], n, axis=0)
         qpos[:, self.base.idx.qpos_root:self.base.idx.qpos_root + 3] = p0
-        d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=jp.float32))
+        d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=self._d0.qpos.dtype))
         return self._shard(mx, self.mx_axes), self._shard((g, cfg, arm), 0), self._shard(d0, 0)
 
     def _shard(self, tree, axes):
@@ -336,12 +341,18 @@ class Sweep:
                                 axes, tree, is_leaf=lambda a: a is None)
         return jax.device_put(tree, batched)
 
-    def run_chunk(self, idx):
-        """Metrics (dict of (len(idx),) arrays) of the samples ``idx``."""
+    def run_chunk(self, idx, pp_map=None):
+        """Metrics (dict of (len(idx),) arrays) of the samples ``idx``.
+
+        ``pp_map``, if given, edits the batched policy parameters (gains, config,
+        arm) first; the tuner evaluates other gains with the same compiled sweep.
+        """
         idx = np.asarray(idx)
         pad = self.chunk - len(idx)
         full = np.concatenate([idx, np.repeat(idx[-1:], pad)]) if pad > 0 else idx
         args = self.inputs(full)
+        if pp_map is not None:
+            args = (args[0], pp_map(args[1]), args[2])
         if self.compile_s is None:
             t0 = time.perf_counter()
             self._compiled = self._fn.lower(*args).compile()

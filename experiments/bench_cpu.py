@@ -1,7 +1,8 @@
 """Benchmark: batched MJX against MuJoCo C + NumPy on this CPU, side by side in one run.
 
 MJX: Task 1 (the full cascade, eq. 7 and the arm's PD) vmapped over B
-environments; B > 64 runs in chunks of 64, as ``aerobull sweep`` does. The peer:
+environments, sharded over one JAX CPU device per core, in chunks of 64 per
+device, as ``aerobull sweep`` does (``--cpu-devices 1`` for one device). The peer:
 the same controllers in NumPy (experiments/c_reference.py), stepping
 ``mujoco.mj_step``, one process per CPU core (multiprocessing). Both simulate the
 same seconds of Task 1 (approach, press, contact). Medians of --repeats; ratios
@@ -54,10 +55,12 @@ def _pool_run(ctx, seconds, procs, runs_per_proc):
 
 
 def mjx_throughput(B, seconds, chunk):
+    import jax
+
     from aerobull_jax import sweeps
 
     spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=B, duration=seconds)
-    sw = sweeps.Sweep(spec, chunk=min(chunk, B))
+    sw = sweeps.Sweep(spec, chunk=min(chunk * len(jax.devices()), B))
     r = sw.run()
     return r.summary["env_steps_per_s"], sw.compile_s, sw.chunk
 
@@ -66,13 +69,19 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--batches", default="1,16,64,256,1024")
     ap.add_argument("--seconds", type=float, default=6.0)
-    ap.add_argument("--chunk", type=int, default=64)
+    ap.add_argument("--chunk", type=int, default=64, help="MJX samples per chunk and CPU device")
+    ap.add_argument("--cpu-devices", type=int, default=None,
+                    help="JAX CPU devices for MJX (default: one per core, as `aerobull sweep` does)")
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
-    procs = os.cpu_count()
+    from aerobull_jax import devices
+
+    n_dev = devices.expose_cpu_cores(a.cpu_devices)  # before JAX starts
+    procs = devices.cpu_cores()
     c = [c_reference_throughput(a.seconds, procs, 4) for _ in range(a.repeats)]
     c_med = statistics.median(c)
-    print(f"CPU: {procs} cores; {a.seconds:g} s of Task 1 per environment; median of {a.repeats}")
+    print(f"CPU: {procs} cores; {a.seconds:g} s of Task 1 per environment; median of {a.repeats}; "
+          f"MJX sharded over {n_dev} JAX CPU device(s)")
     print(f"MuJoCo C + NumPy, {procs} processes: {c_med:,.0f} steps/s "
           f"(runs: {', '.join(f'{x:,.0f}' for x in c)})")
     print(f"{'B':>6}{'chunk':>7}{'MJX env-steps/s':>17}{'ratio to C':>12}{'compile s':>11}")

@@ -127,13 +127,13 @@ class NumpyTask1:
         active = sd_enable and sd_tc >= self.t_c and not home
         ea = p.alpha_max - alpha
         l_raw = self.k_a * ea + self.k_ai * st["sd_e_int"]
-        winding = (l_raw >= p.stroke and ea > 0) or (l_raw <= 0.0 and ea < 0)
+        winding = (l_raw >= p.l_max and ea > 0) or (l_raw <= 0.0 and ea < 0)
         sd_e = st["sd_e_int"] + ea * dt if active and not winding else st["sd_e_int"]
         if home:
             sd_e = 0.0
         if c["l_fixed"] >= 0:
             l_raw = float(c["l_fixed"])
-        l_cmd = min(max(l_raw, 0.0), p.stroke) if active else 0.0
+        l_cmd = min(max(l_raw, 0.0), p.l_max) if active else 0.0
         lstep = p.l_rate * dt
         l_ref = st["l_ref"] + min(max(l_cmd - st["l_ref"], -lstep), lstep)
         # --- arm: joint PD to the stowed pose, with gravity compensation

@@ -18,12 +18,20 @@
 
   Contacts are explicit pairs only (every geom has contype = conaffinity = 0):
   frame tip against the wall, arm end effector against the wall, and four feet
-  against the floor.
+  against the floor. The builder drops the foot pairs unless asked for them
+  (model.build(floor_contacts=True)): the tasks fly, and MJX pays for every pair
+  on every step.
+
+  eulerdamp is off: the only joint damping is the arm's 0.001 N m s/rad, which
+  explicit Euler integrates stably at dt = 2 ms, and the implicit form costs an
+  extra factorization of the mass matrix on every step.
 -->
 <mujoco model="aerobull">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="Euler" cone="pyramidal" solver="Newton"
-          iterations="20" ls_iterations="10" tolerance="1e-8"/>
+          iterations="20" ls_iterations="10" tolerance="1e-8">
+    <flag eulerdamp="disable"/>
+  </option>
   <size memory="1M"/>
 
   <visual>
@@ -89,9 +97,10 @@
       <geom name="foot3" type="sphere" pos="-0.06 0.08 -0.1" size="0.01"/>
       <geom name="foot4" type="sphere" pos="-0.06 -0.08 -0.1" size="0.01"/>
 
-      <!-- back rotors 3, 4, 5, 8 on one frame, tilting together about y_B by alpha -->
+      <!-- back rotors 3, 4, 5, 8 on one frame, tilting together about y_B by alpha; the
+           servo's range is the seed's [-90, 90] deg, the stops are 2 deg beyond it -->
       <body name="tilt_frame" pos="-0.076 0 0.05">
-        <joint name="tilt" type="hinge" axis="0 1 0" range="-1.5707963268 1.5707963268" armature="0.001"/>
+        <joint name="tilt" type="hinge" axis="0 1 0" range="-1.6057029118 1.6057029118" armature="0.001"/>
         <inertial pos="0 0 0" mass="0.2" diaginertia="0.0015 0.0001 0.0015"/>
         <geom name="tilt_bar" type="capsule" fromto="0 -0.15 0 0 0.15 0" size="0.006"/>
         <site name="rotor3" pos="0 0.15 0.015"/>

@@ -56,9 +56,10 @@ def test_pi_is_gated_on_stable_contact():
 
 def test_pi_anti_windup_at_the_stroke():
     big = float(P.stroke / G_SD.k_alpha_i) + 10.0  # command well past the stroke
-    l_ref, st = self_displacement(G_SD, P, meas(alpha=0.2), ref(), state(e_int=big, l_ref=P.stroke))
+    l_ref, st = self_displacement(G_SD, P, meas(alpha=0.2), ref(), state(e_int=big, l_ref=P.l_max))
     assert float(st.e_int) == pytest.approx(big, rel=1e-6)
-    assert float(l_ref) == pytest.approx(P.stroke)
+    # the command stops at the software limit, l_margin short of the end stop
+    assert float(l_ref) == pytest.approx(P.l_max) and P.l_max == pytest.approx(P.stroke - 0.002)
 
 
 def test_plate_home_resets_and_l_fixed_overrides():

@@ -18,10 +18,11 @@ def _ctrl(idx, nu, thrust, alpha, l):
     return ctrl
 
 
-def test_xml_matches_params_defaults(built):
+def test_xml_matches_params_defaults(params):
     # The packaged XML and the builder agree: the defaults of Params are in the file.
     raw = mujoco.MjModel.from_xml_path(model.mjcf_path())
-    m = built.mj_model
+    m = model.build(params, floor_contacts=True).mj_model
+    assert m.opt.disableflags == raw.opt.disableflags
     for name in ("body_mass", "body_ipos", "body_inertia", "body_pos", "site_pos", "geom_pos",
                  "geom_size", "jnt_range", "actuator_gear", "actuator_ctrlrange",
                  "actuator_gainprm", "actuator_biasprm", "pair_friction", "dof_armature"):
@@ -165,8 +166,12 @@ def test_only_intended_contacts(built):
     assert np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)
     pairs = {frozenset((m.geom(int(m.pair_geom1[i])).name, m.geom(int(m.pair_geom2[i])).name))
              for i in range(m.npair)}
-    assert pairs == ({frozenset(("tip", "wall")), frozenset(("ee", "wall"))}
-                     | {frozenset((f"foot{i}", "floor")) for i in range(1, 5)})
+    wall = {frozenset(("tip", "wall")), frozenset(("ee", "wall"))}
+    assert pairs == wall  # the tasks fly: no floor pairs unless asked for
+    m = model.build(floor_contacts=True).mj_model
+    pairs = {frozenset((m.geom(int(m.pair_geom1[i])).name, m.geom(int(m.pair_geom2[i])).name))
+             for i in range(m.npair)}
+    assert pairs == wall | {frozenset((f"foot{i}", "floor")) for i in range(1, 5)}
 
 
 @pytest.mark.parametrize("L", [0.05, 0.2])

@@ -94,18 +94,19 @@ def test_results_do_not_depend_on_the_chunk_size(sweep4, tmp_path):
         np.testing.assert_allclose(res_r.table[k], res2.table[k], equal_nan=True, err_msg=k)
 
 
-def test_two_device_shard_equals_one_device(tmp_path):
+def test_sharded_runs_on_1_2_and_4_devices_agree(tmp_path):
+    # 4 JAX CPU devices (on any number of cores); the 4-sample chunk is sharded 4, 2 and 1 ways
     code = r"""
 import json, sys, numpy as np, jax
 from aerobull_jax import sweeps
-assert len(jax.devices()) == 2
+assert len(jax.devices()) == 4
 spec = sweeps.SweepSpec(table=json.loads(sys.argv[1]), duration=12.0)
 one = sweeps.Sweep(spec, chunk=4, devices=jax.devices()[:1]).run().table
-two = sweeps.Sweep(spec, chunk=4).run().table
-sweeps.assert_same_results(two, one)
+for n in (2, 4):
+    sweeps.assert_same_results(sweeps.Sweep(spec, chunk=4, devices=jax.devices()[:n]).run().table, one)
 print("ok")
 """
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     r = subprocess.run([sys.executable, "-c", code, json.dumps(TABLE)], env=env, capture_output=True,
                        text=True)
     assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr[-1500:]

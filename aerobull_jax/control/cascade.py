@@ -32,9 +32,9 @@ class Gains:
     def with_sd(self, k_alpha=None, k_alpha_i=None) -> "Gains":
         sd = self.sd
         if k_alpha is not None:
-            sd = dataclasses.replace(sd, k_alpha=jp.asarray(k_alpha, dtype=jp.float32))
+            sd = dataclasses.replace(sd, k_alpha=jp.asarray(k_alpha, dtype=float))
         if k_alpha_i is not None:
-            sd = dataclasses.replace(sd, k_alpha_i=jp.asarray(k_alpha_i, dtype=jp.float32))
+            sd = dataclasses.replace(sd, k_alpha_i=jp.asarray(k_alpha_i, dtype=float))
         return dataclasses.replace(self, sd=sd)
 
 

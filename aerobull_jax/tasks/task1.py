@@ -32,7 +32,7 @@ ALPHA_REACHED_DEG = 89.0  # the seed's "alpha ~ 90 deg"; l_at_alpha90 is read he
 
 
 def _f(x):
-    return dataclasses.field(default_factory=lambda: jp.asarray(x, dtype=jp.float32))
+    return dataclasses.field(default_factory=lambda: jp.asarray(x, dtype=float))
 
 
 @jax.tree_util.register_dataclass
@@ -52,7 +52,7 @@ class Task1Config:
     l_fixed: jax.Array = _f(-1.0)  # m, drive the plate to this l instead of eq. 7; < 0: eq. 7
 
     def replace(self, **kw) -> "Task1Config":
-        return dataclasses.replace(self, **{k: jp.asarray(v, dtype=jp.float32) for k, v in kw.items()})
+        return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
 
     @property
     def duration(self) -> float:

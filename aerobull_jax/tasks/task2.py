@@ -37,7 +37,7 @@ STEADY_S = 2.0  # s, the end of PUSH over which steady values are averaged
 
 
 def _f(x):
-    return dataclasses.field(default_factory=lambda: jp.asarray(x, dtype=jp.float32))
+    return dataclasses.field(default_factory=lambda: jp.asarray(x, dtype=float))
 
 
 @jax.tree_util.register_dataclass
@@ -53,7 +53,7 @@ class Task2Config:
     ee_gap: jax.Array = _f(0.01)  # m, pre-contact stand-off of the end effector
 
     def replace(self, **kw) -> "Task2Config":
-        return dataclasses.replace(self, **{k: jp.asarray(v, dtype=jp.float32) for k, v in kw.items()})
+        return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
 
     @property
     def duration(self) -> float:

@@ -1,0 +1,310 @@
+"""Gradient-based tuning of the self-displacement gains (k_alpha, k_alpha_i) with optax,
+robust over a distribution of wall friction and mass asymmetry.
+
+The objective scores the self-displacement phase of Task 1 (Zones 1 and 2,
+``Task1Config.t_sd`` long). For one sample, with d = (m_S/m) l the CoM
+displacement the controller believes in, and every integral over that phase
+divided by its length T (so each term is a time average):
+
+    J = w_alpha  1/T int ((alpha_max - alpha) / alpha_max)^2 dt     shape of the approach to 90 deg
+      + w_settle 1/T int sigmoid((alpha_s - alpha) / tau) dt          time not yet settled (tau = 0.5 deg)
+      + w_over   1/T int ((d - L)^+ / s_d)^2 dt                        CoM past the front rotors
+      + w_safe   1/T int ((d - d_safe)^+ / s_d)^2 dt                   past what friction holds
+      + w_effort 1/T int (l_dot / l_rate)^2 dt                         plate effort
+
+``sigmoid((alpha_s - alpha)/tau)`` is a smooth indicator of "alpha below
+alpha_s = 88 deg" (the settle threshold of ``task1.metrics_jax``), so the
+settle term is a differentiable settle time divided by T. The squared-error
+term alone would not do: it is dominated by the first seconds, which the
+plate's rate limit fixes whatever the gains, and a slow creep over the last
+few degrees costs it almost nothing.
+
+``d_safe = L + margin * mu f_n L0 / (m g)`` is the quasi-static limit of the
+project notes (tip friction mu f_n holding the moment of d - L about the tip),
+with only ``margin`` of the friction cone spent. mu is the sample's true
+friction: the objective is a training-time score, the controller never sees it.
+
+Weights (``Weights``): settling counts most; a CoM held s_d = 5 mm past L for
+the whole phase costs as much as never settling, because past L alpha is
+already at 90 deg, so every millimetre there buys nothing and spends the
+friction margin that keeps the vehicle from flipping (the seed's own run ends
+5 mm past L); past d_safe the cost is ten times that; the squared alpha error
+and the effort only shape the approach.
+
+The expected value is the mean over a batch of samples (a ``SweepSpec``).
+Samples flagged ``flipped`` or ``nonfinite`` are masked out of the mean and
+its gradient, and the mask is reported.
+
+Gains are kept positive by optimizing theta = log(k_alpha, k_alpha_i).
+
+Gradients:
+- ``mode="fwd"`` (default): ``jax.jacfwd``, one tangent per gain, through the
+  full MJX solver (its ``while_loop`` included) at the MJCF's iterations.
+- ``mode="rev"``: ``jax.grad``. MJX 3.17's solver is a ``while_loop`` unless
+  ``opt.iterations == 1``, so this mode runs the physics with one Newton
+  iteration (warm-started), and rematerializes each control tick to bound
+  the tape. ``physics_change`` reports how much that changes the rollouts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax
+import jax.numpy as jp
+import numpy as np
+import optax
+
+from aerobull_jax import sweeps
+from aerobull_jax.params import G, Params
+from aerobull_jax.tasks import task1
+
+MODES = ("fwd", "rev")
+GAINS = ("k_alpha", "k_alpha_i")
+
+
+@dataclasses.dataclass(frozen=True)
+class Weights:
+    """Weights and scales of the objective's terms (see the module docstring)."""
+
+    alpha: float = 0.1  # -, squared alpha error
+    settle: float = 1.0  # -, soft time fraction with alpha below alpha_s
+    over: float = 1.0  # -, displacement past L
+    safe: float = 10.0  # -, displacement past the friction-supported d_safe
+    effort: float = 0.01  # -, plate speed
+    alpha_s: float = math.radians(task1.SETTLED_DEG)  # rad, settle threshold
+    tau: float = math.radians(0.5)  # rad, width of the soft settle indicator (at 90 deg it reads 0.02)
+    s_d: float = 0.005  # m, scale of the displacement terms
+    margin: float = 0.5  # -, share of the friction cone that d_safe may use
+
+
+def objective_terms(trace: dict, p: Params, mu, w: Weights) -> dict:
+    """The objective's weighted terms and their sum (``total``) for one trace; jittable.
+
+    ``trace`` holds ``t``, ``alpha``, ``l``, ``phase`` and ``f_n`` sampled at a
+    fixed rate; ``mu`` is the tip/wall friction of the sample.
+    """
+    sd = trace["phase"] == task1.SELF_DISPLACE
+    t = trace["t"]
+    dt = t[1] - t[0]
+    n_sd = jp.maximum(sd.sum(), 1)
+    tmean = lambda x: jp.sum(jp.where(sd, x, 0.0)) / n_sd  # noqa: E731
+    alpha, l = trace["alpha"], trace["l"]
+    d = p.m_S / p.m * l
+    d_safe = p.L + w.margin * mu * trace["f_n"] * p.L0 / (p.m * G)
+    l_dot = jp.diff(l, prepend=l[:1]) / dt
+    relu = lambda x: jp.maximum(x, 0.0)  # noqa: E731
+    terms = {
+        "alpha": w.alpha * tmean(((p.alpha_max - alpha) / p.alpha_max) ** 2),
+        "settle": w.settle * tmean(jax.nn.sigmoid((w.alpha_s - alpha) / w.tau)),
+        "over": w.over * tmean((relu(d - p.L) / w.s_d) ** 2),
+        "safe": w.safe * tmean((relu(d - d_safe) / w.s_d) ** 2),
+        "effort": w.effort * tmean((l_dot / p.l_rate) ** 2),
+    }
+    terms["total"] = sum(terms.values())
+    return terms
+
+
+def theta_of(k_alpha: float, k_alpha_i: float):
+    """log-gains from gains (m/rad, m/(rad s)); both must be > 0."""
+    if not (k_alpha > 0 and k_alpha_i > 0 and math.isfinite(k_alpha) and math.isfinite(k_alpha_i)):
+        raise ValueError(f"gains must be positive and finite, got k_alpha={k_alpha}, k_alpha_i={k_alpha_i}")
+    return jp.log(jp.asarray([k_alpha, k_alpha_i], dtype=float))
+
+
+def gains_of(theta) -> dict:
+    k = np.exp(np.asarray(theta, dtype=np.float64))
+    return {"k_alpha": float(k[0]), "k_alpha_i": float(k[1])}
+
+
+def _with_gains(pp, theta):
+    """Policy parameters of a batch with every sample's eq. 7 gains set to exp(theta)."""
+    g, cfg, arm = pp
+    n = g.sd.k_alpha.shape[0]
+    k = jp.exp(theta).astype(g.sd.k_alpha.dtype)
+    sd = dataclasses.replace(g.sd, k_alpha=jp.broadcast_to(k[0], (n,)),
+                             k_alpha_i=jp.broadcast_to(k[1], (n,)))
+    return dataclasses.replace(g, sd=sd), cfg, arm
+
+
+class Tuner:
+    """The objective over one batch of samples, its gradient, and the optax loop.
+
+    ``spec`` is the training distribution; its gain ranges, if any, are
+    overridden by the gains being tuned.
+    """
+
+    def __init__(self, spec: sweeps.SweepSpec, params: Params = Params(), weights: Weights = Weights(),
+                 mode: str = "fwd", sample_hz: float = 20.0):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        self.spec, self.params, self.weights, self.mode = spec, params, weights, mode
+        rev = mode == "rev"
+        self.sweep = sweeps.Sweep(spec, params, chunk=spec.n, sample_hz=sample_hz,
+                                  iterations=1 if rev else None, remat=rev)
+        self.args = self.sweep.inputs(np.arange(spec.n))
+        sw, tip = self.sweep, self.sweep.base.idx.tip_pair
+
+        def per_sample(theta, mx, pp, d0):
+            trace, _ = sw.rollout(mx, params, pp, d0, task1.Task1State.zero())
+            terms = objective_terms(trace, params, mx.pair_friction[tip, 0], weights)
+            return terms, task1.metrics_jax(trace, params)
+
+        def batch(theta, mx, pp, d0):
+            terms, metrics = jax.vmap(per_sample, in_axes=(None, sw.mx_axes, 0, 0))(
+                theta, mx, _with_gains(pp, theta), d0)
+            ok = ~(metrics["flipped"] | metrics["nonfinite"])
+            # where(), not a product: a flagged sample's NaN must not reach the mean
+            total = jp.where(ok, terms["total"], 0.0)
+            loss = total.sum() / jp.maximum(ok.sum(), 1)
+            aux = {"loss": loss, "terms": terms, "ok": ok, "metrics": metrics}
+            return loss, aux
+
+        self._batch = batch
+        self._loss = jax.jit(lambda th, *a: batch(th, *a)[0])
+        self._aux = jax.jit(batch)
+        if rev:
+            self._grad = jax.jit(jax.grad(batch, has_aux=True))
+        else:
+            self._grad = jax.jit(jax.jacfwd(batch, has_aux=True))
+
+    # the objective and its gradient on the training batch
+    def loss(self, theta) -> float:
+        return float(self._loss(jp.asarray(theta, dtype=float), *self.args))
+
+    def evaluate(self, theta) -> dict:
+        _, aux = self._aux(jp.asarray(theta, dtype=float), *self.args)
+        return jax.tree.map(np.asarray, aux)
+
+    def value_and_grad(self, theta):
+        """(loss, gradient (2,) in log-gain space, aux dict)."""
+        g, aux = self._grad(jp.asarray(theta, dtype=float), *self.args)
+        aux = jax.tree.map(np.asarray, aux)
+        return float(aux["loss"]), np.asarray(g), aux
+
+    def fd_check(self, theta, h: float = 1e-3) -> dict:
+        """The gradient against central finite differences of the same objective.
+
+        ``h`` is the step in log-gain space (a relative change of the gain).
+        ``rel_err`` is ||g - g_fd|| / ||g_fd||; ``rel_err_each`` is each gain's
+        |g - g_fd| over the same ||g_fd|| (a gain the objective ignores has
+        g_fd = 0, and its own relative error would mean nothing).
+        """
+        theta = np.asarray(theta, dtype=np.float64)
+        _, g, _ = self.value_and_grad(theta)
+        g_fd = np.zeros_like(g)
+        for i in range(len(theta)):
+            e = np.zeros_like(theta)
+            e[i] = h
+            g_fd[i] = (self.loss(theta + e) - self.loss(theta - e)) / (2 * h)
+        den = max(float(np.linalg.norm(g_fd)), 1e-30)
+        each = np.abs(g - g_fd) / den
+        return {"grad": g.tolist(), "grad_fd": g_fd.tolist(), "h": h,
+                "rel_err": float(np.linalg.norm(g - g_fd)) / den, "rel_err_each": each.tolist()}
+
+    def optimize(self, theta0, steps: int = 50, lr: float = 0.05, clip: float = 1.0, progress=None) -> dict:
+        """Adam on theta with gradient clipping. Returns the history and the best theta.
+
+        A step whose gradient is not finite is not applied; it is counted in
+        ``skipped``. ``progress(step, loss, gains, grad_norm, n_masked)`` is
+        called after every step.
+        """
+        opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(lr))
+        theta = jp.asarray(theta0, dtype=float)
+        state = opt.init(theta)
+        hist = {"loss": [], "k_alpha": [], "k_alpha_i": [], "grad_norm": [], "masked": []}
+        best = (math.inf, np.asarray(theta))
+        skipped = 0
+        for step in range(steps + 1):
+            loss, g, aux = self.value_and_grad(theta)
+            gains = gains_of(theta)
+            gn = float(np.linalg.norm(g))
+            masked = int((~aux["ok"]).sum())
+            for k, v in (("loss", loss), ("k_alpha", gains["k_alpha"]), ("k_alpha_i", gains["k_alpha_i"]),
+                         ("grad_norm", gn), ("masked", masked)):
+                hist[k].append(v)
+            if math.isfinite(loss) and loss < best[0]:
+                best = (loss, np.asarray(theta))
+            if progress is not None:
+                progress(step, loss, gains, gn, masked)
+            if step == steps:
+                break  # the last evaluation only scores the final theta
+            if not np.all(np.isfinite(g)):
+                skipped += 1
+                continue
+            updates, state = opt.update(jp.asarray(g, dtype=theta.dtype), state, theta)
+            theta = optax.apply_updates(theta, updates)
+        return {"history": hist, "theta_best": best[1], "loss_best": best[0],
+                "theta_final": np.asarray(theta), "skipped": skipped}
+
+
+def time_gradient(tuner: Tuner, theta, repeats: int = 3) -> dict:
+    """Median wall time (s) of one objective evaluation and of one gradient, compiled."""
+    theta = jp.asarray(theta, dtype=float)
+    tuner._loss(theta, *tuner.args).block_until_ready()
+    jax.block_until_ready(tuner._grad(theta, *tuner.args))
+
+    def med(f):
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(f())
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts))
+
+    fwd_s = med(lambda: tuner._loss(theta, *tuner.args))
+    grad_s = med(lambda: tuner._grad(theta, *tuner.args))
+    return {"loss_s": fwd_s, "grad_s": grad_s, "ratio": grad_s / fwd_s}
+
+
+def evaluate(spec: sweeps.SweepSpec, params: Params, gains_list, chunk: int | None = None,
+             iterations: int | None = None, sample_hz: float = 20.0) -> list:
+    """Task 1 metrics of every sample of ``spec`` at each gain set ({k_alpha, k_alpha_i}).
+
+    One compiled sweep serves every gain set; returns one dict of (n,) arrays per set.
+    ``iterations`` overrides the solver's (``physics_change`` uses 1).
+    """
+    sw = sweeps.Sweep(spec, params, chunk=chunk, iterations=iterations, sample_hz=sample_hz)
+    chunks = [np.arange(i, min(i + sw.chunk, spec.n)) for i in range(0, spec.n, sw.chunk)]
+    out = []
+    for g in gains_list:
+        theta = theta_of(g["k_alpha"], g["k_alpha_i"])
+        parts = [sw.run_chunk(idx, pp_map=lambda pp: _with_gains(pp, theta)) for idx in chunks]
+        out.append({k: np.concatenate([p[k] for p in parts]) for k in parts[0]})
+    return out
+
+
+def before_after_traces(params: Params, gains_list, mus, duration=None) -> dict:
+    """mu -> (trace per gain set): one vmapped run of every (mu, gains) pair."""
+    mus = [float(m) for m in mus]
+    table = {"mu": [m for _ in gains_list for m in mus],
+             "k_alpha": [g["k_alpha"] for g in gains_list for _ in mus],
+             "k_alpha_i": [g["k_alpha_i"] for g in gains_list for _ in mus]}
+    sw = sweeps.Sweep(sweeps.SweepSpec(table=table, duration=duration), params,
+                      chunk=len(table["mu"]))
+    fn = jax.jit(jax.vmap(lambda mx, pp, d0: sw.rollout(mx, params, pp, d0, task1.Task1State.zero())[0],
+                          in_axes=(sw.mx_axes, 0, 0)))
+    trace = jax.tree.map(np.asarray, fn(*sw.inputs(np.arange(len(table["mu"])))))
+    n = len(mus)
+    return {mu: tuple({k: v[g * n + j] for k, v in trace.items()} for g in range(len(gains_list)))
+            for j, mu in enumerate(mus)}
+
+
+def physics_change(spec: sweeps.SweepSpec, params: Params, gains: dict) -> dict:
+    """How much one solver iteration (reverse mode's physics) changes Task 1 at ``gains``.
+
+    Largest absolute differences over the samples of ``spec`` between the MJCF's
+    solver iterations and one, for l*, the settle time, alpha in Zone 2 and the
+    largest over-displacement; and how many samples change a flag.
+    """
+    full, = evaluate(spec, params, [gains])
+    one, = evaluate(spec, params, [gains], iterations=1)
+    out = {}
+    for k, unit in (("l_star_m", "m"), ("settle_time_s", "s"), ("alpha_zone2_deg", "deg"),
+                    ("max_over_displacement_m", "m")):
+        d = np.abs(np.asarray(full[k]) - np.asarray(one[k]))
+        out[f"max_abs_diff_{k}"] = float(np.nanmax(d)) if np.isfinite(d).any() else None
+    out["flag_changes"] = int(sum((np.asarray(full[f]) != np.asarray(one[f])).sum() for f in sweeps.FLAGS))
+    return out
