@@ -712,7 +712,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _join_negative_values(argv):
     """'--com-offset-x -0.01:0.01' -> '--com-offset-x=-0.01:0.01': argparse would take the
     value for an option."""
-    opts = {"--" + k.replace("_", "-") for k in RANGE_OPTS} | {"--mu-dist"}
+    opts = {"--" + k.replace("_", "-") for k in RANGE_OPTS} | {"--mu-dist", "--init"}
     out, i = [], 0
     while i < len(argv):
         if argv[i] in opts and i + 1 < len(argv) and argv[i + 1].startswith("-") \

@@ -257,6 +257,21 @@ def _round_up(x, k):
     return -(-x // k) * k
 
 
+#: Fewest samples per CPU device worth sharding for. MJX's solver is a vmapped
+#: while_loop: with the batch sharded, every solver iteration waits for every
+#: device, and below about 32 samples a device that wait costs more than the
+#: second core gives (2-core CPU: B = 16 on 2 devices ran at 57% of 1 device).
+MIN_PER_CPU_DEVICE = 32
+
+
+def auto_devices(n: int, devices: list) -> list:
+    """The local devices a sweep of ``n`` samples shards over: all of them on a GPU; on a
+    CPU only as many as get ``MIN_PER_CPU_DEVICE`` samples each (at least one)."""
+    if devices[0].platform != "cpu":
+        return devices
+    return devices[:max(1, min(len(devices), n // MIN_PER_CPU_DEVICE))]
+
+
 @dataclasses.dataclass
 class SweepResult:
     table: dict  # name -> (n,) parameters and metrics
@@ -274,7 +289,8 @@ class Sweep:
         # model options (None: the MJCF's solver settings), for speed studies
         self.options = {"iterations": iterations, "ls_iterations": ls_iterations,
                         "floor_contacts": floor_contacts}
-        self.devices = list(jax.devices() if devices is None else devices)
+        # devices=None: every local device, except that small CPU sweeps use fewer
+        self.devices = auto_devices(spec.n, jax.devices()) if devices is None else list(devices)
         nd = len(self.devices)
         self.chunk = auto_chunk(spec.n, nd, self.devices[0].platform) if chunk is None else int(chunk)
         if self.chunk < 1:

@@ -60,9 +60,10 @@ def mjx_throughput(B, seconds, chunk):
     from aerobull_jax import sweeps
 
     spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=B, duration=seconds)
-    sw = sweeps.Sweep(spec, chunk=min(chunk * len(jax.devices()), B))
+    n_dev = len(sweeps.auto_devices(B, jax.devices()))  # as the sweep picks them
+    sw = sweeps.Sweep(spec, chunk=min(chunk * n_dev, B))
     r = sw.run()
-    return r.summary["env_steps_per_s"], sw.compile_s, sw.chunk
+    return r.summary["env_steps_per_s"], sw.compile_s, sw.chunk, len(sw.devices)
 
 
 def main():
@@ -81,14 +82,14 @@ def main():
     c = [c_reference_throughput(a.seconds, procs, 4) for _ in range(a.repeats)]
     c_med = statistics.median(c)
     print(f"CPU: {procs} cores; {a.seconds:g} s of Task 1 per environment; median of {a.repeats}; "
-          f"MJX sharded over {n_dev} JAX CPU device(s)")
+          f"{n_dev} JAX CPU devices; a sweep shards over those that get >= 32 samples each")
     print(f"MuJoCo C + NumPy, {procs} processes: {c_med:,.0f} steps/s "
           f"(runs: {', '.join(f'{x:,.0f}' for x in c)})")
-    print(f"{'B':>6}{'chunk':>7}{'MJX env-steps/s':>17}{'ratio to C':>12}{'compile s':>11}")
+    print(f"{'B':>6}{'devices':>8}{'chunk':>7}{'MJX env-steps/s':>17}{'ratio to C':>12}{'compile s':>11}")
     for B in (int(x) for x in a.batches.split(",")):
         runs = [mjx_throughput(B, a.seconds, a.chunk) for _ in range(a.repeats)]
         tput = statistics.median(r[0] for r in runs)
-        print(f"{B:>6}{runs[0][2]:>7}{tput:>17,.0f}{tput / c_med:>12.2f}{runs[0][1]:>11.1f}", flush=True)
+        print(f"{B:>6}{runs[0][3]:>8}{runs[0][2]:>7}{tput:>17,.0f}{tput / c_med:>12.2f}{runs[0][1]:>11.1f}", flush=True)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory of the MJX process: {peak:,.0f} MiB")
 

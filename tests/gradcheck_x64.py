@@ -15,7 +15,8 @@ from aerobull_jax import sweeps, tuning  # noqa: E402
 
 #: the default gains and two other points, in (k_alpha, k_alpha_i). Not (0.03, 0.1): there
 #: the plate runs 11 mm past L, the tilt saturates, and the pathwise gradient is off (README).
-POINTS = ((0.05, 0.085), (0.1, 0.07), (0.07, 0.08))
+#: Not near the optimum either, e.g. (0.07, 0.08): there |g| is 0.007 and its relative error 7%.
+POINTS = ((0.05, 0.085), (0.1, 0.07), (0.07, 0.09))
 # Two frictions, and a horizon long enough for the gains to matter: 4.5 s of approach
 # and press, then the rate-limited ramp of the plate, then the settling they shape.
 SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)

@@ -128,3 +128,15 @@ def test_spec_validation_and_draws():
     g = sweeps.SweepSpec(ranges={"mu": (0.2, 0.8), "com_offset_x": (-0.01, 0.01)},
                          grid={"mu": 3, "com_offset_x": 2}).draw()
     assert len(g["mu"]) == 6 and set(np.round(g["mu"], 6)) == {0.2, 0.5, 0.8}
+
+
+def test_small_cpu_sweeps_use_fewer_devices():
+    class Dev:
+        def __init__(self, platform):
+            self.platform = platform
+
+    cpus, gpus = [Dev("cpu")] * 4, [Dev("gpu")] * 4
+    assert len(sweeps.auto_devices(16, cpus)) == 1  # too small to pay for the solver's syncs
+    assert len(sweeps.auto_devices(64, cpus)) == 2
+    assert len(sweeps.auto_devices(1024, cpus)) == 4
+    assert len(sweeps.auto_devices(1, gpus)) == 4
