@@ -339,6 +339,16 @@ def _identify_l_star(args, params):
 
 # ----------------------------------------------------------------------------- sweep
 RANGE_OPTS = ("mu", "com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass", "y0", "z0")
+MASS_RANGE_OPTS = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
+_RANGE_UNITS = {"mu": "-", "com_offset_x": "m", "com_offset_y": "m", "plate_mass_error": "kg",
+                "extra_mass": "kg", "y0": "m", "z0": "m"}
+
+
+def _add_range_options(p, names, help_fmt):
+    """One --name LO:HI option per sweep parameter in ``names``."""
+    for k in names:
+        p.add_argument("--" + k.replace("_", "-"), dest=k, type=_range, default=None, metavar="LO:HI",
+                       help=help_fmt.format(k=k, unit=_RANGE_UNITS[k]))
 GAIN_NAMES = ("k_alpha", "k_alpha_i", "K_x", "D_x")
 
 
@@ -470,7 +480,7 @@ def cmd_tune(args) -> int:
     lo, hi = args.mu_dist
     _check_mu(lo)
     ranges = {"mu": (lo, hi)}
-    for k in ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass"):
+    for k in MASS_RANGE_OPTS:
         if getattr(args, k) is not None:
             ranges[k] = getattr(args, k)
     train = checked(sweeps.SweepSpec, ranges=ranges, samples=args.samples, seed=args.seed,
@@ -484,7 +494,7 @@ def cmd_tune(args) -> int:
               f"{args.steps} adam steps; compiling the objective and its gradient...")
     tuner = tuning.Tuner(train, params, mode=args.mode)
     t0 = time.perf_counter()
-    tuner.value_and_grad(theta0)
+    _, grad0, _ = tuner.value_and_grad(theta0)  # compiles; the FD check reuses this gradient
     compile_s = time.perf_counter() - t0
 
     def show(step, loss, gains, gn, masked):
@@ -497,7 +507,7 @@ def cmd_tune(args) -> int:
     tune_s = time.perf_counter() - t0
     theta1 = res["theta_best"]
     _progress("checking the gradient against central finite differences...")
-    fd = tuner.fd_check(theta0, h=args.fd_h)
+    fd = tuner.fd_check(theta0, h=args.fd_h, grad=grad0)
     timing = tuning.time_gradient(tuner, theta0, repeats=2)
     initial, tuned = tuning.gains_of(theta0), tuning.gains_of(theta1)
     # held-out evaluation: the same distribution, samples not used in training
@@ -649,10 +659,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "and report l*, alpha, settle time, over-displacement and the health "
                                    "flags of each. Ranges are lo:hi (uniform) or one value. Writes "
                                    "sweep.npz, sweep.csv, three figures and summary.json.")
-    for k, unit in (("mu", "-"), ("com_offset_x", "m"), ("com_offset_y", "m"),
-                    ("plate_mass_error", "kg"), ("extra_mass", "kg"), ("y0", "m"), ("z0", "m")):
-        p.add_argument("--" + k.replace("_", "-"), dest=k, type=_range, default=None, metavar="LO:HI",
-                       help=f"range of {k} in {unit}")
+    _add_range_options(p, RANGE_OPTS, "range of {k} in {unit}")
     p.add_argument("--gains", default=None, metavar="NAME=LO:HI,...",
                    help="gain ranges: k_alpha, k_alpha_i (eq. 7), K_x, D_x (impedance along x)")
     p.add_argument("--samples", type=int, default=64, help="number of random samples (default 64)")
@@ -675,10 +682,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "tune_loss.png, tune_before_after.png and summary.json.")
     p.add_argument("--mu-dist", type=_dist, default=(0.2, 0.8), metavar="uniform:LO:HI",
                    help="training distribution of the wall friction (default uniform:0.2:0.8)")
-    for k, unit in (("com_offset_x", "m"), ("com_offset_y", "m"), ("plate_mass_error", "kg"),
-                    ("extra_mass", "kg")):
-        p.add_argument("--" + k.replace("_", "-"), dest=k, type=_range, default=None, metavar="LO:HI",
-                       help=f"uniform range of {k} in {unit} (default: none)")
+    _add_range_options(p, MASS_RANGE_OPTS, "uniform range of {k} in {unit} (default: none)")
     p.add_argument("--samples", type=int, default=16, help="training samples (default 16)")
     p.add_argument("--eval-samples", type=int, default=64, help="held-out samples (default 64)")
     p.add_argument("--steps", type=int, default=50, help="adam steps (default 50)")

@@ -123,10 +123,8 @@ def _with_gains(pp, theta):
     """Policy parameters of a batch with every sample's eq. 7 gains set to exp(theta)."""
     g, cfg, arm = pp
     n = g.sd.k_alpha.shape[0]
-    k = jp.exp(theta).astype(g.sd.k_alpha.dtype)
-    sd = dataclasses.replace(g.sd, k_alpha=jp.broadcast_to(k[0], (n,)),
-                             k_alpha_i=jp.broadcast_to(k[1], (n,)))
-    return dataclasses.replace(g, sd=sd), cfg, arm
+    k = jp.exp(theta)
+    return g.with_sd(jp.broadcast_to(k[0], (n,)), jp.broadcast_to(k[1], (n,))), cfg, arm
 
 
 class Tuner:
@@ -184,16 +182,17 @@ class Tuner:
         aux = jax.tree.map(np.asarray, aux)
         return float(aux["loss"]), np.asarray(g), aux
 
-    def fd_check(self, theta, h: float = 1e-3) -> dict:
+    def fd_check(self, theta, h: float = 1e-3, grad=None) -> dict:
         """The gradient against central finite differences of the same objective.
 
         ``h`` is the step in log-gain space (a relative change of the gain).
         ``rel_err`` is ||g - g_fd|| / ||g_fd||; ``rel_err_each`` is each gain's
         |g - g_fd| over the same ||g_fd|| (a gain the objective ignores has
-        g_fd = 0, and its own relative error would mean nothing).
+        g_fd = 0, and its own relative error would mean nothing). ``grad``, if
+        given, is the gradient already computed at ``theta``.
         """
         theta = np.asarray(theta, dtype=np.float64)
-        _, g, _ = self.value_and_grad(theta)
+        g = self.value_and_grad(theta)[1] if grad is None else np.asarray(grad)
         g_fd = np.zeros_like(g)
         for i in range(len(theta)):
             e = np.zeros_like(theta)

@@ -12,11 +12,9 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 python3 -c "import jax, mujoco; from mujoco import mjx; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" 2>&1 | grep -v warp
 bench="python3 experiments/bench_throughput.py --seconds 6"
 case $stage in
-quick)  # one timed call per B after the warm-up, for a short lease
-    $bench --batches 65536,16384,4096,1024 --repeats 1 --json "$out/gpu_main.json" 2>&1 | grep -v warp | tee "$out/gpu_main.log"
-    ;;
-main)
-    $bench --batches 65536,16384,4096,1024 --repeats 2 --json "$out/gpu_main.json" 2>&1 | grep -v warp | tee "$out/gpu_main.log"
+main|quick)  # quick: one timed call per B after the warm-up, for a short lease
+    repeats=$([ "$stage" = quick ] && echo 1 || echo 2)
+    $bench --batches 65536,16384,4096,1024 --repeats "$repeats" --json "$out/gpu_main.json" 2>&1 | grep -v warp | tee "$out/gpu_main.log"
     ;;
 where)
     {
