@@ -490,9 +490,10 @@ def cmd_tune(args) -> int:
     out = prepare_out(args.out)
     params = checked(Params, **({} if args.l_rate is None else {"l_rate": args.l_rate}))
     theta0 = tuning.theta_of(*args.init)
-    _progress(f"tune ({args.mode}): {args.samples} training samples over {', '.join(ranges)}, "
+    _progress(f"tune ({args.mode}, {args.solver_grad} solver derivative): {args.samples} training "
+              f"samples over {', '.join(ranges)}, "
               f"{args.steps} adam steps; compiling the objective and its gradient...")
-    tuner = tuning.Tuner(train, params, mode=args.mode)
+    tuner = tuning.Tuner(train, params, mode=args.mode, solver_grad=args.solver_grad)
     t0 = time.perf_counter()
     _, grad0, _ = tuner.value_and_grad(theta0)  # compiles; the FD check reuses this gradient
     compile_s = time.perf_counter() - t0
@@ -514,14 +515,17 @@ def cmd_tune(args) -> int:
     _progress(f"evaluating on {args.eval_samples} held-out samples...")
     ev = tuning.evaluate(held_out, params, [initial, tuned])
     before, after = ev
-    change = tuning.physics_change(train, params, initial) if args.mode == "rev" else None
+    # Only the one-iteration physics differs from the sweeps' (the implicit step's is mjx.step's).
+    change = tuning.physics_change(train, params, initial) if tuner.iterations == 1 else None
     fig_traces = tuning.before_after_traces(params, [initial, tuned], mus=(lo, 0.5 * (lo + hi), hi),
                                             duration=args.duration)
     files = [os.path.basename(plots.tune_loss(out, res["history"])),
              os.path.basename(plots.tune_before_after(out, fig_traces, initial, tuned))]
     med = lambda x: float(np.nanmedian(x)) if np.isfinite(x).any() else None  # noqa: E731
     summary = {
-        "mode": args.mode, "dtype": "float64" if args.x64 else "float32",
+        "mode": args.mode, "solver_grad": args.solver_grad,
+        "solver_iterations": int(tuner.sweep.base.mj_model.opt.iterations),
+        "dtype": "float64" if args.x64 else "float32",
         "initial_gains": initial, "tuned_gains": tuned,
         "initial_loss": res["history"]["loss"][0], "final_loss": res["loss_best"],
         "loss_reduction": 1.0 - res["loss_best"] / res["history"]["loss"][0],
@@ -529,6 +533,8 @@ def cmd_tune(args) -> int:
         "settle_time_after_s": med(after["settle_time_s"]),
         "settled_before": int(np.isfinite(before["settle_time_s"]).sum()),
         "settled_after": int(np.isfinite(after["settle_time_s"]).sum()),
+        "rise_time_before_s": med(before["rise_time_s"]),
+        "rise_time_after_s": med(after["rise_time_s"]),
         "flip_count_eval": int(after["flipped"].sum()),
         "over_displacement_before_m": med(before["max_over_displacement_m"]),
         "over_displacement_after_m": med(after["max_over_displacement_m"]),
@@ -553,7 +559,8 @@ def cmd_tune(args) -> int:
           f"{tuned['k_alpha']:.4f}, k_alpha_i {initial['k_alpha_i']:.4f} -> {tuned['k_alpha_i']:.4f}")
     num = lambda x, scale=1.0: "-" if x is None else f"{scale * x:.2f}"  # noqa: E731
     print(f"held-out ({args.eval_samples} samples): median settle time "
-          f"{num(summary['settle_time_before_s'])} s -> {num(summary['settle_time_after_s'])} s, "
+          f"{num(summary['settle_time_before_s'])} s -> {num(summary['settle_time_after_s'])} s "
+          f"(rise to 88 deg {num(summary['rise_time_before_s'])} s -> {num(summary['rise_time_after_s'])} s), "
           f"flips {summary['flip_count_eval_before']} -> {summary['flip_count_eval']}, median max d - L "
           f"{num(summary['over_displacement_before_m'], 1e3)} -> "
           f"{num(summary['over_displacement_after_m'], 1e3)} mm")
@@ -689,8 +696,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr", type=_finite_float, default=0.05, help="adam step size in log-gain (default 0.05)")
     p.add_argument("--clip", type=_finite_float, default=1.0, help="gradient clipping norm (default 1)")
     p.add_argument("--mode", choices=("fwd", "rev"), default="fwd",
-                   help="forward mode through the full solver (default), or reverse mode with "
-                        "1 solver iteration")
+                   help="forward-mode (default) or reverse-mode gradients")
+    p.add_argument("--solver-grad", choices=("implicit", "unrolled"), default="implicit",
+                   help="derivative of the contact solver: from its optimality condition, full "
+                        "iterations, in either mode (default); or through its iterations, where "
+                        "reverse mode then runs 1 solver iteration")
     p.add_argument("--init", type=_gain_pair, default=(0.05, 0.085), metavar="K_ALPHA,K_ALPHA_I",
                    help="initial gains (default 0.05,0.085)")
     p.add_argument("--seed", type=int, default=0, help="training-sample seed (default 0)")

@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from aerobull_jax import implicit
 from aerobull_jax.control.types import Measurement, quat_to_mat
 from aerobull_jax.model import Built, Index
 from aerobull_jax.params import Params
@@ -212,9 +213,14 @@ def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate):
 
 
 # ----------------------------------------------------------------------------- MJX
+#: How derivatives pass the constraint solver (``make_rollout``'s ``solver_grad``).
+SOLVER_GRADS = ("unrolled", "implicit")
+
+
 def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample: int,
                  health: Health = Health(), progress: Callable | None = None,
-                 fields: tuple | None = None, remat: bool = False):
+                 fields: tuple | None = None, remat: bool = False, solver_grad: str = "unrolled",
+                 frozen_samples: int = 0):
     """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0) -> (trace, final)``.
 
     Pure and jittable; wrap it in ``jax.jit`` and ``jax.vmap`` as needed. The
@@ -228,8 +234,22 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     ``fields`` keeps only those trace fields (a sweep needs a few, not all).
     ``remat`` rematerializes each control tick under reverse-mode autodiff, so
     the tape holds one carry per tick instead of every intermediate of its
-    physics steps.
+    physics steps. ``solver_grad`` is how derivatives pass the constraint
+    solver: ``"unrolled"`` through its iterations (``mjx.step``), or
+    ``"implicit"`` from its optimality condition (``implicit.step``: the same
+    primal, cheaper tangents, and reverse mode at full iterations).
+    The first ``frozen_samples`` trace samples run in a scan of their own with
+    the policy parameters under ``stop_gradient``: for parameters that cannot
+    act yet (Task 1's eq. 7 gains before self-displacement can start) the
+    derivatives are the same, and that stretch carries no tangents.
     """
+    if not 0 <= frozen_samples <= n_samples:
+        raise ValueError(f"frozen_samples must be in [0, {n_samples}], got {frozen_samples}")
+    if solver_grad not in SOLVER_GRADS:
+        raise ValueError(f"solver_grad must be one of {', '.join(SOLVER_GRADS)}, got {solver_grad!r}")
+    if solver_grad == "implicit":
+        implicit.check_supported()
+    mj_step = implicit.step if solver_grad == "implicit" else mjx.step
     record = TRACE_FIELDS if fields is None else tuple(fields)
     idx = built.idx
     tip_slot, ee_slot = contact_slots(built)
@@ -240,9 +260,9 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
         mu = mx.pair_friction[tip_pair, 0]
 
         def physics(d, _):
-            return mjx.step(mx, d), None
+            return mj_step(mx, d), None
 
-        def tick(carry, _):
+        def tick(pp, carry):
             d, pstate, flags, k = carry
             t = k * p.control_dt
             f_tip = wall_force_mjx(d, tip_slot)
@@ -261,16 +281,27 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
 
         tick_fn = jax.checkpoint(tick) if remat else tick
 
-        def chunk(carry, i):
-            carry, recs = jax.lax.scan(tick_fn, carry, None, length=ticks_per_sample)
-            if progress is not None:  # about 50 reports a run: each one costs a host round trip
-                every = max(1, n_samples // 50)
-                report = ((i + 1) % every == 0) | (i + 1 == n_samples)
-                jax.lax.cond(report, lambda: jax.debug.callback(progress, i + 1), lambda: None)
-            return carry, jax.tree.map(lambda x: x[-1], recs)
+        def chunks(pp, carry, first, n):
+            def chunk(carry, i):
+                carry, recs = jax.lax.scan(lambda c, _: tick_fn(pp, c), carry, None,
+                                           length=ticks_per_sample)
+                if progress is not None:  # about 50 reports a run: each one costs a host round trip
+                    every = max(1, n_samples // 50)
+                    report = ((i + 1) % every == 0) | (i + 1 == n_samples)
+                    jax.lax.cond(report, lambda: jax.debug.callback(progress, i + 1), lambda: None)
+                return carry, jax.tree.map(lambda x: x[-1], recs)
+            return jax.lax.scan(chunk, carry, first + jp.arange(n))
 
-        carry0 = (data0, pstate0, Flags.zero(), jp.zeros((), jp.int32))
-        (d, pstate, flags, _), trace = jax.lax.scan(chunk, carry0, jp.arange(n_samples))
+        carry = (data0, pstate0, Flags.zero(), jp.zeros((), jp.int32))
+        parts = []
+        if frozen_samples:
+            carry, tr = chunks(jax.lax.stop_gradient(pp), carry, 0, frozen_samples)
+            parts.append(tr)
+        if frozen_samples < n_samples:
+            carry, tr = chunks(pp, carry, frozen_samples, n_samples - frozen_samples)
+            parts.append(tr)
+        trace = parts[0] if len(parts) == 1 else jax.tree.map(lambda *a: jp.concatenate(a), *parts)
+        d, pstate, flags, _ = carry
         return trace, (d, pstate, flags)
 
     return rollout

@@ -55,8 +55,8 @@ PARAMS = {
     "z0": (1.0, "m, initial altitude"),
 }
 MASS_PARAMS = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
-METRICS = ("l_star_m", "l_at_alpha90_m", "l_end_zone2_m", "alpha_zone2_deg", "settle_time_s",
-           "max_over_displacement_m", "push_force_zone2_N", "flipped", "slipped", "contact_lost",
+METRICS = ("l_star_m", "l_at_alpha90_m", "l_end_zone2_m", "alpha_zone2_deg", "rise_time_s",
+           "settle_time_s", "max_over_displacement_m", "push_force_zone2_N", "flipped", "slipped", "contact_lost",
            "nonfinite")
 _BOUNDS = {"mu": (1e-3, 2.0), "com_offset_x": (-0.05, 0.05), "com_offset_y": (-0.05, 0.05),
            "plate_mass_error": (-0.5, 0.5), "extra_mass": (0.0, 1.0), "k_alpha": (0.0, 1.0),
@@ -279,12 +279,19 @@ class SweepResult:
 
 
 class Sweep:
-    """A compiled sweep runner for one spec: build once, run chunks."""
+    """A compiled sweep runner for one spec: build once, run chunks.
+
+    ``iterations``, ``ls_iterations`` and ``floor_contacts`` change the model
+    (speed studies); ``remat``, ``solver_grad`` and ``frozen_s`` only change how
+    the rollout is differentiated (``sim.make_rollout``; the tuner sets them):
+    the policy parameters run under ``stop_gradient`` for the first
+    ``frozen_s`` seconds.
+    """
 
     def __init__(self, spec: SweepSpec, params: Params = Params(), chunk: int | None = None,
                  devices=None, sample_hz: float = 10.0, iterations: int | None = None,
                  ls_iterations: int | None = None, floor_contacts: bool = False,
-                 remat: bool = False):
+                 remat: bool = False, solver_grad: str = "unrolled", frozen_s: float = 0.0):
         self.spec, self.params = spec, params
         # model options (None: the MJCF's solver settings), for speed studies
         self.options = {"iterations": iterations, "ls_iterations": ls_iterations,
@@ -304,9 +311,13 @@ class Sweep:
         duration = cfg.duration if spec.duration is None else spec.duration
         self.ticks, self.n_trace = sim.sampling(params, duration, sample_hz)
         self.steps_per_env = self.n_trace * self.ticks * params.substeps
+        # trace samples whose ticks all come before frozen_s (see sim.make_rollout)
+        frozen_samples = min(self.n_trace, math.ceil(frozen_s * params.control_hz - 1e-9) // self.ticks)
         policy = task1.make_policy(self.base.idx, self.base.mj_model.nu)
+        self.policy, self.frozen_samples = policy, frozen_samples
         rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks,
-                                   fields=task1.METRIC_FIELDS, remat=remat)
+                                   fields=task1.METRIC_FIELDS, remat=remat, solver_grad=solver_grad,
+                                   frozen_samples=frozen_samples)
         self.rollout = rollout  # (mx, params, pp, d0, state0) -> (trace, final); tuning reuses it
 
         def one(mx, pp, d0):

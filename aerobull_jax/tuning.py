@@ -7,15 +7,15 @@ displacement the controller believes in, and every integral over that phase
 divided by its length T (so each term is a time average):
 
     J = w_alpha  1/T int ((alpha_max - alpha) / alpha_max)^2 dt     shape of the approach to 90 deg
-      + w_settle 1/T int sigmoid((alpha_s - alpha) / tau) dt          time not yet settled (tau = 0.5 deg)
+      + w_rise   1/T int sigmoid((alpha_s - alpha) / tau) dt          time before alpha reaches alpha_s
       + w_over   1/T int ((d - L)^+ / s_d)^2 dt                        CoM past the front rotors
       + w_safe   1/T int ((d - d_safe)^+ / s_d)^2 dt                   past what friction holds
       + w_effort 1/T int (l_dot / l_rate)^2 dt                         plate effort
 
 ``sigmoid((alpha_s - alpha)/tau)`` is a smooth indicator of "alpha below
-alpha_s = 88 deg" (the settle threshold of ``task1.metrics_jax``), so the
-settle term is a differentiable settle time divided by T. The squared-error
-term alone would not do: it is dominated by the first seconds, which the
+alpha_s = 88 deg" (the threshold of ``task1.metrics_jax``), so the rise
+term is a differentiable rise time divided by T. The squared-error term
+alone would not do: it is dominated by the first seconds, which the
 plate's rate limit fixes whatever the gains, and a slow creep over the last
 few degrees costs it almost nothing.
 
@@ -24,12 +24,14 @@ project notes (tip friction mu f_n holding the moment of d - L about the tip),
 with only ``margin`` of the friction cone spent. mu is the sample's true
 friction: the objective is a training-time score, the controller never sees it.
 
-Weights (``Weights``): settling counts most; a CoM held s_d = 5 mm past L for
-the whole phase costs as much as never settling, because past L alpha is
+Weights (``Weights``): reaching 90 deg counts most; a CoM held s_d = 5 mm
+past L for the whole phase costs as much as never reaching it, because past L alpha is
 already at 90 deg, so every millimetre there buys nothing and spends the
 friction margin that keeps the vehicle from flipping (the seed's own run ends
 5 mm past L); past d_safe the cost is ten times that; the squared alpha error
-and the effort only shape the approach.
+and the effort only shape the approach. The settle time of ``task1.metrics_jax``
+(alpha at 90 deg and the plate at rest) is not a term of its own: the rise
+term and the over-displacement terms together are what shorten it.
 
 The expected value is the mean over a batch of samples (a ``SweepSpec``).
 Samples flagged ``flipped`` or ``nonfinite`` are masked out of the mean and
@@ -37,13 +39,21 @@ its gradient, and the mask is reported.
 
 Gains are kept positive by optimizing theta = log(k_alpha, k_alpha_i).
 
-Gradients:
+Gradients (``mode``), and how they pass the constraint solver (``solver_grad``):
 - ``mode="fwd"`` (default): ``jax.jacfwd``, one tangent per gain, through the
-  full MJX solver (its ``while_loop`` included) at the MJCF's iterations.
-- ``mode="rev"``: ``jax.grad``. MJX 3.17's solver is a ``while_loop`` unless
-  ``opt.iterations == 1``, so this mode runs the physics with one Newton
-  iteration (warm-started), and rematerializes each control tick to bound
-  the tape. ``physics_change`` reports how much that changes the rollouts.
+  full MJX solver at the MJCF's iterations.
+- ``mode="rev"``: ``jax.grad``, each control tick rematerialized to bound the tape.
+- ``solver_grad="implicit"`` (default, ``aerobull_jax.implicit``): the solver's
+  iterations run on constants and its derivative comes from its optimality
+  condition, one Newton step's worth of tangent work per physics step. The
+  physics is bit for bit that of ``mjx.step``, in both modes.
+- ``solver_grad="unrolled"``: the tangents go through every solver iteration
+  (``mjx.step`` as it is). Reverse mode then needs ``opt.iterations == 1``
+  (MJX 3.17's solver is a ``while_loop`` otherwise), so it runs one-iteration
+  physics; ``physics_change`` reports how much that changes the rollouts.
+Both modes skip the first ``Task1Config.t_sd_earliest`` seconds (approach and
+press, before eq. 7 can act) in a scan of their own with the gains under
+``stop_gradient``: the same derivative, with no tangents carried there.
 """
 
 from __future__ import annotations
@@ -57,7 +67,7 @@ import jax.numpy as jp
 import numpy as np
 import optax
 
-from aerobull_jax import sweeps
+from aerobull_jax import sim, sweeps
 from aerobull_jax.params import G, Params
 from aerobull_jax.tasks import task1
 
@@ -70,12 +80,12 @@ class Weights:
     """Weights and scales of the objective's terms (see the module docstring)."""
 
     alpha: float = 0.1  # -, squared alpha error
-    settle: float = 1.0  # -, soft time fraction with alpha below alpha_s
+    rise: float = 1.0  # -, soft time fraction with alpha below alpha_s
     over: float = 1.0  # -, displacement past L
     safe: float = 10.0  # -, displacement past the friction-supported d_safe
     effort: float = 0.01  # -, plate speed
-    alpha_s: float = math.radians(task1.SETTLED_DEG)  # rad, settle threshold
-    tau: float = math.radians(0.5)  # rad, width of the soft settle indicator (at 90 deg it reads 0.02)
+    alpha_s: float = math.radians(task1.SETTLED_DEG)  # rad, rise threshold
+    tau: float = math.radians(0.5)  # rad, width of the soft rise indicator (at 90 deg it reads 0.02)
     s_d: float = 0.005  # m, scale of the displacement terms
     margin: float = 0.5  # -, share of the friction cone that d_safe may use
 
@@ -98,7 +108,7 @@ def objective_terms(trace: dict, p: Params, mu, w: Weights) -> dict:
     relu = lambda x: jp.maximum(x, 0.0)  # noqa: E731
     terms = {
         "alpha": w.alpha * tmean(((p.alpha_max - alpha) / p.alpha_max) ** 2),
-        "settle": w.settle * tmean(jax.nn.sigmoid((w.alpha_s - alpha) / w.tau)),
+        "rise": w.rise * tmean(jax.nn.sigmoid((w.alpha_s - alpha) / w.tau)),
         "over": w.over * tmean((relu(d - p.L) / w.s_d) ** 2),
         "safe": w.safe * tmean((relu(d - d_safe) / w.s_d) ** 2),
         "effort": w.effort * tmean((l_dot / p.l_rate) ** 2),
@@ -135,34 +145,45 @@ class Tuner:
     """
 
     def __init__(self, spec: sweeps.SweepSpec, params: Params = Params(), weights: Weights = Weights(),
-                 mode: str = "fwd", sample_hz: float = 20.0):
+                 mode: str = "fwd", sample_hz: float = 20.0, solver_grad: str = "implicit"):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        if solver_grad not in sim.SOLVER_GRADS:
+            raise ValueError(f"solver_grad must be one of {', '.join(sim.SOLVER_GRADS)}, got {solver_grad!r}")
         self.spec, self.params, self.weights, self.mode = spec, params, weights, mode
+        self.solver_grad = solver_grad
         rev = mode == "rev"
+        # Only reverse mode through the unrolled solver needs the one-iteration physics.
+        self.iterations = 1 if rev and solver_grad == "unrolled" else None
         self.sweep = sweeps.Sweep(spec, params, chunk=spec.n, sample_hz=sample_hz,
-                                  iterations=1 if rev else None, remat=rev)
+                                  iterations=self.iterations, remat=rev, solver_grad=solver_grad,
+                                  frozen_s=task1.Task1Config().t_sd_earliest)
         self.args = self.sweep.inputs(np.arange(spec.n))
         sw, tip = self.sweep, self.sweep.base.idx.tip_pair
+        # The objective alone runs the plain MJX step: the same values as the
+        # gradient's rollout, without the implicit step's extra solver work.
+        plain = sim.make_rollout(sw.base, sw.policy, sw.n_trace, sw.ticks, fields=task1.METRIC_FIELDS)
 
-        def per_sample(theta, mx, pp, d0):
-            trace, _ = sw.rollout(mx, params, pp, d0, task1.Task1State.zero())
-            terms = objective_terms(trace, params, mx.pair_friction[tip, 0], weights)
-            return terms, task1.metrics_jax(trace, params)
+        def make_batch(rollout):
+            def per_sample(mx, pp, d0):
+                trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero())
+                terms = objective_terms(trace, params, mx.pair_friction[tip, 0], weights)
+                return terms, task1.metrics_jax(trace, params)
 
-        def batch(theta, mx, pp, d0):
-            terms, metrics = jax.vmap(per_sample, in_axes=(None, sw.mx_axes, 0, 0))(
-                theta, mx, _with_gains(pp, theta), d0)
-            ok = ~(metrics["flipped"] | metrics["nonfinite"])
-            # where(), not a product: a flagged sample's NaN must not reach the mean
-            total = jp.where(ok, terms["total"], 0.0)
-            loss = total.sum() / jp.maximum(ok.sum(), 1)
-            aux = {"loss": loss, "terms": terms, "ok": ok, "metrics": metrics}
-            return loss, aux
+            def batch(theta, mx, pp, d0):
+                terms, metrics = jax.vmap(per_sample, in_axes=(sw.mx_axes, 0, 0))(
+                    mx, _with_gains(pp, theta), d0)
+                ok = ~(metrics["flipped"] | metrics["nonfinite"])
+                # where(), not a product: a flagged sample's NaN must not reach the mean
+                total = jp.where(ok, terms["total"], 0.0)
+                loss = total.sum() / jp.maximum(ok.sum(), 1)
+                aux = {"loss": loss, "terms": terms, "ok": ok, "metrics": metrics}
+                return loss, aux
+            return batch
 
-        self._batch = batch
-        self._loss = jax.jit(lambda th, *a: batch(th, *a)[0])
-        self._aux = jax.jit(batch)
+        batch, plain_batch = make_batch(sw.rollout), make_batch(plain)
+        self._loss = jax.jit(lambda th, *a: plain_batch(th, *a)[0])
+        self._aux = jax.jit(plain_batch)
         if rev:
             self._grad = jax.jit(jax.grad(batch, has_aux=True))
         else:
@@ -240,22 +261,25 @@ class Tuner:
 
 
 def time_gradient(tuner: Tuner, theta, repeats: int = 3) -> dict:
-    """Median wall time (s) of one objective evaluation and of one gradient, compiled."""
+    """Wall times (s) of one objective evaluation and of one gradient, compiled.
+
+    The two are timed in alternation, ``repeats`` pairs, so that a slow spell of
+    a shared machine hits both; ``ratio`` is the median of the pairs' ratios.
+    """
     theta = jp.asarray(theta, dtype=float)
-    tuner._loss(theta, *tuner.args).block_until_ready()
-    jax.block_until_ready(tuner._grad(theta, *tuner.args))
+    f = lambda: tuner._loss(theta, *tuner.args)  # noqa: E731
+    g = lambda: tuner._grad(theta, *tuner.args)  # noqa: E731
+    jax.block_until_ready(f())
+    jax.block_until_ready(g())
 
-    def med(f):
-        ts = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            jax.block_until_ready(f())
-            ts.append(time.perf_counter() - t0)
-        return float(np.median(ts))
+    def timed(fn):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        return time.perf_counter() - t0
 
-    fwd_s = med(lambda: tuner._loss(theta, *tuner.args))
-    grad_s = med(lambda: tuner._grad(theta, *tuner.args))
-    return {"loss_s": fwd_s, "grad_s": grad_s, "ratio": grad_s / fwd_s}
+    pairs = [(timed(f), timed(g)) for _ in range(repeats)]
+    fwd_s, grad_s = (float(np.median(x)) for x in zip(*pairs))
+    return {"loss_s": fwd_s, "grad_s": grad_s, "ratio": float(np.median([b / a for a, b in pairs]))}
 
 
 def evaluate(spec: sweeps.SweepSpec, params: Params, gains_list, chunk: int | None = None,
@@ -295,14 +319,13 @@ def physics_change(spec: sweeps.SweepSpec, params: Params, gains: dict) -> dict:
     """How much one solver iteration (reverse mode's physics) changes Task 1 at ``gains``.
 
     Largest absolute differences over the samples of ``spec`` between the MJCF's
-    solver iterations and one, for l*, the settle time, alpha in Zone 2 and the
+    solver iterations and one, for l*, the rise and settle times, alpha in Zone 2 and the
     largest over-displacement; and how many samples change a flag.
     """
     full, = evaluate(spec, params, [gains])
     one, = evaluate(spec, params, [gains], iterations=1)
     out = {}
-    for k, unit in (("l_star_m", "m"), ("settle_time_s", "s"), ("alpha_zone2_deg", "deg"),
-                    ("max_over_displacement_m", "m")):
+    for k in ("l_star_m", "rise_time_s", "settle_time_s", "alpha_zone2_deg", "max_over_displacement_m"):
         d = np.abs(np.asarray(full[k]) - np.asarray(one[k]))
         out[f"max_abs_diff_{k}"] = float(np.nanmax(d)) if np.isfinite(d).any() else None
     out["flag_changes"] = int(sum((np.asarray(full[f]) != np.asarray(one[f])).sum() for f in sweeps.FLAGS))

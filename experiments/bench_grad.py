@@ -1,10 +1,15 @@
 """Benchmark: the cost of one gradient of the tuning objective against one forward rollout
-of the same batch, in forward mode (full solver) and reverse mode (1 solver iteration).
+of the same batch (the objective alone, plain ``mjx.step``), for each gradient mode:
+
+- fwd:implicit  forward mode, solver derivative from its optimality condition (the default)
+- fwd:unrolled  forward mode through the solver's iterations
+- rev:implicit  reverse mode, full solver iterations
+- rev:unrolled  reverse mode through a one-iteration solver (its own one-iteration forward)
 
 Each mode is compiled once; the table gives medians of --repeats calls. The ratio
 is what issue 6 asks about: one gradient over one objective evaluation.
 
-    python experiments/bench_grad.py [--samples 8] [--duration 19] [--repeats 3]
+    python experiments/bench_grad.py [--samples 8] [--duration 19] [--repeats 3] [--modes ...]
 """
 
 import argparse
@@ -22,24 +27,25 @@ def main():
     ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--duration", type=float, default=None, help="s per sample (default 19)")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--modes", default="fwd,rev")
+    ap.add_argument("--modes", default="fwd:implicit,fwd:unrolled,rev:implicit,rev:unrolled")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     spec = sweeps.SweepSpec(ranges={"mu": (0.2, 0.8)}, samples=a.samples, duration=a.duration)
     theta = tuning.theta_of(0.05, 0.085)
     dev = jax.devices()
     print(f"{len(dev)} {dev[0].platform} device(s); {a.samples} samples; median of {a.repeats}")
-    print(f"{'mode':>5}{'solver iters':>14}{'forward s':>11}{'gradient s':>12}{'ratio':>8}{'compile s':>11}")
+    print(f"{'mode':>14}{'solver iters':>14}{'forward s':>11}{'gradient s':>12}{'ratio':>8}{'compile s':>11}")
     rows = []
-    for mode in a.modes.split(","):
-        tuner = tuning.Tuner(spec, mode=mode)
+    for name in a.modes.split(","):
+        mode, _, solver_grad = name.partition(":")
+        tuner = tuning.Tuner(spec, mode=mode, solver_grad=solver_grad or "implicit")
         t0 = time.perf_counter()
         tuner.value_and_grad(theta)
         compile_s = time.perf_counter() - t0
         r = tuning.time_gradient(tuner, theta, repeats=a.repeats)
         its = int(tuner.sweep.base.mj_model.opt.iterations)
-        rows.append(dict(mode=mode, iterations=its, compile_s=compile_s, **r))
-        print(f"{mode:>5}{its:>14}{r['loss_s']:>11.2f}{r['grad_s']:>12.2f}{r['ratio']:>8.2f}{compile_s:>11.1f}",
+        rows.append(dict(mode=name, iterations=its, compile_s=compile_s, **r))
+        print(f"{name:>14}{its:>14}{r['loss_s']:>11.2f}{r['grad_s']:>12.2f}{r['ratio']:>8.2f}{compile_s:>11.1f}",
               flush=True)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory: {peak:,.0f} MiB")

@@ -1,7 +1,10 @@
 """Float64 gradient check of the tuning objective, run by tests/test_tuning.py in its own
 process (jax_enable_x64 is process-wide). Prints one JSON line.
 
-    python tests/gradcheck_x64.py fwd|rev [K_ALPHA,K_ALPHA_I ...]
+    python tests/gradcheck_x64.py fwd|rev[:implicit|:unrolled] [K_ALPHA,K_ALPHA_I ...]
+
+The solver derivative is implicit unless ``:unrolled`` is given. Without points:
+all of POINTS.
 """
 
 import json
@@ -22,11 +25,11 @@ POINTS = ((0.05, 0.085), (0.1, 0.07), (0.07, 0.09))
 SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)
 
 
-def main(mode, points=None):
-    tuner = tuning.Tuner(SPEC, mode=mode)
-    points = points or (POINTS if mode == "fwd" else POINTS[:1])
+def main(name, points=None):
+    mode, _, solver_grad = name.partition(":")
+    tuner = tuning.Tuner(SPEC, mode=mode, solver_grad=solver_grad or "implicit")
     out = []
-    for k in points:
+    for k in points or POINTS:
         r = tuner.fd_check(tuning.theta_of(*k), h=1e-3)
         r["gains"] = k
         r["dtype"] = str(tuner.args[2].qpos.dtype)

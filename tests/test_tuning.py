@@ -21,17 +21,41 @@ def _trace(task1_default):
     return {k: jp.asarray(task1_default[k]) for k in ("t", "alpha", "l", "phase", "f_n")}
 
 
-def test_settle_term_is_a_soft_settle_time(params, task1_default):
-    # The default run settles; the settle term is its settle time over the phase length.
+def test_rise_term_is_a_soft_rise_time(params, task1_default):
+    # The default run reaches 88 deg; the rise term is its rise time over the phase length.
     tr = _trace(task1_default)
     m = task1.metrics(task1_default, params)
     T = float((task1_default["phase"] == task1.SELF_DISPLACE).sum()) * float(tr["t"][1] - tr["t"][0])
     w = tuning.Weights()
     terms = tuning.objective_terms(tr, params, 0.5, w)
-    assert float(terms["settle"]) == pytest.approx(m["settle_time_s"] / T, abs=0.02)
+    assert float(terms["rise"]) == pytest.approx(m["rise_time_s"] / T, abs=0.02)
     np.testing.assert_allclose(float(terms["total"]), sum(float(terms[k]) for k in
-                                                          ("alpha", "settle", "over", "safe", "effort")),
+                                                          ("alpha", "rise", "over", "safe", "effort")),
                                rtol=1e-6)
+
+
+def _synthetic(params, l_of_t, alpha_deg_of_t, T=14.0, hz=20.0):
+    t = np.arange(0.0, T, 1.0 / hz)
+    return {"t": t, "alpha": np.radians(alpha_deg_of_t(t)), "l": l_of_t(t),
+            "phase": np.full(t.shape, task1.SELF_DISPLACE), "f_n": np.full(t.shape, 10.0),
+            **{k: np.zeros(t.shape, bool) for k in ("flipped", "slipped", "contact_lost", "nonfinite")}}
+
+
+def test_rise_and_settle_times_of_a_plate_that_overshoots(params):
+    # alpha reaches 88 deg at 5.8 s; the plate ramps to 0.30 m by 7 s and comes back to
+    # 0.28 m by 9 s: it settles when |l - 0.28| <= 2 % of 0.28 m, at 8.44 s.
+    alpha = lambda t: np.minimum(30.0 + 10.0 * t, 90.0)  # noqa: E731
+    l = lambda t: np.interp(t, [0.0, 7.0, 9.0, 14.0], [0.0, 0.30, 0.28, 0.28])  # noqa: E731
+    m = task1.metrics(_synthetic(params, l, alpha), params)
+    assert m["rise_time_s"] == pytest.approx(5.8, abs=0.051)
+    assert m["settle_time_s"] == pytest.approx(7.0 + 2.0 * (0.02 - 0.0056) / 0.02, abs=0.051)
+    # Without the overshoot the plate has settled when alpha has.
+    m = task1.metrics(_synthetic(params, lambda t: np.interp(t, [0.0, 5.0, 14.0], [0.0, 0.28, 0.28]),
+                                 alpha), params)
+    assert m["settle_time_s"] == pytest.approx(5.8, abs=0.051)
+    # Still moving at the end: no settle time, though alpha has risen.
+    m = task1.metrics(_synthetic(params, lambda t: 0.02 * t, alpha), params)
+    assert np.isnan(m["settle_time_s"]) and m["rise_time_s"] == pytest.approx(5.8, abs=0.051)
 
 
 def test_safety_term_follows_the_friction_limit(params, task1_default):
@@ -56,17 +80,28 @@ def test_gains_stay_positive_by_parameterization():
         tuning.theta_of(-0.1, 0.085)
 
 
-@pytest.mark.parametrize("mode", ["fwd", "rev"])
-def test_gradient_matches_finite_differences_in_float64(mode):
-    r = subprocess.run([sys.executable, os.path.join(HERE, "gradcheck_x64.py"), mode],
-                       capture_output=True, text=True, env=dict(os.environ, JAX_PLATFORMS="cpu"))
-    assert r.returncode == 0, r.stderr[-2000:]
-    for c in json.loads(r.stdout.strip().splitlines()[-1]):
-        assert c["dtype"] == "float64"
-        assert np.all(np.isfinite(c["grad"])), c
-        # the integral gain shapes the settling at every point checked
-        assert abs(c["grad_fd"][1]) > 1e-3, c
-        assert c["rel_err"] <= 0.05, c
+def test_gradient_matches_finite_differences_in_float64():
+    # Forward and reverse mode (implicit solver derivative, full solver iterations), each at
+    # the default gains and two other points; the two float64 processes run side by side.
+    procs = {mode: subprocess.Popen([sys.executable, os.path.join(HERE, "gradcheck_x64.py"), mode],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    env=dict(os.environ, JAX_PLATFORMS="cpu"))
+             for mode in ("fwd", "rev")}
+    grads = {}
+    for mode, p in procs.items():
+        out, err = p.communicate()
+        assert p.returncode == 0, err[-2000:]
+        checks = json.loads(out.strip().splitlines()[-1])
+        assert len(checks) == 3
+        for c in checks:
+            assert c["dtype"] == "float64"
+            assert np.all(np.isfinite(c["grad"])), c
+            # the integral gain shapes the settling at every point checked
+            assert abs(c["grad_fd"][1]) > 1e-3, c
+            assert c["rel_err"] <= 0.05, (mode, c)
+        grads[mode] = np.array([c["grad"] for c in checks])
+    # one linearization, two ways of applying it
+    np.testing.assert_allclose(grads["rev"], grads["fwd"], rtol=1e-6, atol=1e-9)
 
 
 def test_a_nonfinite_sample_is_masked_out_of_loss_and_gradient():
@@ -89,6 +124,7 @@ def test_a_nonfinite_sample_is_masked_out_of_loss_and_gradient():
     (["--init", "0.05"], "k_alpha,k_alpha_i"),
     (["--init", "-0.05,0.1"], "gains must be > 0"),
     (["--mode", "sideways"], "invalid choice"),
+    (["--solver-grad", "magic"], "invalid choice"),
     (["--lr", "0"], "--lr must be > 0"),
     (["--out", "/proc/no/such"], "cannot write"),
 ])
@@ -110,6 +146,8 @@ def test_tune_cli_writes_its_summary_and_figures(tmp_path):
     for k in ("initial_gains", "tuned_gains", "initial_loss", "final_loss", "settle_time_before_s",
               "settle_time_after_s", "flip_count_eval", "grad_fd_rel_err", "grad_eval_s"):
         assert k in s, k
+    assert s["solver_grad"] == "implicit" and s["rev_physics_change"] is None
+    assert s["rise_time_before_s"] is None or s["rise_time_before_s"] > 0
     assert s["final_loss"] <= s["initial_loss"]
     assert len(s["history"]["loss"]) == 2 and s["grad_eval_s"] > 0
     assert (out / "tune_loss.png").stat().st_size > 0 and (out / "tune_before_after.png").stat().st_size > 0

@@ -55,6 +55,12 @@ class Task1Config:
         return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
 
     @property
+    def t_sd_earliest(self) -> float:
+        """s, the earliest self-displacement can start (``contact_started`` needs the press
+        done), so eq. 7's gains cannot act on anything before it."""
+        return float(self.t_approach + self.t_press)
+
+    @property
     def duration(self) -> float:
         """s, a run long enough for every phase."""
         return float(self.t_approach + self.t_press + self.t_stable + self.t_sd + self.t_return + 0.5)
@@ -197,15 +203,23 @@ def zones(trace) -> dict:
 
 #: Trace fields that ``metrics_jax`` reads; a sweep records only these.
 METRIC_FIELDS = ("t", "alpha", "l", "phase", "f_n", "flipped", "slipped", "contact_lost", "nonfinite")
-SETTLED_DEG = 88.0  # alpha within 2 deg of 90 counts as settled
+SETTLED_DEG = 88.0  # deg: alpha within 2 deg of 90 counts as reached (rise) and settled
+SETTLE_BAND = 0.02  # -: l within 2 % of its travel of the final l counts as settled
+SETTLE_BAND_MIN = 0.001  # m: the band of a plate that hardly moved
+SETTLE_HOLD_S = 1.0  # s: a settled stretch shorter than this at the end of the phase does not count
 
 
 def metrics_jax(trace, p: Params) -> dict:
     """Task 1's numbers from one trace, as JAX scalars: jittable and vmappable.
 
-    Missing quantities (Zone 2 never reached) are NaN. ``settle_time_s`` is the
-    time from the start of self-displacement (stable contact) to alpha within
-    2 deg of 90 deg. ``max_over_displacement_m`` is the largest d - L with
+    Missing quantities (Zone 2 never reached) are NaN. Both times count from
+    the start of self-displacement (stable contact). ``rise_time_s``: until
+    alpha first comes within 2 deg of 90 deg. ``settle_time_s``: until alpha
+    stays there and the plate stays within 2 % of its travel (at least 1 mm)
+    of where it ends the phase, the usual 2 % settling time; NaN if that
+    stretch is shorter than 1 s at the end of the phase. The plate's rate
+    limit sets a floor under the rise time that no gain can beat; what the
+    gains decide is how far the plate runs on past that and how soon it stops. ``max_over_displacement_m`` is the largest d - L with
     d = (m_S/m) l, the displacement the controller believes in; an unknown
     CoM error adds to the true one.
     """
@@ -222,8 +236,16 @@ def metrics_jax(trace, p: Params) -> dict:
     mean2 = lambda x: jp.where(any2, jp.sum(jp.where(z2, x, 0.0)) / cnt2, nan)  # noqa: E731
     last2 = jp.max(jp.where(z2, i, -1))
     last3 = jp.max(jp.where(z3, i, -1))
-    settled = sd & (alpha_deg >= SETTLED_DEG)
-    t_sd0 = t[jp.argmax(sd)]
+    reached = sd & (alpha_deg >= SETTLED_DEG)
+    i_sd0 = jp.argmax(sd)
+    t_sd0 = t[i_sd0]
+    last_sd = jp.max(jp.where(sd, i, -1))
+    l_fin = l[jp.maximum(last_sd, 0)]
+    band = jp.maximum(SETTLE_BAND * jp.abs(l_fin - l[i_sd0]), SETTLE_BAND_MIN)
+    unsettled = sd & ((alpha_deg < SETTLED_DEG) | (jp.abs(l - l_fin) > band))
+    k_settle = jp.maximum(jp.max(jp.where(unsettled, i, -1)) + 1, i_sd0)
+    t_settle = t[jp.minimum(k_settle, n - 1)]
+    settled = sd.any() & (k_settle <= last_sd) & (t[jp.maximum(last_sd, 0)] - t_settle >= SETTLE_HOLD_S)
     d = p.m_S / p.m * l
     out = {
         "l_at_alpha90_m": jp.where(any2, l[first], nan),
@@ -232,7 +254,8 @@ def metrics_jax(trace, p: Params) -> dict:
         "alpha_zone2_deg": mean2(alpha_deg),
         "alpha_max_deg": jp.max(alpha_deg),
         "push_force_zone2_N": mean2(trace["f_n"]),
-        "settle_time_s": jp.where(settled.any(), t[jp.argmax(settled)] - t_sd0, nan),
+        "rise_time_s": jp.where(reached.any(), t[jp.argmax(reached)] - t_sd0, nan),
+        "settle_time_s": jp.where(settled, t_settle - t_sd0, nan),
         "l_end_zone3_m": jp.where(last3 >= 0, l[last3], nan),
         "alpha_end_zone3_deg": jp.where(last3 >= 0, alpha_deg[last3], nan),
         "max_over_displacement_m": jp.max(d) - p.L,
