@@ -4,7 +4,8 @@ process (jax_enable_x64 is process-wide). Prints one JSON line.
     python tests/gradcheck_x64.py fwd|rev[:implicit|:unrolled] [K_ALPHA,K_ALPHA_I ...]
 
 The solver derivative is implicit unless ``:unrolled`` is given. Without points:
-all of POINTS.
+all of POINTS. In forward mode it also checks that a sample that blows up is
+masked out of the loss and the gradient (the same compiled functions).
 """
 
 import json
@@ -13,6 +14,8 @@ import sys
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jp  # noqa: E402
 
 from aerobull_jax import sweeps, tuning  # noqa: E402
 
@@ -25,6 +28,20 @@ POINTS = ((0.05, 0.085), (0.1, 0.07), (0.07, 0.09))
 SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)
 
 
+def mask_check(tuner, theta):
+    """Sample 1 blows up (a NaN in its initial state): it must be masked out of the loss
+    and the gradient, which must then equal those of sample 0 alone."""
+    clean = tuner.evaluate(theta)
+    mx, pp, d0 = tuner.args
+    tuner.args = (mx, pp, d0.replace(qpos=d0.qpos.at[1, 0].set(jp.nan)))
+    try:
+        loss, g, aux = tuner.value_and_grad(theta)
+    finally:
+        tuner.args = (mx, pp, d0)
+    return {"ok": aux["ok"].tolist(), "loss": loss, "grad": g.tolist(),
+            "clean_total_0": float(clean["terms"]["total"][0])}
+
+
 def main(name, points=None):
     mode, _, solver_grad = name.partition(":")
     tuner = tuning.Tuner(SPEC, mode=mode, solver_grad=solver_grad or "implicit")
@@ -34,7 +51,8 @@ def main(name, points=None):
         r["gains"] = k
         r["dtype"] = str(tuner.args[2].qpos.dtype)
         out.append(r)
-    print(json.dumps(out))
+    mask = mask_check(tuner, tuning.theta_of(*POINTS[0])) if mode == "fwd" else None
+    print(json.dumps({"checks": out, "mask": mask}))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import jax.numpy as jp
 import numpy as np
 import pytest
 
-from aerobull_jax import sweeps, tuning
+from aerobull_jax import tuning
 from aerobull_jax.tasks import task1
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -80,41 +80,43 @@ def test_gains_stay_positive_by_parameterization():
         tuning.theta_of(-0.1, 0.085)
 
 
-def test_gradient_matches_finite_differences_in_float64():
-    # Forward and reverse mode (implicit solver derivative, full solver iterations), each at
-    # the default gains and two other points; the two float64 processes run side by side.
+@pytest.fixture(scope="module")
+def x64_checks():
+    """tests/gradcheck_x64.py in forward and reverse mode (implicit solver derivative, full
+    solver iterations), two float64 processes side by side."""
     procs = {mode: subprocess.Popen([sys.executable, os.path.join(HERE, "gradcheck_x64.py"), mode],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     env=dict(os.environ, JAX_PLATFORMS="cpu"))
              for mode in ("fwd", "rev")}
-    grads = {}
+    out = {}
     for mode, p in procs.items():
-        out, err = p.communicate()
+        stdout, err = p.communicate()
         assert p.returncode == 0, err[-2000:]
-        checks = json.loads(out.strip().splitlines()[-1])
-        assert len(checks) == 3
-        for c in checks:
+        out[mode] = json.loads(stdout.strip().splitlines()[-1])
+    return out
+
+
+def test_gradient_matches_finite_differences_in_float64(x64_checks):
+    # each mode at the default gains and two other points
+    grads = {}
+    for mode, r in x64_checks.items():
+        assert len(r["checks"]) == 3
+        for c in r["checks"]:
             assert c["dtype"] == "float64"
             assert np.all(np.isfinite(c["grad"])), c
             # the integral gain shapes the settling at every point checked
             assert abs(c["grad_fd"][1]) > 1e-3, c
             assert c["rel_err"] <= 0.05, (mode, c)
-        grads[mode] = np.array([c["grad"] for c in checks])
+        grads[mode] = np.array([c["grad"] for c in r["checks"]])
     # one linearization, two ways of applying it
     np.testing.assert_allclose(grads["rev"], grads["fwd"], rtol=1e-6, atol=1e-9)
 
 
-def test_a_nonfinite_sample_is_masked_out_of_loss_and_gradient():
-    spec = sweeps.SweepSpec(table={"mu": [0.5, 0.5]}, duration=8.0)
-    tuner = tuning.Tuner(spec)
-    th = tuning.theta_of(0.05, 0.085)
-    clean = tuner.evaluate(th)
-    mx, pp, d0 = tuner.args
-    tuner.args = (mx, pp, d0.replace(qpos=d0.qpos.at[1, 0].set(jp.nan)))  # sample 1 blows up
-    loss, g, aux = tuner.value_and_grad(th)
-    assert list(aux["ok"]) == [True, False]
-    assert np.all(np.isfinite(g)) and np.isfinite(loss)
-    assert loss == pytest.approx(float(clean["terms"]["total"][0]), rel=1e-5)
+def test_a_nonfinite_sample_is_masked_out_of_loss_and_gradient(x64_checks):
+    m = x64_checks["fwd"]["mask"]
+    assert m["ok"] == [True, False]
+    assert np.all(np.isfinite(m["grad"])) and np.isfinite(m["loss"])
+    assert m["loss"] == pytest.approx(m["clean_total_0"], rel=1e-9)
 
 
 @pytest.mark.parametrize("argv, msg", [
