@@ -56,8 +56,8 @@ PARAMS = {
 }
 MASS_PARAMS = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
 METRICS = ("l_star_m", "l_at_alpha90_m", "l_end_zone2_m", "alpha_zone2_deg", "rise_time_s",
-           "settle_time_s", "max_over_displacement_m", "push_force_zone2_N", "flipped", "slipped", "contact_lost",
-           "nonfinite")
+           "settle_time_s", "max_over_displacement_m", "push_force_zone2_N", "flipped", "slipped",
+           "contact_lost", "nonfinite")
 _BOUNDS = {"mu": (1e-3, 2.0), "com_offset_x": (-0.05, 0.05), "com_offset_y": (-0.05, 0.05),
            "plate_mass_error": (-0.5, 0.5), "extra_mass": (0.0, 1.0), "k_alpha": (0.0, 1.0),
            "k_alpha_i": (1e-4, 1.0), "K_x": (1.0, 200.0), "D_x": (0.0, 200.0), "y0": (-1.0, 1.0),

@@ -219,9 +219,10 @@ def metrics_jax(trace, p: Params) -> dict:
     of where it ends the phase, the usual 2 % settling time; NaN if that
     stretch is shorter than 1 s at the end of the phase. The plate's rate
     limit sets a floor under the rise time that no gain can beat; what the
-    gains decide is how far the plate runs on past that and how soon it stops. ``max_over_displacement_m`` is the largest d - L with
-    d = (m_S/m) l, the displacement the controller believes in; an unknown
-    CoM error adds to the true one.
+    gains decide is how far the plate runs on past that and how soon it stops.
+    ``max_over_displacement_m`` is the largest d - L with d = (m_S/m) l, the
+    displacement the controller believes in; an unknown CoM error adds to the
+    true one.
     """
     t, phase, l = trace["t"], trace["phase"], trace["l"]
     alpha_deg = jp.degrees(trace["alpha"])
