@@ -314,7 +314,7 @@ class Sweep:
         # trace samples whose ticks all come before frozen_s (see sim.make_rollout)
         frozen_samples = min(self.n_trace, math.ceil(frozen_s * params.control_hz - 1e-9) // self.ticks)
         policy = task1.make_policy(self.base.idx, self.base.mj_model.nu)
-        self.policy, self.frozen_samples = policy, frozen_samples
+        self.policy = policy  # the tuner builds its plain rollout from it
         rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks,
                                    fields=task1.METRIC_FIELDS, remat=remat, solver_grad=solver_grad,
                                    frozen_samples=frozen_samples)

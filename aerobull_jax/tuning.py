@@ -148,8 +148,6 @@ class Tuner:
                  mode: str = "fwd", sample_hz: float = 20.0, solver_grad: str = "implicit"):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-        if solver_grad not in sim.SOLVER_GRADS:
-            raise ValueError(f"solver_grad must be one of {', '.join(sim.SOLVER_GRADS)}, got {solver_grad!r}")
         self.spec, self.params, self.weights, self.mode = spec, params, weights, mode
         self.solver_grad = solver_grad
         rev = mode == "rev"
