@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jp
 import mujoco
 import numpy as np
-from mujoco import mjx
+from aerobull_jax._mjx import mjx
 
 from aerobull_jax.params import Params
 
@@ -39,6 +39,8 @@ FRONT = (1, 2, 6, 7)
 BACK = (3, 4, 5, 8)
 #: Contact pairs against the wall; a variant's mu is their friction.
 WALL_PAIRS = ("tip_wall", "ee_wall")
+#: -, the smallest friction coefficient of a cone (MuJoCo's mjMINMU)
+MU_MIN = 1e-5
 #: Landing-gear pairs against the floor, kept only with ``floor_contacts=True``.
 FLOOR_PAIRS = tuple(f"foot{i}_floor" for i in range(1, 5))
 
@@ -72,6 +74,9 @@ class Variant:
     """
 
     mu: float = 0.5  # -, tip/wall friction coefficient
+    # -, friction along the wall's vertical (the seed's x-z plane) if >= 0; < 0: mu. A wall with
+    # mu_z = 0 and lateral friction mu is frictionless in the plane of seed eqs. (1)-(7).
+    mu_z: float = -1.0
     com_offset_x: float = 0.0  # m, base CoM error along x_B
     com_offset_y: float = 0.0  # m, base CoM error along y_B
     extra_mass: float = 0.0  # kg, unmodelled payload at the base CoM
@@ -88,6 +93,8 @@ class Variant:
                 raise ValueError(f"Variant.{name} must be finite, got {v}")
         if self.mu < 0:
             raise ValueError(f"Variant.mu (friction) must be >= 0, got {self.mu}")
+        if self.mu == 0 and self.mu_z > 0:
+            raise ValueError("Variant.mu_z needs lateral friction: mu = 0 is a frictionless contact")
         if self.extra_mass < 0:
             raise ValueError(f"Variant.extra_mass must be >= 0, got {self.extra_mass}")
         for name in ("arm_L1", "arm_L2"):
@@ -158,7 +165,7 @@ def _rotor_pos(p: Params, i: int):
 
 def build_spec(params: Params = Params(), variant: Variant = Variant(),
                iterations: int | None = None, ls_iterations: int | None = None,
-               floor_contacts: bool = False) -> mujoco.MjSpec:
+               floor_contacts: bool = False, tolerance: float | None = None) -> mujoco.MjSpec:
     """The vehicle and world for ``params``, with ``variant``'s errors applied.
 
     ``floor_contacts`` keeps the four foot/floor pairs of the MJCF. Every task
@@ -177,6 +184,8 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
         spec.option.iterations = int(iterations)
     if ls_iterations is not None:
         spec.option.ls_iterations = int(ls_iterations)
+    if tolerance is not None:
+        spec.option.tolerance = float(tolerance)
 
     # Geometry, from Params.
     L, W, h = p.L, p.W, p.h_r
@@ -240,7 +249,7 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     base.inertia = [p.I_base_xx, p.I_base_yy, p.I_base_zz]
     spec.body("tilt_frame").mass = p.m_tilt
     # m_S counts the plate and the arm. The plate body's CoM is offset so that
-    # plate + stowed arm have their CoM at x_B = l (seed eq. 4 then holds exactly).
+    # plate + stowed arm have their CoM at x_B = l (seed eq. (4) then holds exactly).
     m_plate = p.m_S - p.m_arm + v.plate_mass_error
     if m_plate <= 0:
         raise ValueError(f"Variant.plate_mass_error leaves a plate of {m_plate} kg")
@@ -249,8 +258,12 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     pb.ipos = [-p.m_arm * stowed_arm_com_x(p, L1, L2) / (p.m_S - p.m_arm), 0, 0]
     pb.inertia = _box_inertia(m_plate, p.l_S, 0.10, 0.02)
 
+    # The contact frame's tangents are world +y, then -z (the wall's normal is -x), so
+    # friction[1] is the vertical one. A pyramidal cone with one coefficient at 0 is
+    # degenerate; MuJoCo's floor for it is mjMINMU = 1e-5, a force of 1e-4 N per 10 N.
+    mu_z = v.mu if v.mu_z < 0 else max(v.mu_z, MU_MIN)
     for name in WALL_PAIRS:
-        spec.pair(name).friction = [v.mu, v.mu, 0.005, 0.0001, 0.0001]
+        spec.pair(name).friction = [v.mu, mu_z, 0.005, 0.0001, 0.0001]
     # mu = 0 is a frictionless contact, condim 1. A pyramidal cone with mu = 0 is
     # degenerate: MJX then loses the contact, and the C engine silently floors mu.
     # A condim-1 model has fewer constraint rows, so it cannot be stacked in
@@ -305,9 +318,9 @@ class Built:
 
 def build(params: Params = Params(), variant: Variant = Variant(), *,
           iterations: int | None = None, ls_iterations: int | None = None,
-          floor_contacts: bool = False) -> Built:
+          floor_contacts: bool = False, tolerance: float | None = None) -> Built:
     """Compile a variant with MuJoCo and put it on the JAX device (see ``build_spec``)."""
-    spec = build_spec(params, variant, iterations, ls_iterations, floor_contacts)
+    spec = build_spec(params, variant, iterations, ls_iterations, floor_contacts, tolerance)
     mj_model = spec.compile()
     return Built(mj_model, mjx.put_model(mj_model), index(mj_model))
 

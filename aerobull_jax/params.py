@@ -1,39 +1,40 @@
 """Physical parameters of AEROBULL, one frozen pytree dataclass.
 
-Every constant of the vehicle lives here, in SI units. Values marked *seed*
-come straight from the seed paper (Hui & Fumagalli, "Advancing Manipulation
-Capabilities of a UAV Featuring Dynamic Center-of-Mass Displacement"). The
-seed does not give L, W, L0, l_S, the rotor height or the actuator speeds; the
-values marked *derived* are chosen so that the seed's Task 1 holds, and the
-derivation is written next to each one.
+Every constant of the vehicle lives here, in SI units, and each field's doc says
+where its value comes from, in one of four words:
 
-Derivation of the geometry (body frame x_B toward the wall, z_B up, origin at
-the centre of geometry O_B):
+* **seed**: given by the seed paper (Hui & Fumagalli, "Advancing Manipulation
+  Capabilities of a UAV Featuring Dynamic Center-of-Mass Displacement").
+* **calibrated**: fitted so that one of the seed's reported numbers comes out; the
+  doc names the number. A REPORT row that depends on it says ``calibrated``.
+* **derived**: follows from seed values and the calibrated ones by a stated rule.
+* **chosen**: the seed gives nothing; a plausible value, with the reason.
 
-* The seed's planar wrench model (eqs. 1-3) lets the horizontal forces (the
-  tilted back thrust and the wall reaction) act at one height, so they make
-  no pitch moment. We honour that by putting the back-rotor thrust line and the
-  alignment-frame tip at the same height ``h_r`` above O_B.
+The geometry (body frame x_B toward the wall, z_B up, origin at the centre of
+geometry O_B):
+
+* The seed's planar wrench model (eqs. (1)-(3)) lets the horizontal forces (the
+  tilted back thrust and the wall reaction) act at one height, so they make no
+  pitch moment. We honour that by putting the back-rotor thrust line and the
+  alignment-frame tip at the same height ``h_r`` above O_B (chosen).
 * With that, and no friction, moment balance about the CoM gives
   ``T_back cos(alpha) = m g (L - d) / (2 L)``: alpha = 90 deg exactly when
   ``d = L`` (the seed's optimal CoM, r_l = 0).
-* The seed reaches alpha of about 90 deg at l = 0.25 m, and eq. 4 turns that
-  into d = (m_S/m) l = 0.072 m. In the quasi-static model that alone gives
-  L = 0.072 m. The closed loop reaches alpha = 89 deg a little *before*
-  d = L. The push builds up over the press, and the vehicle sags about 2 cm
-  before its altitude loop recovers. The stuck tip then holds it down with
-  about 0.7 N of friction, which lowers the back thrust's share of the
-  weight (the quasi-static note's friction term). We therefore take
-  **L = 0.076 m**. Then the ideal plate position is ``l = m L / m_S = 0.263 m``,
-  and the simulated Task 1 first reaches 89 deg at l = 0.237 m (seed: 0.25 m).
-  The plate settles at l* = 0.279 m (seed: 0.281 m) with the default
-  gains of ``control.self_displacement``.
-* Friction lets the CoM go past L. At alpha = 90 deg the contact sticks while
-  ``d - L <= mu N L0 / (m g)``. That is 0.049 m for mu = 0.5, N = 10 N and
-  L0 = 0.30 m, far more than the seed's l* = 0.281 m (d - L = 0.005 m) needs.
-  The plate must reach l* = 0.281 m, so the stroke ``L + L0 - l_S/2`` must be
-  at least that. With **L0 = 0.30 m** and **l_S = 0.12 m** the stroke is
-  0.316 m, which leaves 3.5 cm of travel past the seed's l*.
+* **L is calibrated** to the seed's Task 1: alpha of about 90 deg at l = 0.25 m.
+  Eq. (4) turns that into d = (m_S/m) l = 0.072 m, which the quasi-static model
+  would take as L. The closed loop reaches alpha = 89 deg a little before
+  d = L (the push builds up over the press, and the stuck tip holds about 0.7 N
+  of the weight, which lowers the back thrust's share), so L = 0.076 m puts the
+  simulated 89 deg crossing near l = 0.25 m. Then the ideal plate position is
+  ``l = m L / m_S = 0.263 m``.
+* **L0 is chosen** so that the stroke ``L + L0 - l_S/2`` (0.316 m) reaches the
+  seed's l* = 0.281 m with room to spare, and so that friction 0.5 holds the CoM
+  well past L: at alpha = 90 deg the contact sticks while
+  ``d - L <= mu N L0 / (m g)``, 0.049 m for N = 10 N.
+* The gains of eq. (5) (``control.self_displacement``) are the other calibrated
+  numbers: k_alpha_i = 0.085 m/(rad s) sits in the window where the plate settles
+  near the seed's l* = 0.281 m within the 14 s phase. And the arm's tool mass
+  ``m_tool`` is calibrated to Task 2 (b)'s peak torque of 0.4 N m.
 """
 
 from __future__ import annotations
@@ -66,62 +67,62 @@ class Params:
     # --- masses (seed, Sec. "Simulation Setup") ---
     m: float = _field(3.12, "kg, total system mass (seed)")
     m_S: float = _field(0.9, "kg, shifting-mass plate, arm and tool included (seed)")
-    m_tilt: float = _field(0.20, "kg, tilting back-rotor frame: servo horn, 4 motors and props (chosen)")
+    m_tilt: float = _field(0.20, "kg, tilting back-rotor frame: servo horn, 4 motors and props (chosen: 4 x 50 g motor and prop)")
 
     # --- geometry (derived, see the module docstring) ---
-    L: float = _field(0.076, "m, O_B to each rotor centre along x_B (derived: the closed loop reaches alpha = 89 deg near l = 0.25 m)")
+    L: float = _field(0.076, "m, O_B to each rotor centre along x_B (calibrated: Task 1's alpha reaches 89 deg at the seed's l = 0.25 m)")
     W: float = _field(0.15, "m, O_B to each rotor centre along y_B (chosen, H-frame half-width)")
-    L0: float = _field(0.30, "m, alignment-frame length beyond the front rotors (derived: friction and stroke allow l* = 0.281 m)")
-    l_S: float = _field(0.12, "m, plate length along x_B (chosen)")
-    h_r: float = _field(0.05, "m, rotor plane and frame tip above O_B (chosen, equal heights as in seed eqs. 1-3)")
+    L0: float = _field(0.30, "m, alignment-frame length beyond the front rotors (chosen: the stroke reaches the seed's l* = 0.281 m, and mu = 0.5 holds 4.9 cm past L)")
+    l_S: float = _field(0.12, "m, plate length along x_B (chosen: a battery-sized plate)")
+    h_r: float = _field(0.05, "m, rotor plane and frame tip above O_B (chosen: equal heights, as seed eqs. (1)-(3) assume)")
     coax_gap: float = _field(0.03, "m, vertical gap between the two rotors of a coaxial pair (chosen)")
     r_tip: float = _field(0.012, "m, radius of the alignment-frame tip sphere (chosen)")
 
     # --- inertias (chosen for a 3 kg H-frame octocopter) ---
-    I_base_xx: float = _field(0.025, "kg m^2, base body inertia about x_B")
-    I_base_yy: float = _field(0.020, "kg m^2, base body inertia about y_B")
-    I_base_zz: float = _field(0.040, "kg m^2, base body inertia about z_B")
+    I_base_xx: float = _field(0.025, "kg m^2, base body inertia about x_B (chosen: a 2 kg H-frame of 0.3 m)")
+    I_base_yy: float = _field(0.020, "kg m^2, base body inertia about y_B (chosen)")
+    I_base_zz: float = _field(0.040, "kg m^2, base body inertia about z_B (chosen)")
 
     # --- rotors (chosen; T2 = 20 N of the seed's statics fits in the back group) ---
     u_max: float = _field(10.0, "N, maximum thrust of one rotor (chosen: at d = L the 4 front rotors carry all of m g = 30.6 N, 7.7 N each, plus control margin)")
-    k_tau: float = _field(0.016, "m, rotor drag torque over thrust")
+    k_tau: float = _field(0.016, "m, rotor drag torque over thrust (chosen: typical of 10-inch propellers)")
 
     # --- tilt servo (seed: alpha in [-90, 90] deg) ---
     alpha_min: float = _field(-math.pi / 2, "rad, lower tilt limit (seed)")
     alpha_max: float = _field(math.pi / 2, "rad, upper tilt limit (seed); also the PI target")
-    tilt_stop_margin: float = _field(math.radians(2.0), "rad, mechanical tilt stops this far beyond the commanded [alpha_min, alpha_max] (a servo held on its stop chatters, and so do its gradients)")
-    alpha_rate: float = _field(3.0, "rad/s, servo slew rate (chosen, about 170 deg/s)")
-    servo_kp: float = _field(2.0, "N m/rad, servo position gain")
-    servo_kv: float = _field(0.08, "N m s/rad, servo damping")
-    servo_armature: float = _field(1e-3, "kg m^2, reflected gearbox inertia of the servo")
+    tilt_stop_margin: float = _field(math.radians(2.0), "rad, mechanical tilt stops this far beyond the commanded [alpha_min, alpha_max] (chosen: a servo held on its stop chatters, and so do its gradients)")
+    alpha_rate: float = _field(3.0, "rad/s, servo slew rate (chosen: about 170 deg/s, a hobby servo)")
+    servo_kp: float = _field(2.0, "N m/rad, servo position gain (chosen)")
+    servo_kv: float = _field(0.08, "N m s/rad, servo damping (chosen: about critical)")
+    servo_armature: float = _field(1e-3, "kg m^2, reflected gearbox inertia of the servo (chosen)")
 
     # --- linear actuator of the plate ---
     l_rate: float = _field(0.04, "m/s, plate speed limit (chosen, a lead-screw actuator)")
-    plate_kp: float = _field(4000.0, "N/m, plate position gain (a stiff lead screw: the arm's 5 N push moves it 1 mm)")
-    plate_kv: float = _field(120.0, "N s/m, plate damping (about critical for 1 kg)")
-    plate_armature: float = _field(0.1, "kg, reflected lead-screw inertia")
-    l_margin: float = _field(0.002, "m, software limit of the plate command short of the far end stop (a servo held against a stop chatters, and so do its gradients)")
+    plate_kp: float = _field(4000.0, "N/m, plate position gain (chosen: a stiff lead screw; the arm's 5 N push moves it 1.25 mm)")
+    plate_kv: float = _field(120.0, "N s/m, plate damping (chosen: about critical for 1 kg)")
+    plate_armature: float = _field(0.1, "kg, reflected lead-screw inertia (chosen)")
+    l_margin: float = _field(0.002, "m, software limit of the plate command short of the far end stop (chosen: a servo held against a stop chatters, and so do its gradients)")
 
-    # --- 2-DoF arm on the plate (seed Fig. 8a; masses and pose chosen, arm light, tool heavy) ---
+    # --- 2-DoF arm on the plate (seed Fig. 10a; masses and pose chosen, arm light, tool heavy) ---
     m_link: float = _field(0.02, "kg, each of the two arm beams (chosen: a light arm, as the seed assumes)")
-    m_tool: float = _field(0.08, "kg, tool at the end effector (chosen: the seed's 'heavy tool', 4 times a beam; with it, scenario (b) peaks near the seed's 0.4 N m)")
-    r_ee: float = _field(0.01, "m, radius of the end effector's contact sphere")
+    m_tool: float = _field(0.08, "kg, tool at the end effector (calibrated: Task 2 (b)'s peak joint torque is the seed's 0.4 N m; the seed's 'heavy tool', 4 times a beam)")
+    r_ee: float = _field(0.01, "m, radius of the end effector's contact sphere (chosen)")
     arm_mount_x: float = _field(0.0, "m, shoulder joint along x_B from the plate CoG (chosen: the short arm of Task 2 (a) reaches the wall from l* = 0.27-0.31 m)")
     arm_mount_z: float = _field(0.10, "m, shoulder height on a post above the plate (derived: level with the EE's contact point h_r + l_C, so the push makes no shoulder torque)")
-    l_C: float = _field(0.05, "m, EE contact above the frame tip's (seed operation guideline; above, so eq. 5's f_g >= 0 balances it)")
-    q_stow1: float = _field(math.pi / 2, "rad, stowed shoulder angle: beam 1 hangs down")
-    q_stow2: float = _field(-(math.pi - 0.4), "rad, stowed elbow angle: beam 2 folds back up")
-    arm_tau_max: float = _field(1.5, "N m, joint torque limit of the arm servos")
+    l_C: float = _field(0.05, "m, EE contact above the frame tip's (seed: the operation point of Task 2)")
+    q_stow1: float = _field(math.pi / 2, "rad, stowed shoulder angle: beam 1 hangs down (chosen)")
+    q_stow2: float = _field(-(math.pi - 0.4), "rad, stowed elbow angle: beam 2 folds back up (chosen)")
+    arm_tau_max: float = _field(1.5, "N m, joint torque limit of the arm servos (chosen: a small servo)")
 
     # --- contact (seed: static friction 0.5 at the tip) ---
     mu: float = _field(0.5, "-, tip/wall friction coefficient (seed)")
 
     # --- timing ---
-    dt: float = _field(0.002, "s, physics timestep: 5 steps per control tick keep the 20 ms contact time constant resolved", static=True)
+    dt: float = _field(0.002, "s, physics timestep (chosen: 5 steps per control tick keep the 20 ms contact time constant resolved)", static=True)
     control_hz: int = _field(100, "Hz, controller rate (seed)", static=True)
 
     # --- the world ---
-    x_wall: float = _field(1.0, "m, world x of the vertical wall surface")
+    x_wall: float = _field(1.0, "m, world x of the vertical wall surface (chosen)")
 
     def __post_init__(self):
         # Only concrete numbers are checked; JAX rebuilds this class with
@@ -178,7 +179,7 @@ class Params:
 
     @property
     def l_ideal(self):
-        """m, plate position that puts the CoM on the front rotors, ``m L / m_S`` (seed eq. 4)."""
+        """m, plate position that puts the CoM on the front rotors, ``m L / m_S`` (seed eq. (4))."""
         return self.m * self.L / self.m_S
 
     @property

@@ -12,7 +12,8 @@ constant (it needs dt <= tc/2) and the tilt servo (about 40 rad/s).
 The trace is sampled every ``ticks_per_sample`` control ticks. Health flags
 (``flipped``, ``slipped``, ``contact_lost``, ``nonfinite``) are checked every
 tick and latch; ``flipped`` means the vehicle is lost, tilted past
-``Health.flip_deg`` or down near the floor. A flipped or non-finite run
+``Health.flip_deg`` or down near the floor; ``slipped`` means the frame tip slid
+more than ``Health.slip_slide`` along the wall during the phase the task scores. A flipped or non-finite run
 freezes at its last good state (its "done"), so it cannot slow or poison the
 rest of a vmapped batch.
 """
@@ -27,7 +28,7 @@ import jax
 import jax.numpy as jp
 import mujoco
 import numpy as np
-from mujoco import mjx
+from aerobull_jax._mjx import mjx
 
 from aerobull_jax import implicit
 from aerobull_jax.control.types import Measurement, quat_to_mat
@@ -43,8 +44,13 @@ class Health:
     # m, base height that also counts as flipped (lost): the feet would be 5 cm off the
     # floor, and the floor contacts are off in the tasks (model.build_spec)
     floor_z: float = 0.15
-    slip_ratio: float = 0.95  # |f_t| / (mu f_n) at which the tip counts as sliding
-    slip_speed: float = 0.01  # m/s, and the tip moves along the wall faster than this
+    # m, the tip's slide (SLIDE_NOTE) during the phase the task scores (Task 1:
+    # self-displacement; Task 2: the arm's push) above which the run counts as slipped.
+    # 2 mm: past the contact-onset micro-slips of the press (0 to 0.76 mm in Task 1 at mu
+    # 0.2-0.8; a stuck tip slides 0 mm while self-displacing), short of the centimetres of a
+    # tip that slides off (79 mm at mu 0.1 before the vehicle flips).
+    slip_slide: float = 0.002
+    slip_ratio: float = 0.95  # |f_t| / (mu f_n) from which the tip's friction is at the Coulomb limit
     f_contact: float = 0.5  # N, least normal force that counts as contact
     lost_s: float = 0.2  # s, contact missing this long while expected = lost
     v_diverged: float = 50.0  # m/s or rad/s, any joint velocity above this is a blow-up
@@ -92,15 +98,28 @@ def _world_force(frame, fc):
     return jp.where(frame[0, 0] > 0, -f, f)
 
 
-def wall_force_mjx(d: mjx.Data, slot: int):
-    """Wall force on the geom of contact ``slot`` (world axes, N), decoded from the pyramidal cone."""
+def wall_force_mjx(d: mjx.Data, slot: int, dim: int = 3):
+    """Wall force on the geom of contact ``slot`` (world axes, N).
+
+    ``dim`` is the contact's condim (static): 3 is a pyramidal cone of 4 rows,
+    decoded into normal and friction forces; 1 is a frictionless contact of one row.
+    """
     c = d._impl.contact
     addr = jp.maximum(c.efc_address[slot], 0)
-    f = jax.lax.dynamic_slice(d._impl.efc_force, (addr,), (4,))
-    mu = c.friction[slot]
-    fc = jp.array([f.sum(), mu[0] * (f[0] - f[1]), mu[1] * (f[2] - f[3])])
+    if dim == 1:
+        fc = jp.array([d._impl.efc_force[addr], 0.0, 0.0])
+    else:
+        f = jax.lax.dynamic_slice(d._impl.efc_force, (addr,), (4,))
+        mu = c.friction[slot]
+        fc = jp.array([f.sum(), mu[0] * (f[0] - f[1]), mu[1] * (f[2] - f[3])])
     fc = jp.where(c.efc_address[slot] >= 0, fc, 0.0)
     return _world_force(c.frame[slot], fc)
+
+
+def contact_dims(built: Built) -> tuple:
+    """condim of the tip/wall and ee/wall pairs (static): 3, or 1 for a frictionless wall."""
+    m = built.mj_model
+    return tuple(int(m.pair_dim[p]) for p in (built.idx.tip_pair, built.idx.ee_pair))
 
 
 def wall_forces_c(m: mujoco.MjModel, d: mujoco.MjData, pairs) -> tuple:
@@ -119,6 +138,15 @@ def wall_forces_c(m: mujoco.MjModel, d: mujoco.MjData, pairs) -> tuple:
 
 
 # ----------------------------------------------------------------------------- health
+#: Phases a task may have (Task 2 has five); the tip slide is kept per phase.
+N_PHASES = 5
+SLIDE_NOTE = ("slide: the frame tip's path along the wall (y, z) while it is loaded and its friction is at "
+              "the Coulomb limit (|f_t| >= 0.95 mu f_n), summed per phase at the control rate. travel: "
+              "its largest displacement along the wall from where it stood when it was loaded in that "
+              "phase. MuJoCo's soft friction lets a stuck tip creep inside the cone (about 0.5 mm/s per "
+              "N of tangential force): that creep is travel, not slide")
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Flags:
@@ -127,11 +155,23 @@ class Flags:
     contact_lost: jax.Array
     nonfinite: jax.Array
     t_lost: jax.Array  # s, how long contact has been missing while expected
+    slide: jax.Array  # (N_PHASES,) m, the tip's slide along the wall, per phase (SLIDE_NOTE)
+    slide_scored: jax.Array  # m, the same during the phase the task scores
+    travel: jax.Array  # (N_PHASES,) m, the tip's largest displacement along the wall, per phase
+    anchor: jax.Array  # (2,) m, world (y, z) of the tip when it was loaded in this phase
+    anchored: jax.Array  # bool, anchor holds for the current phase and contact
+    anchor_phase: jax.Array  # int32, the phase of the anchor
+    # physics steps whose implicit solver derivative is approximate (implicit.solve), counted
+    # under solver_grad="implicit" only: stopped at the iteration cap, active set changed
+    unconverged: jax.Array
+    active_changes: jax.Array
 
     @staticmethod
     def zero():
         f = jp.zeros((), bool)
-        return Flags(f, f, f, f, jp.zeros(()))
+        i = jp.zeros((), jp.int32)
+        return Flags(f, f, f, f, jp.zeros(()), jp.zeros(N_PHASES), jp.zeros(()), jp.zeros(N_PHASES),
+                     jp.zeros(2), f, i, i, i)
 
     @property
     def done(self):
@@ -139,13 +179,15 @@ class Flags:
 
 
 def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Measurement,
-                 qpos, qvel, tip_force, mu, expect_contact) -> Flags:
-    """Latch the health flags after one control tick.
+                 qpos, qvel, tip_force, mu, info) -> Flags:
+    """Latch the health flags and sum the tip's slide after one control tick.
 
     ``meas`` and ``tip_force`` are the tick's inputs; the flip and blow-up checks
     use the state *after* the tick (``qpos``, ``qvel``), so a step that diverges
-    is caught before its state is kept.
+    is caught before its state is kept. ``info`` is the policy's: its ``phase``,
+    ``expect_contact`` and ``scored`` (the phase whose slide decides ``slipped``).
     """
+    expect_contact = info["expect_contact"]
     cos_flip = math.cos(math.radians(health.flip_deg))
     q = qpos[idx.qpos_root + 3:idx.qpos_root + 7]
     # z-component of z_B in the world (R[2, 2]) from the quaternion, scaled by |q|^2.
@@ -153,24 +195,39 @@ def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Meas
     flipped = (zz < cos_flip * jp.sum(q * q)) | (qpos[idx.qpos_root + 2] < health.floor_z)
     finite = jp.all(jp.isfinite(qpos)) & jp.all(jp.isfinite(qvel))
     nonfinite = ~finite | jp.any(jp.abs(qvel) > health.v_diverged)
-    # Tip velocity along the wall (y, z), for the slip test.
+    # The tip along the wall (y, z) (SLIDE_NOTE). Its path while the friction is at the
+    # Coulomb limit is the slide; its displacement from where it was loaded is the travel.
+    # A frozen (done) run repeats its last state: it moves no further.
     r_tip = jp.array([p.x_tip, 0.0, p.h_r])
-    v_tip = meas.v + meas.R @ jp.cross(meas.omega, r_tip)
-    speed2 = v_tip[1] ** 2 + v_tip[2] ** 2
-    f_t2 = tip_force[1] ** 2 + tip_force[2] ** 2
+    tip = (meas.p + meas.R @ r_tip)[1:]
+    v_tip = (meas.v + meas.R @ jp.cross(meas.omega, r_tip))[1:]
     loaded = meas.f_n > health.f_contact
-    sliding = (f_t2 >= (health.slip_ratio * mu * meas.f_n) ** 2) & (speed2 > health.slip_speed ** 2)
-    slipped = loaded & sliding
+    moving = loaded & ~flags.done
+    at_limit = tip_force[1] ** 2 + tip_force[2] ** 2 >= (health.slip_ratio * mu * meas.f_n) ** 2
+    speed = jp.sqrt(v_tip @ v_tip + 1e-12) - 1e-6  # NaN-safe at rest
+    ds = jp.where(moving & at_limit, jp.maximum(speed, 0.0) * p.control_dt, 0.0)
+    phase = jp.clip(info["phase"], 0, N_PHASES - 1).astype(jp.int32)
+    slide = flags.slide.at[phase].add(ds)
+    slide_scored = flags.slide_scored + jp.where(info["scored"], ds, 0.0)
+    new = moving & (~flags.anchored | (phase != flags.anchor_phase))
+    anchor = jp.where(new, tip, flags.anchor)
+    e = tip - anchor
+    disp = jp.where(moving, jp.maximum(jp.sqrt(e @ e + 1e-12) - 1e-6, 0.0), 0.0)
+    travel = flags.travel.at[phase].max(disp)
     t_lost = jp.where(expect_contact & ~loaded, flags.t_lost + p.control_dt, 0.0)
-    return Flags(flipped=flags.flipped | flipped, slipped=flags.slipped | slipped,
+    return Flags(flipped=flags.flipped | flipped, slipped=slide_scored > health.slip_slide,
                  contact_lost=flags.contact_lost | (t_lost > health.lost_s),
-                 nonfinite=flags.nonfinite | nonfinite, t_lost=t_lost)
+                 nonfinite=flags.nonfinite | nonfinite, t_lost=t_lost, slide=slide,
+                 slide_scored=slide_scored, travel=travel, anchor=anchor, anchored=moving,
+                 anchor_phase=jp.where(new, phase, flags.anchor_phase), unconverged=flags.unconverged,
+                 active_changes=flags.active_changes)
 
 
 # ----------------------------------------------------------------------------- the trace
 TRACE_FIELDS = ("t", "p", "rpy", "v", "alpha", "alpha_ref", "l", "l_ref", "d", "f_n", "f_t",
-                "f_ee", "q_arm", "tau_arm", "thrust", "phase", "qpos", "flipped", "slipped",
-                "contact_lost", "nonfinite")
+                "f_ee", "f_tip_w", "f_ee_w", "act_force", "q_arm", "tau_arm", "thrust", "phase", "qpos",
+                "flipped", "slipped", "contact_lost", "nonfinite", "slide", "slide_scored", "travel",
+                "solver_unconverged", "solver_active_changes")
 
 
 def rpy(R):
@@ -181,16 +238,21 @@ def rpy(R):
     return jp.array([roll, pitch, yaw])
 
 
-def sample(p: Params, t, meas: Measurement, tip_force, info, flags: Flags, qpos) -> dict:
+def sample(p: Params, t, meas: Measurement, tip_force, ee_force, act_force, info, flags: Flags,
+           qpos) -> dict:
     """One trace record. ``f_t`` is the tip friction along the wall (y, z), in N;
-    ``qpos`` is kept so that a run can be replayed (rendered) afterwards."""
-    return dict(qpos=qpos,
+    ``f_tip_w`` and ``f_ee_w`` are the wall's whole forces on the tip and the end
+    effector (world axes, N), and ``act_force`` the engine's actuator forces (N or
+    N m, MuJoCo's ``actuator_force``), for force and moment budgets; ``qpos`` is
+    kept so that a run can be replayed (rendered) afterwards."""
+    return dict(qpos=qpos, f_tip_w=tip_force, f_ee_w=ee_force, act_force=act_force,
         t=t, p=meas.p, rpy=jax.lax.stop_gradient(rpy(meas.R)), v=meas.v, alpha=meas.alpha,
         alpha_ref=info["alpha_ref"], l=meas.l, l_ref=info["l_ref"], d=p.m_S / p.m * meas.l,
         f_n=meas.f_n, f_t=tip_force[1:], f_ee=meas.f_ee, q_arm=meas.q_arm,
         tau_arm=info["tau_arm"], thrust=info["thrust"], phase=info["phase"],
         flipped=flags.flipped, slipped=flags.slipped, contact_lost=flags.contact_lost,
-        nonfinite=flags.nonfinite)
+        nonfinite=flags.nonfinite, slide=flags.slide, slide_scored=flags.slide_scored, travel=flags.travel,
+        solver_unconverged=flags.unconverged, solver_active_changes=flags.active_changes)
 
 
 def sampling(p: Params, duration: float, sample_hz: float) -> tuple:
@@ -202,7 +264,8 @@ def sampling(p: Params, duration: float, sample_hz: float) -> tuple:
 # ----------------------------------------------------------------------------- policies
 #: A policy tick: (policy_params, Params, t, Measurement, policy_state)
 #:   -> (ctrl (nu,), new policy_state, info dict with "phase", "expect_contact",
-#:       "alpha_ref", "l_ref", "thrust", "tau_arm").
+#:       "scored" (the tip's slide now counts toward ``slipped``), "alpha_ref", "l_ref",
+#:       "thrust", "tau_arm").
 Policy = Callable
 
 
@@ -220,7 +283,7 @@ SOLVER_GRADS = ("unrolled", "implicit")
 def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample: int,
                  health: Health = Health(), progress: Callable | None = None,
                  fields: tuple | None = None, remat: bool = False, solver_grad: str = "unrolled",
-                 frozen_samples: int = 0):
+                 frozen_samples: int = 0, unroll: int = 1):
     """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0) -> (trace, final)``.
 
     Pure and jittable; wrap it in ``jax.jit`` and ``jax.vmap`` as needed. The
@@ -240,8 +303,10 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     primal, cheaper tangents, and reverse mode at full iterations).
     The first ``frozen_samples`` trace samples run in a scan of their own with
     the policy parameters under ``stop_gradient``: for parameters that cannot
-    act yet (Task 1's eq. 7 gains before self-displacement can start) the
+    act yet (Task 1's eq. (5) gains before self-displacement can start) the
     derivatives are the same, and that stretch carries no tangents.
+    ``unroll`` unrolls the scan over a tick's physics steps (``lax.scan``'s
+    ``unroll``); the values are the same.
     """
     if not 0 <= frozen_samples <= n_samples:
         raise ValueError(f"frozen_samples must be in [0, {n_samples}], got {frozen_samples}")
@@ -249,34 +314,44 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
         raise ValueError(f"solver_grad must be one of {', '.join(SOLVER_GRADS)}, got {solver_grad!r}")
     if solver_grad == "implicit":
         implicit.check_supported()
-    mj_step = implicit.step if solver_grad == "implicit" else mjx.step
+    if solver_grad == "implicit":
+        mj_step = implicit.step_info
+    else:
+        def mj_step(m, d):
+            return mjx.step(m, d), implicit.NO_INFO
     record = TRACE_FIELDS if fields is None else tuple(fields)
     idx = built.idx
     tip_slot, ee_slot = contact_slots(built)
+    tip_dim, ee_dim = contact_dims(built)
     tip_pair = idx.tip_pair
 
     def rollout(mx: mjx.Model, p: Params, pp, data0: mjx.Data, pstate0):
         substeps = p.substeps
         mu = mx.pair_friction[tip_pair, 0]
 
-        def physics(d, _):
-            return mj_step(mx, d), None
+        def physics(carry, _):
+            d, n_unc, n_chg = carry
+            d, info = mj_step(mx, d)
+            return (d, n_unc + info["unconverged"], n_chg + info["active_changed"]), None
 
         def tick(pp, carry):
             d, pstate, flags, k = carry
             t = k * p.control_dt
-            f_tip = wall_force_mjx(d, tip_slot)
-            f_ee = wall_force_mjx(d, ee_slot)
+            f_tip = wall_force_mjx(d, tip_slot, tip_dim)
+            f_ee = wall_force_mjx(d, ee_slot, ee_dim)
             meas, ctrl, pstate_new, info = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
                                                  f_tip, f_ee, pstate)
-            d_new, _ = jax.lax.scan(physics, d.replace(ctrl=ctrl), None, length=substeps)
-            flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip,
-                                     mu, info["expect_contact"])
+            zero = jp.zeros((), jp.int32)
+            (d_new, n_unc, n_chg), _ = jax.lax.scan(physics, (d.replace(ctrl=ctrl), zero, zero), None,
+                                                    length=substeps, unroll=unroll)
+            flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip, mu, info)
+            flags_new = dataclasses.replace(flags_new, unconverged=flags.unconverged + n_unc,
+                                            active_changes=flags.active_changes + n_chg)
             # A flipped or non-finite run stops at its last good state.
             keep = flags_new.done
             d_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), d, d_new)
             pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
-            rec = sample(p, t, meas, f_tip, info, flags_new, d.qpos)
+            rec = sample(p, t, meas, f_tip, f_ee, d.actuator_force, info, flags_new, d.qpos)
             return (d_new, pstate_new, flags_new, k + 1), {f: rec[f] for f in record}
 
         tick_fn = jax.checkpoint(tick) if remat else tick
@@ -307,6 +382,19 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     return rollout
 
 
+def compile_and_run(fn, *args):
+    """Compile a jitted ``fn`` for ``args``, run it once, and return
+    (output as NumPy arrays, compile seconds, run seconds): the runners' timings."""
+    import time
+
+    t0 = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.tree.map(np.asarray, jax.block_until_ready(compiled(*args)))
+    return out, compile_s, time.perf_counter() - t0
+
+
 # ----------------------------------------------------------------------------- MuJoCo C
 def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0,
               n_samples: int, ticks_per_sample: int, health: Health = Health(),
@@ -330,9 +418,9 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
         return _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, f_ee, pstate)
 
     @jax.jit
-    def post(flags, meas, qpos, qvel, f_tip, expect, t, info, qpos_tick):
-        flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, expect)
-        return flags, sample(p, t, meas, f_tip, info, flags, qpos_tick)
+    def post(flags, meas, qpos, qvel, f_tip, f_ee, act_force, t, info, qpos_tick):
+        flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, info)
+        return flags, sample(p, t, meas, f_tip, f_ee, act_force, info, flags, qpos_tick)
 
     pstate = pstate0
     flags = Flags.zero()
@@ -345,14 +433,14 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
             k += 1
             meas, ctrl, pstate_new, info = step_ctrl(pp, np.float32(t), d.qpos.copy(),
                                                      d.qvel.copy(), f_tip, f_ee, pstate)
-            qpos_tick = d.qpos.copy()
+            qpos_tick, act_tick = d.qpos.copy(), d.actuator_force.copy()
             if not bool(flags.done):
                 qpos_prev, qvel_prev, act_prev = d.qpos.copy(), d.qvel.copy(), d.act.copy()
                 d.ctrl[:] = np.asarray(ctrl)
                 for _ in range(p.substeps):
                     mujoco.mj_step(m, d)
-            flags_new, rec = post(flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip,
-                                  info["expect_contact"], t, info, qpos_tick)
+            flags_new, rec = post(flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, act_tick,
+                                  t, info, qpos_tick)
             if bool(flags_new.done) and not bool(flags.done):
                 d.qpos[:], d.qvel[:], d.act[:] = qpos_prev, qvel_prev, act_prev
                 mujoco.mj_forward(m, d)

@@ -1,4 +1,4 @@
-"""Static wrench analysis of the seed (eqs. 1-3 and 5-6) and the CoM relation (eq. 4).
+"""Static wrench analysis of the seed (eqs. (1)-(3) and (6)-(7)) and the CoM relation (eq. (4)).
 
 All functions take and return JAX or NumPy arrays in SI units and are
 differentiable. Square roots are guarded: where the back thrust cannot even
@@ -22,17 +22,17 @@ def _safe_sqrt_pos(x):
 
 
 def f_g(r_l, G0=G0):
-    """N, back-thrust component opposing gravity, eq. 1: ``f_g = G0 r_l``."""
+    """N, back-thrust component opposing gravity, eq. (1): ``f_g = G0 r_l``."""
     return G0 * r_l
 
 
 def T1(r_l, G0=G0):
-    """N, front thrust, eq. 2: ``T1 = G0 (1 - r_l)``."""
+    """N, front thrust, eq. (2): ``T1 = G0 (1 - r_l)``."""
     return G0 * (1.0 - r_l)
 
 
 def f_c(r_l, G0=G0, T2=T2):
-    """N, horizontal contact force, eq. 3: ``f_c = f_h = sqrt(T2^2 - f_g^2)``.
+    """N, horizontal contact force, eq. (3): ``f_c = f_h = sqrt(T2^2 - f_g^2)``.
 
     It is 0 where f_g > T2: the back rotors cannot hold that share of the weight.
     """
@@ -54,12 +54,12 @@ def r_l_from_d(d, L):
 
 
 def f_g_arm(f_C1, l_C, l12=L12):
-    """N, back-thrust component opposing gravity with the arm pushing, eq. 5: ``f_C1 l_C/(l1+l2)``."""
+    """N, back-thrust component opposing gravity with the arm pushing, eq. (6): ``f_C1 l_C/(l1+l2)``."""
     return f_C1 * l_C / l12
 
 
 def f_h_arm(f_C1, l_C, T2=T2, l12=L12):
-    """N, total horizontal push f_C1 + f_C2, eq. 6: ``f_h = sqrt(T2^2 - f_g^2)``."""
+    """N, total horizontal push f_C1 + f_C2, eq. (7): ``f_h = sqrt(T2^2 - f_g^2)``."""
     fg = f_g_arm(f_C1, l_C, l12)
     return _safe_sqrt_pos(T2 * T2 - fg * fg)
 
@@ -70,12 +70,12 @@ def f_C2_arm(f_C1, l_C, T2=T2, l12=L12):
 
 
 def d_from_l(l, m_S, m):
-    """m, CoM displacement for plate position l (m), eq. 4: ``d = (m_S/m) l``."""
+    """m, CoM displacement for plate position l (m), eq. (4): ``d = (m_S/m) l``."""
     return m_S / m * l
 
 
 def l_for_d(d, m_S, m):
-    """m, plate position for a CoM displacement d (m), the inverse of eq. 4."""
+    """m, plate position for a CoM displacement d (m), the inverse of eq. (4)."""
     return m / m_S * d
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from aerobull_jax import model as model_mod
+from aerobull_jax._mjx import mjx
 from aerobull_jax import sim
 from aerobull_jax.control.cascade import Gains
 from aerobull_jax.params import Params
@@ -47,8 +48,8 @@ PARAMS = {
     "com_offset_y": (0.0, "m, base CoM error along y_B"),
     "plate_mass_error": (0.0, "kg, plate mass error"),
     "extra_mass": (0.0, "kg, unmodelled payload at the base CoM"),
-    "k_alpha": (0.05, "m/rad, proportional gain of eq. 7"),
-    "k_alpha_i": (0.085, "m/(rad s), integral gain of eq. 7"),
+    "k_alpha": (0.05, "m/rad, proportional gain of eq. (5)"),
+    "k_alpha_i": (0.085, "m/(rad s), integral gain of eq. (5)"),
     "K_x": (40.0, "N/m, impedance stiffness along x"),
     "D_x": (22.0, "N s/m, impedance damping along x"),
     "y0": (0.0, "m, initial lateral position"),
@@ -56,8 +57,8 @@ PARAMS = {
 }
 MASS_PARAMS = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
 METRICS = ("l_star_m", "l_at_alpha90_m", "l_end_zone2_m", "alpha_zone2_deg", "rise_time_s",
-           "settle_time_s", "max_over_displacement_m", "push_force_zone2_N", "flipped", "slipped",
-           "contact_lost", "nonfinite")
+           "settle_time_s", "max_over_displacement_m", "push_force_zone2_N", "slide_mm", "slide_onset_mm", "travel_mm",
+           "flipped", "slipped", "contact_lost", "nonfinite")
 _BOUNDS = {"mu": (1e-3, 2.0), "com_offset_x": (-0.05, 0.05), "com_offset_y": (-0.05, 0.05),
            "plate_mass_error": (-0.5, 0.5), "extra_mass": (0.0, 1.0), "k_alpha": (0.0, 1.0),
            "k_alpha_i": (1e-4, 1.0), "K_x": (1.0, 200.0), "D_x": (0.0, 200.0), "y0": (-1.0, 1.0),
@@ -247,10 +248,45 @@ def take(tree, axes, i):
 
 
 # ----------------------------------------------------------------------------- the sweep
-def auto_chunk(n: int, n_devices: int, platform: str) -> int:
-    """Samples per chunk: 64 per CPU device (the vmap throughput cliff), 65536 per GPU."""
-    per = 64 if platform == "cpu" else 65536
+#: Bytes an accelerator needs per environment of a chunk, as a multiple of one mjx.Data:
+#: the scan carries the Data of a tick and its physics steps, XLA keeps temporaries of
+#: the solver and collision, and the model fields a sweep varies are per sample.
+BYTES_PER_ENV_FACTOR = 24
+#: Largest share of an accelerator's memory a chunk may plan to use.
+MEMORY_SHARE = 0.5
+#: Samples per accelerator chunk at most (beyond it nothing is gained: the GPU is full).
+MAX_PER_ACCELERATOR = 262144
+
+
+def per_device_chunk(platform: str, bytes_per_env: int | None = None, bytes_limit: int | None = None) -> int:
+    """Samples per device in one chunk.
+
+    CPU: 64, where vmap throughput falls off. An accelerator: as many as
+    ``MEMORY_SHARE`` of its memory holds at ``bytes_per_env`` each (a multiple of
+    1024, at most ``MAX_PER_ACCELERATOR``), or 65536 if either is unknown.
+    """
+    if platform == "cpu":
+        return 64
+    if not bytes_per_env or not bytes_limit:
+        return 65536
+    fit = int(MEMORY_SHARE * bytes_limit // bytes_per_env)
+    return int(min(MAX_PER_ACCELERATOR, max(1024, fit // 1024 * 1024)))
+
+
+def auto_chunk(n: int, n_devices: int, platform: str, bytes_per_env: int | None = None,
+               bytes_limit: int | None = None) -> int:
+    """Samples per chunk over ``n_devices`` devices (``per_device_chunk`` each), no more than n needs."""
+    per = per_device_chunk(platform, bytes_per_env, bytes_limit)
     return max(n_devices, min(per * n_devices, _round_up(n, n_devices)))
+
+
+def device_bytes_limit(device) -> int | None:
+    """Bytes the allocator of ``device`` may use, or None (CPU, or no statistics)."""
+    try:
+        stats = device.memory_stats() or {}
+    except Exception:  # noqa: BLE001 - CPU devices and some plugins have none
+        return None
+    return stats.get("bytes_limit")
 
 
 def _round_up(x, k):
@@ -272,6 +308,45 @@ def auto_devices(n: int, devices: list) -> list:
     return devices[:max(1, min(len(devices), n // MIN_PER_CPU_DEVICE))]
 
 
+class StaleChunks(ValueError):
+    """The chunks on disk come from another sweep (spec, Params, options or code)."""
+
+
+#: The source files whose code decides a chunk's results (with the MJCF).
+_ROLLOUT_SOURCES = ("params.py", "model.py", "sim.py", "implicit.py", "sweeps.py", "_mjx.py",
+                    "tasks/task1.py", "control/__init__.py", "control/allocation.py", "control/arm.py",
+                    "control/attitude.py", "control/cascade.py", "control/impedance.py",
+                    "control/self_displacement.py", "control/types.py")
+
+
+def _code_hash() -> str:
+    """sha256 of the MJCF and of the source files that define the rollout (16 hex digits)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for rel in (*_ROLLOUT_SOURCES, ):
+        path = os.path.join(here, rel)
+        if os.path.exists(path):
+            with open(path, "rb") as f:
+                h.update(rel.encode() + b"\0" + f.read())
+    with open(model_mod.mjcf_path(), "rb") as f:
+        h.update(b"mjcf\0" + f.read())
+    return h.hexdigest()[:16]
+
+
+def _versions() -> dict:
+    import importlib.metadata as md
+
+    from aerobull_jax import __version__
+
+    out = {"aerobull-jax": __version__}
+    for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
 @dataclasses.dataclass
 class SweepResult:
     table: dict  # name -> (n,) parameters and metrics
@@ -291,20 +366,29 @@ class Sweep:
     def __init__(self, spec: SweepSpec, params: Params = Params(), chunk: int | None = None,
                  devices=None, sample_hz: float = 10.0, iterations: int | None = None,
                  ls_iterations: int | None = None, floor_contacts: bool = False,
-                 remat: bool = False, solver_grad: str = "unrolled", frozen_s: float = 0.0):
+                 remat: bool = False, solver_grad: str = "unrolled", frozen_s: float = 0.0,
+                 tolerance: float | None = None, unroll: int = 1):
         self.spec, self.params = spec, params
         # model options (None: the MJCF's solver settings), for speed studies
         self.options = {"iterations": iterations, "ls_iterations": ls_iterations,
-                        "floor_contacts": floor_contacts}
+                        "floor_contacts": floor_contacts, "tolerance": tolerance}
+        self._remat, self._solver_grad, self._frozen_s, self._unroll = remat, solver_grad, frozen_s, unroll
+        self.kept_chunks = 0
         # devices=None: every local device, except that small CPU sweeps use fewer
         self.devices = auto_devices(spec.n, jax.devices()) if devices is None else list(devices)
         nd = len(self.devices)
-        self.chunk = auto_chunk(spec.n, nd, self.devices[0].platform) if chunk is None else int(chunk)
+        self.base = model_mod.build(params, model_mod.Variant(), **self.options)
+        platform = self.devices[0].platform
+        self.bytes_per_env = BYTES_PER_ENV_FACTOR * sum(
+            x.nbytes for x in jax.tree.leaves(mjx.make_data(self.base.mjx_model)) if hasattr(x, "nbytes"))
+        self.chunk = auto_chunk(spec.n, nd, platform, self.bytes_per_env,
+                                device_bytes_limit(self.devices[0])) if chunk is None else int(chunk)
         if self.chunk < 1:
             raise ValueError(f"chunk must be >= 1, got {self.chunk}")
-        self.chunk = _round_up(self.chunk, nd)  # every device gets a whole share
+        # a chunk past the samples would only simulate padding
+        self.chunk_asked = self.chunk
+        self.chunk = min(_round_up(self.chunk, nd), _round_up(spec.n, nd))  # every device gets a whole share
         self.samples = spec.draw()
-        self.base = model_mod.build(params, model_mod.Variant(), **self.options)
         self.fields = varied_fields(params, spec, self.base.mjx_model, self.options)
         cfg = task1.Task1Config().replace(t_return=0.0)
         self.cfg = cfg
@@ -317,7 +401,7 @@ class Sweep:
         self.policy = policy  # the tuner builds its plain rollout from it
         rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks,
                                    fields=task1.METRIC_FIELDS, remat=remat, solver_grad=solver_grad,
-                                   frozen_samples=frozen_samples)
+                                   frozen_samples=frozen_samples, unroll=unroll)
         self.rollout = rollout  # (mx, params, pp, d0, state0) -> (trace, final); tuning reuses it
 
         def one(mx, pp, d0):
@@ -387,24 +471,93 @@ class Sweep:
         out = jax.block_until_ready(self._compiled(*args))
         return {k: np.asarray(v)[:len(idx)] for k, v in out.items()}
 
+    # ------------------------------------------------------------------ resume
+    def manifest(self) -> dict:
+        """What a chunk's results depend on, one hash per part (``fingerprint`` hashes them all).
+
+        The spec; Params; the solver and model options; the trace rate and the
+        duration; the chunk size; the platform (a GPU rounds differently); the
+        versions of this package, JAX, MuJoCo and MJX; and the MJCF and the source
+        files that define the rollout.
+        """
+        h = lambda obj: hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]  # noqa: E731
+        return {
+            "spec": self.spec.fingerprint(),
+            "params": h(dataclasses.asdict(self.params)),
+            "options": h({**self.options, "remat": self._remat, "solver_grad": self._solver_grad,
+                          "frozen_s": self._frozen_s, "unroll": self._unroll}),
+            "sampling": h({"ticks_per_sample": self.ticks, "n_trace": self.n_trace}),
+            "chunk": str(self.chunk),
+            "platform": self.devices[0].platform,
+            "versions": h(_versions()),
+            "code": _code_hash(),
+        }
+
+    def fingerprint(self) -> str:
+        return hashlib.sha256(json.dumps(self.manifest(), sort_keys=True).encode()).hexdigest()[:16]
+
+    def check_resume(self, out_dir: str) -> dict:
+        """The chunks in ``out_dir/chunks`` that a resume keeps: {chunk index: path}.
+
+        Raises ``StaleChunks``, naming what differs, if any chunk there comes from
+        another sweep (``manifest``). Cheap: nothing is compiled.
+        """
+        cdir = os.path.join(out_dir, "chunks")
+        if not os.path.isdir(cdir):
+            return {}
+        on_disk = sorted(f for f in os.listdir(cdir) if f.startswith("chunk_") and f.endswith(".npz"))
+        if not on_disk:
+            return {}
+        mpath = os.path.join(cdir, "manifest.json")
+        manifest = self.manifest()
+        old = json.load(open(mpath)) if os.path.exists(mpath) else {}
+        differ = [k for k in manifest if old.get(k) != manifest[k]]
+        if differ:
+            raise StaleChunks(f"{cdir} holds {len(on_disk)} chunk(s) of a different sweep (it differs in: "
+                              f"{', '.join(differ)}); run without --resume to start afresh, or give another --out")
+        fp, n_chunks = self.fingerprint(), -(-self.spec.n // self.chunk)
+        kept = {}
+        for c in range(n_chunks):
+            path = os.path.join(cdir, f"chunk_{c:05d}.npz")
+            if os.path.exists(path):
+                with np.load(path) as z:
+                    if str(z["fingerprint"]) != fp:
+                        raise StaleChunks(f"{path} is not from this sweep; run without --resume")
+                kept[c] = path
+        return kept
+
     def run(self, out_dir: str | None = None, resume: bool = False, progress=None) -> SweepResult:
-        """Run every chunk; with ``out_dir``, keep each finished chunk on disk."""
+        """Run every chunk; with ``out_dir``, keep each finished chunk on disk.
+
+        Each chunk is written atomically (a temporary file, then a rename), so a
+        killed run leaves whole chunks only. ``resume=True`` keeps the chunks already
+        in ``out_dir/chunks`` if they come from this very sweep (``manifest``), and
+        raises ``StaleChunks`` naming what differs if they do not. Without
+        ``resume``, old chunks there are discarded first.
+        """
         n = self.spec.n
         chunks = [np.arange(i, min(i + self.chunk, n)) for i in range(0, n, self.chunk)]
-        fp = self.spec.fingerprint()
+        fp, manifest = self.fingerprint(), self.manifest()
         cdir = None if out_dir is None else os.path.join(out_dir, "chunks")
-        if cdir:
-            os.makedirs(cdir, exist_ok=True)
         results = [None] * len(chunks)
-        if resume and cdir:
-            for c in range(len(chunks)):
-                path = os.path.join(cdir, f"chunk_{c:05d}.npz")
-                if os.path.exists(path):
-                    z = np.load(path)
-                    if str(z["fingerprint"]) == fp and int(z["chunk"]) == self.chunk:
-                        results[c] = {k: z[k] for k in METRICS}
+        if cdir:
+            kept = self.check_resume(out_dir) if resume else {}
+            os.makedirs(cdir, exist_ok=True)
+            if not resume:
+                for f in os.listdir(cdir):
+                    if f.startswith("chunk_") and f.endswith(".npz"):
+                        os.remove(os.path.join(cdir, f))
+            for c, path in kept.items():
+                with np.load(path) as z:
+                    results[c] = {k: z[k] for k in METRICS}
+            mpath = os.path.join(cdir, "manifest.json")
+            tmp = f"{mpath}.tmp"
+            with open(tmp, "w") as f:
+                json.dump(manifest, f, indent=1, sort_keys=True)
+            os.replace(tmp, mpath)
         todo = [c for c in range(len(chunks)) if results[c] is None]
         done0 = len(chunks) - len(todo)
+        self.kept_chunks = done0
         run_s = 0.0
         for j, c in enumerate(todo):
             t0 = time.perf_counter()
@@ -416,13 +569,16 @@ class Sweep:
                 tmp = os.path.join(cdir, f".chunk_{c:05d}.tmp.npz")
                 np.savez(tmp, fingerprint=fp, chunk=self.chunk, **results[c])
                 os.replace(tmp, os.path.join(cdir, f"chunk_{c:05d}.npz"))
+            self.kept_chunks = done0 + j + 1
             if progress is not None:
                 progress(done0 + j + 1, len(chunks))
         table = dict(self.samples)
         for k in METRICS:
             table[k] = np.concatenate([r[k] for r in results])
         ran = sum(len(chunks[c]) for c in todo)
-        return SweepResult(table=table, summary=self._summary(table, ran, run_s))
+        out = SweepResult(table=table, summary=self._summary(table, ran, run_s))
+        out.summary.update(resumed_chunks=done0, chunks=len(chunks), fingerprint=fp)
+        return out
 
     def _summary(self, table, ran, run_s):
         ok = ~(table["flipped"] | table["nonfinite"]) & np.isfinite(table["l_star_m"])
@@ -431,6 +587,10 @@ class Sweep:
         return {
             "count": int(len(table["mu"])), "flip_probability": float(np.mean(table["flipped"])),
             "slip_probability": float(np.mean(table["slipped"])),
+            "slip_threshold_mm": 1e3 * sim.Health().slip_slide,
+            "slide_mm_quantiles": {f"q{int(100 * p):02d}": float(np.nanquantile(table["slide_mm"], p))
+                                   for p in (0.5, 0.9, 0.99)},
+            "slide_onset_mm_median": float(np.nanmedian(table["slide_onset_mm"])),
             "nonfinite_count": int(np.sum(table["nonfinite"])),
             "zone2_reached_fraction": float(np.mean(np.isfinite(table["l_star_m"]))),
             "l_star_quantiles_m": q,
@@ -461,7 +621,9 @@ def assert_same_results(a: dict, b: dict, rtol=2e-4, atol=2e-5):
     ok = ~np.any([a[k] for k in FLAGS], axis=0)
     for k in METRICS:
         if k not in FLAGS:
-            np.testing.assert_allclose(np.asarray(a[k])[ok], np.asarray(b[k])[ok], rtol=rtol, atol=atol,
+            # slides and travels are in mm: 1 um is float rounding of a path summed over ticks
+            tol = 1e-3 if k.endswith("_mm") else atol
+            np.testing.assert_allclose(np.asarray(a[k])[ok], np.asarray(b[k])[ok], rtol=rtol, atol=tol,
                                        equal_nan=True, err_msg=k)
 
 

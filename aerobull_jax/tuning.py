@@ -33,9 +33,15 @@ and the effort only shape the approach. The settle time of ``task1.metrics_jax``
 (alpha at 90 deg and the plate at rest) is not a term of its own: the rise
 term and the over-displacement terms together are what shorten it.
 
-The expected value is the mean over a batch of samples (a ``SweepSpec``).
-Samples flagged ``flipped`` or ``nonfinite`` are masked out of the mean and
-its gradient, and the mask is reported.
+The expected value is the mean over a batch of samples (a ``SweepSpec``). A
+sample that flips or goes non-finite scores ``failure_penalty``, a constant
+above any sample that does not fail can score (the sum of every term's bound,
+plus 1: about 104 at the defaults, where a good run scores under 1), so gains
+that flip a sample always score worse than gains that flip none; its
+gradient is 0, never NaN (``jnp.where`` on the tangents). A sample with a
+physics step whose implicit solver derivative did not converge keeps its
+value but adds no gradient (``implicit.solve``); those steps, and the steps
+whose active set changed, are counted and reported.
 
 Gains are kept positive by optimizing theta = log(k_alpha, k_alpha_i).
 
@@ -52,12 +58,13 @@ Gradients (``mode``), and how they pass the constraint solver (``solver_grad``):
   (MJX 3.17's solver is a ``while_loop`` otherwise), so it runs one-iteration
   physics; ``physics_change`` reports how much that changes the rollouts.
 Both modes skip the first ``Task1Config.t_sd_earliest`` seconds (approach and
-press, before eq. 7 can act) in a scan of their own with the gains under
+press, before eq. (5) can act) in a scan of their own with the gains under
 ``stop_gradient``: the same derivative, with no tangents carried there.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -88,6 +95,20 @@ class Weights:
     tau: float = math.radians(0.5)  # rad, width of the soft rise indicator (at 90 deg it reads 0.02)
     s_d: float = 0.005  # m, scale of the displacement terms
     margin: float = 0.5  # -, share of the friction cone that d_safe may use
+
+
+def failure_penalty(p: Params, w: Weights = Weights()) -> float:
+    """The objective of a failed sample: 1 more than any sample that does not fail can score.
+
+    Each term is a time average of a bounded integrand: alpha within the tilt stops,
+    the soft rise indicator at most 1, d at most (m_S/m) times the stroke, and the
+    plate's speed at most twice its rate limit (the limiter holds the command to it;
+    the servo's overshoot is far less).
+    """
+    alpha_err = ((p.alpha_max - (p.alpha_min - p.tilt_stop_margin)) / p.alpha_max) ** 2
+    over = (max(p.m_S / p.m * p.stroke - p.L, 0.0) / w.s_d) ** 2
+    bound = w.alpha * alpha_err + w.rise + (w.over + w.safe) * over + w.effort * 4.0
+    return float(math.floor(bound) + 1.0)
 
 
 def objective_terms(trace: dict, p: Params, mu, w: Weights) -> dict:
@@ -130,7 +151,7 @@ def gains_of(theta) -> dict:
 
 
 def _with_gains(pp, theta):
-    """Policy parameters of a batch with every sample's eq. 7 gains set to exp(theta)."""
+    """Policy parameters of a batch with every sample's eq. (5) gains set to exp(theta)."""
     g, cfg, arm = pp
     n = g.sd.k_alpha.shape[0]
     k = jp.exp(theta)
@@ -149,6 +170,7 @@ class Tuner:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         self.spec, self.params, self.weights, self.mode = spec, params, weights, mode
+        self.sample_hz = sample_hz
         self.solver_grad = solver_grad
         rev = mode == "rev"
         # Only reverse mode through the unrolled solver needs the one-iteration physics.
@@ -166,21 +188,26 @@ class Tuner:
             def per_sample(mx, pp, d0):
                 trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero())
                 terms = objective_terms(trace, params, mx.pair_friction[tip, 0], weights)
-                return terms, task1.metrics_jax(trace, params)
+                return terms, task1.metrics_jax(trace, params), trace
 
             def batch(theta, mx, pp, d0):
-                terms, metrics = jax.vmap(per_sample, in_axes=(sw.mx_axes, 0, 0))(
+                terms, metrics, trace = jax.vmap(per_sample, in_axes=(sw.mx_axes, 0, 0))(
                     mx, _with_gains(pp, theta), d0)
-                ok = ~(metrics["flipped"] | metrics["nonfinite"])
-                # where(), not a product: a flagged sample's NaN must not reach the mean
-                total = jp.where(ok, terms["total"], 0.0)
-                loss = total.sum() / jp.maximum(ok.sum(), 1)
-                aux = {"loss": loss, "terms": terms, "ok": ok, "metrics": metrics}
+                failed = metrics["flipped"] | metrics["nonfinite"]
+                # where(), not a product: a failed sample's NaN must not reach the mean or its tangent
+                total = jp.where(failed, self.penalty, terms["total"])
+                unconverged = metrics["solver_unconverged"] > 0
+                total = jp.where(unconverged, jax.lax.stop_gradient(total), total)
+                loss = total.mean()
+                aux = {"loss": loss, "terms": terms, "failed": failed, "ok": ~failed, "metrics": metrics,
+                       "unconverged": metrics["solver_unconverged"], "active_changes": metrics["solver_active_changes"],
+                       "trace": trace}
                 return loss, aux
             return batch
 
         batch, plain_batch = make_batch(sw.rollout), make_batch(plain)
-        self._loss = jax.jit(lambda th, *a: plain_batch(th, *a)[0])
+        self.penalty = failure_penalty(params, weights)
+        # one program for the objective and its aux (metrics, traces): the loss is its first output
         self._aux = jax.jit(plain_batch)
         if rev:
             self._grad = jax.jit(jax.grad(batch, has_aux=True))
@@ -189,11 +216,51 @@ class Tuner:
 
     # the objective and its gradient on the training batch
     def loss(self, theta) -> float:
-        return float(self._loss(jp.asarray(theta, dtype=float), *self.args))
+        return float(self._aux(jp.asarray(theta, dtype=float), *self.args)[0])
 
     def evaluate(self, theta) -> dict:
         _, aux = self._aux(jp.asarray(theta, dtype=float), *self.args)
         return jax.tree.map(np.asarray, aux)
+
+    def _batch_like(self, spec: sweeps.SweepSpec) -> sweeps.Sweep:
+        """A sweep of ``spec`` whose chunks the training batch's compiled programs can run."""
+        sw = sweeps.Sweep(spec, self.params, chunk=self.spec.n, sample_hz=self.sample_hz,
+                          devices=self.sweep.devices)
+        if sw.n_trace != self.sweep.n_trace or sw.ticks != self.sweep.ticks:
+            raise ValueError("the spec must run as long as the training spec")
+        if not set(sw.fields) <= set(self.sweep.fields):
+            raise ValueError(f"the spec varies model fields the training batch does not: {sw.fields}")
+        # batch the training's model fields (a sample at its defaults stacks its own values)
+        sw.fields = list(self.sweep.fields)
+        sw.mx_axes = sweeps.model_axes(sw.base.mjx_model, sw.fields)
+        return sw
+
+    def on(self, spec: sweeps.SweepSpec) -> "Tuner":
+        """The same objective and gradient, compiled once, over the samples of ``spec``
+        instead: as many as the training spec's, as long, varying no other model field."""
+        if spec.n != self.spec.n:
+            raise ValueError(f"the spec must have the training spec's {self.spec.n} samples, got {spec.n}")
+        other = copy.copy(self)
+        other.spec, other.args = spec, self._batch_like(spec).inputs(np.arange(spec.n))
+        return other
+
+    def run_spec(self, spec: sweeps.SweepSpec, gains: dict) -> tuple:
+        """(metrics, traces) of every sample of ``spec`` at ``gains``, with the objective's own
+        compiled program: the samples run in chunks of the training batch's size, on its
+        devices. ``spec`` must vary the same model fields and run as long as training; its
+        samples may be any number. Returns dicts of (spec.n, ...) NumPy arrays. Held-out
+        evaluation and the before/after figure run this way: no compile of their own.
+        """
+        n = self.spec.n
+        sw = self._batch_like(spec)
+        theta = theta_of(gains["k_alpha"], gains["k_alpha_i"])
+        parts = []
+        for i in range(0, spec.n, n):
+            idx = np.arange(i, min(i + n, spec.n))
+            full = np.concatenate([idx, np.repeat(idx[-1:], n - len(idx))])
+            _, aux = self._aux(theta, *sw.inputs(full))
+            parts.append(jax.tree.map(lambda x: np.asarray(x)[:len(idx)], (aux["metrics"], aux["trace"])))
+        return jax.tree.map(lambda *a: np.concatenate(a), *parts)
 
     def value_and_grad(self, theta):
         """(loss, gradient (2,) in log-gain space, aux dict)."""
@@ -226,27 +293,30 @@ class Tuner:
         """Adam on theta with gradient clipping. Returns the history and the best theta.
 
         A step whose gradient is not finite is not applied; it is counted in
-        ``skipped``. ``progress(step, loss, gains, grad_norm, n_masked)`` is
+        ``skipped``. ``progress(step, loss, gains, grad_norm, n_failed)`` is
         called after every step.
         """
         opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(lr))
         theta = jp.asarray(theta0, dtype=float)
         state = opt.init(theta)
-        hist = {"loss": [], "k_alpha": [], "k_alpha_i": [], "grad_norm": [], "masked": []}
+        hist = {"loss": [], "k_alpha": [], "k_alpha_i": [], "grad_norm": [], "failed": [],
+                "unconverged_steps": [], "active_set_changes": []}
         best = (math.inf, np.asarray(theta))
         skipped = 0
         for step in range(steps + 1):
             loss, g, aux = self.value_and_grad(theta)
             gains = gains_of(theta)
             gn = float(np.linalg.norm(g))
-            masked = int((~aux["ok"]).sum())
+            failed = int(aux["failed"].sum())
             for k, v in (("loss", loss), ("k_alpha", gains["k_alpha"]), ("k_alpha_i", gains["k_alpha_i"]),
-                         ("grad_norm", gn), ("masked", masked)):
+                         ("grad_norm", gn), ("failed", failed),
+                         ("unconverged_steps", int(aux["unconverged"].sum())),
+                         ("active_set_changes", int(aux["active_changes"].sum()))):
                 hist[k].append(v)
             if math.isfinite(loss) and loss < best[0]:
                 best = (loss, np.asarray(theta))
             if progress is not None:
-                progress(step, loss, gains, gn, masked)
+                progress(step, loss, gains, gn, failed)
             if step == steps:
                 break  # the last evaluation only scores the final theta
             if not np.all(np.isfinite(g)):
@@ -254,21 +324,32 @@ class Tuner:
                 continue
             updates, state = opt.update(jp.asarray(g, dtype=theta.dtype), state, theta)
             theta = optax.apply_updates(theta, updates)
+        steps_per_eval = self.spec.n * self.sweep.steps_per_env
+        validity = None
+        if self.solver_grad == "implicit":
+            validity = {"unconverged_steps": hist["unconverged_steps"][-1],
+                        "active_set_changes": hist["active_set_changes"][-1], "steps": steps_per_eval,
+                        "unconverged_steps_total": int(sum(hist["unconverged_steps"])),
+                        "evaluations": len(hist["loss"]),
+                        "policy": "a sample with an unconverged step adds no gradient; an active-set "
+                                  "change keeps the new set's (one-sided) tangent"}
         return {"history": hist, "theta_best": best[1], "loss_best": best[0],
-                "theta_final": np.asarray(theta), "skipped": skipped}
+                "theta_final": np.asarray(theta), "skipped": skipped, "validity": validity}
 
 
-def time_gradient(tuner: Tuner, theta, repeats: int = 3) -> dict:
+def time_gradient(tuner: Tuner, theta, repeats: int = 3, warm: bool = True) -> dict:
     """Wall times (s) of one objective evaluation and of one gradient, compiled.
 
     The two are timed in alternation, ``repeats`` pairs, so that a slow spell of
     a shared machine hits both; ``ratio`` is the median of the pairs' ratios.
+    ``warm`` runs each once first (pass False where both have run already).
     """
     theta = jp.asarray(theta, dtype=float)
-    f = lambda: tuner._loss(theta, *tuner.args)  # noqa: E731
+    f = lambda: tuner._aux(theta, *tuner.args)  # noqa: E731
     g = lambda: tuner._grad(theta, *tuner.args)  # noqa: E731
-    jax.block_until_ready(f())
-    jax.block_until_ready(g())
+    if warm:
+        jax.block_until_ready(f())
+        jax.block_until_ready(g())
 
     def timed(fn):
         t0 = time.perf_counter()
@@ -295,22 +376,6 @@ def evaluate(spec: sweeps.SweepSpec, params: Params, gains_list, chunk: int | No
         parts = [sw.run_chunk(idx, pp_map=lambda pp: _with_gains(pp, theta)) for idx in chunks]
         out.append({k: np.concatenate([p[k] for p in parts]) for k in parts[0]})
     return out
-
-
-def before_after_traces(params: Params, gains_list, mus, duration=None) -> dict:
-    """mu -> (trace per gain set): one vmapped run of every (mu, gains) pair."""
-    mus = [float(m) for m in mus]
-    table = {"mu": [m for _ in gains_list for m in mus],
-             "k_alpha": [g["k_alpha"] for g in gains_list for _ in mus],
-             "k_alpha_i": [g["k_alpha_i"] for g in gains_list for _ in mus]}
-    sw = sweeps.Sweep(sweeps.SweepSpec(table=table, duration=duration), params,
-                      chunk=len(table["mu"]))
-    fn = jax.jit(jax.vmap(lambda mx, pp, d0: sw.rollout(mx, params, pp, d0, task1.Task1State.zero())[0],
-                          in_axes=(sw.mx_axes, 0, 0)))
-    trace = jax.tree.map(np.asarray, fn(*sw.inputs(np.arange(len(table["mu"])))))
-    n = len(mus)
-    return {mu: tuple({k: v[g * n + j] for k, v in trace.items()} for g in range(len(gains_list)))
-            for j, mu in enumerate(mus)}
 
 
 def physics_change(spec: sweeps.SweepSpec, params: Params, gains: dict) -> dict:

@@ -1,6 +1,6 @@
 """Benchmark: batched MJX against MuJoCo C + NumPy on this CPU, side by side in one run.
 
-MJX: Task 1 (the full cascade, eq. 7 and the arm's PD) vmapped over B
+MJX: Task 1 (the full cascade, eq. (5) and the arm's PD) vmapped over B
 environments, sharded over one JAX CPU device per core, in chunks of 64 per
 device, as ``aerobull sweep`` does (``--cpu-devices 1`` for one device). The peer:
 the same controllers in NumPy (experiments/c_reference.py), stepping

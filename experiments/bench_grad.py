@@ -48,10 +48,16 @@ def main():
         print(f"{name:>14}{its:>14}{r['loss_s']:>11.2f}{r['grad_s']:>12.2f}{r['ratio']:>8.2f}{compile_s:>11.1f}",
               flush=True)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak memory: {peak:,.0f} MiB")
+    try:  # the accelerator's own allocator, where there is one
+        dev_peak = dev[0].memory_stats().get("peak_bytes_in_use") / 2**20
+    except Exception:  # noqa: BLE001 - CPU devices have no allocator statistics
+        dev_peak = None
+    print(f"peak memory: {peak:,.0f} MiB of host memory"
+          + ("" if dev_peak is None else f", {dev_peak:,.0f} MiB on {dev[0].device_kind}"))
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"rows": rows, "peak_mib": peak, "samples": a.samples}, f, indent=1)
+            json.dump({"rows": rows, "peak_mib": peak, "device_peak_mib": dev_peak, "samples": a.samples,
+                       "device": getattr(dev[0], "device_kind", dev[0].platform)}, f, indent=1)
 
 
 if __name__ == "__main__":

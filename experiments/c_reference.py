@@ -1,7 +1,7 @@
 """The peer for the throughput benchmark: Task 1 on the MuJoCo C engine, with NumPy controllers.
 
 This is the closed loop that a user of the C engine writes: the same mission, the
-cascade (impedance, SO(3) attitude, allocation), seed eq. 7 and the arm's PD, in
+cascade (impedance, SO(3) attitude, allocation), seed eq. (5) and the arm's PD, in
 NumPy, called from Python at 100 Hz, with ``mujoco.mj_step`` in between. It is a
 port of ``aerobull_jax.control`` and ``aerobull_jax.tasks.task1``, written for
 speed on the CPU. ``check_against_jax()`` proves that it commands the same thing
@@ -122,7 +122,7 @@ class NumpyTask1:
                           0.5 * Fl - delta, back], 0.0, p.u_max)
         step = p.alpha_rate * dt
         alpha_ref = st["alpha_ref"] + min(max(a_cmd - st["alpha_ref"], -step), step)
-        # --- self-displacement, eq. 7
+        # --- self-displacement, eq. (5)
         sd_tc = st["sd_t_contact"] + dt if f_n > self.f_c else 0.0
         active = sd_enable and sd_tc >= self.t_c and not home
         ea = p.alpha_max - alpha

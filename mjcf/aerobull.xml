@@ -115,13 +115,13 @@
 
       <!-- shifting-mass plate on a slide along x_B. m_S counts the plate, the arm and
            its tool (seed: the arm is on the plate). The plate body's ipos puts the CoM
-           of plate + stowed arm at x_B = l, so d = (m_S/m) l holds (seed eq. 4). -->
+           of plate + stowed arm at x_B = l, so d = (m_S/m) l holds (seed eq. (4)). -->
       <body name="plate" pos="0 0 0">
         <joint name="plate" type="slide" axis="1 0 0" range="0 0.316" armature="0.1"/>
         <inertial pos="-0.002246644283 0 0" mass="0.78" diaginertia="0.000676 0.000962 0.001586"/>
         <geom name="plate" type="box" size="0.06 0.05 0.01" material="plate"/>
         <site name="arm_mount" pos="0 0 0.1"/>
-        <!-- 2-DoF arm in the x_B-z_B plane (seed Fig. 8a). Both hinges turn about +y_B,
+        <!-- 2-DoF arm in the x_B-z_B plane (seed Fig. 10a). Both hinges turn about +y_B,
              so a positive angle turns the link from +x_B toward -z_B. -->
         <body name="arm_link1" pos="0 0 0.1">
           <joint name="arm_q1" type="hinge" axis="0 1 0" range="-3.1 3.1" armature="0.0001" damping="0.001"/>

@@ -1,15 +1,57 @@
 """Session fixtures: compiled models and jitted functions are shared across tests,
-because JAX compiles are the cost of this suite."""
+because JAX compiles are the cost of this suite.
+
+JAX's persistent compilation cache lives in this run's temporary folder (never a
+user's own cache): the subprocess tests (CLI runs, resume after SIGKILL, float64
+gradient checks) compile the same programs as each other, and load them from it.
+"""
 
 import os
+import tempfile
 
+_CACHE = os.environ.setdefault("AEROBULL_TEST_JAX_CACHE", tempfile.mkdtemp(prefix="aerobull-jax-cache-"))
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
+# for this process and every subprocess a test starts (they inherit the environment)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE
+os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
 
 import pytest  # noqa: E402
 
+from aerobull_jax import devices  # noqa: E402
+
+# one JAX CPU device per core, as the CLI has: the subprocesses then compile the same
+# programs as this process, and find them in the cache
+devices.expose_cpu_cores()
+
 from aerobull_jax import model  # noqa: E402
 from aerobull_jax.params import Params  # noqa: E402
+
+
+#: files that run the same compiled program (a one-sample, 6 s sweep) share a group: on one
+#: worker, one after another, the first compiles it and the others load it from the cache
+SHARED_GROUPS = {"test_cli": "sweep_1x6s", "test_resume": "sweep_1x6s", "test_readme": "sweep_1x6s"}
+
+
+#: the longest groups first (about 135, 70, 45, 45, 35 and 30 s on one core of a 2-core
+#: machine): xdist hands groups out in this order, one to each worker as it frees up, so
+#: the short files fill in at the end (longest-first packing)
+LONGEST_FIRST = ("test_tuning", "sweep_1x6s", "test_sweeps", "test_task2", "test_implicit", "test_task1")
+
+
+def _group(item):
+    group = item.module.__name__.rsplit(".", 1)[-1]
+    return SHARED_GROUPS.get(group, group)
+
+
+def pytest_collection_modifyitems(config, items):
+    """One xdist group per test file, so that a file's module fixtures (its compiled
+    rollouts) are built once, on one worker; the groups in LONGEST_FIRST order."""
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(_group(item)))
+    rank = {g: i for i, g in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(_group(item), len(rank)))  # stable
 
 
 @pytest.fixture(scope="session")
@@ -50,3 +92,17 @@ def task1_default(params, built, task1_setup):
     pp = task1.policy_params(params, cfg=s["cfg"])
     trace, _ = s["fn"](built.mjx_model, params, pp, d0, task1.Task1State.zero())
     return jax.tree.map(np.asarray, trace)
+
+
+@pytest.fixture(scope="session")
+def task1_c(params, built, task1_setup):
+    """The default Task 1 on the MuJoCo C engine, same controller, same sampling."""
+    import numpy as np
+
+    from aerobull_jax import sim
+    from aerobull_jax.tasks import task1
+
+    s = task1_setup
+    return sim.rollout_c(built, s["policy"], params, task1.policy_params(params, cfg=s["cfg"]),
+                         task1.initial_qpos(built, s["cfg"], params), np.zeros(built.mj_model.nv),
+                         task1.Task1State.zero(), s["n"], s["ticks"])

@@ -10,4 +10,4 @@ import c_reference  # noqa: E402
 
 
 def test_numpy_port_equals_the_jax_policy():
-    assert c_reference.check_against_jax(n=40) < 1e-4  # float32 JAX against float64 NumPy
+    assert c_reference.check_against_jax(n=40) < 1e-5  # float32 JAX against float64 NumPy

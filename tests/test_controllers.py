@@ -9,7 +9,7 @@ from aerobull_jax.control.attitude import AttitudeGains, attitude, desired_rotat
 from aerobull_jax.control.impedance import ImpedanceGains, impedance
 from aerobull_jax.control.self_displacement import (SelfDisplacementGains, SelfDisplacementState,
                                                     self_displacement)
-from aerobull_jax.control.types import Measurement, Reference
+from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import G, Params
 
 P = Params()
@@ -24,7 +24,8 @@ def meas(alpha=0.5, f_n=10.0, l=0.1, R=None, p=(0.0, 0.0, 1.0)):
 
 def ref(sd=True, home=False, l_fixed=-1.0, p=(0.0, 0.0, 1.0)):
     return Reference(p=jp.asarray(p), v=jp.zeros(3), yaw=jp.asarray(0.0), sd_enable=jp.asarray(sd),
-                     plate_home=jp.asarray(home), l_fixed=jp.asarray(l_fixed))
+                     plate_home=jp.asarray(home), l_fixed=jp.asarray(l_fixed),
+                     T_back_max=jp.asarray(NO_CAP))
 
 
 def state(e_int=0.0, t_contact=1.0, l_ref=0.1):
@@ -35,12 +36,12 @@ def state(e_int=0.0, t_contact=1.0, l_ref=0.1):
 G_SD = SelfDisplacementGains()
 
 
-def test_pi_law_is_eq_7():
+def test_pi_law_is_eq_5_through_the_rate_limiter():
     e = P.alpha_max - 0.5
     l_ref, st = self_displacement(G_SD, P, meas(alpha=0.5), ref(), state(e_int=1.0, l_ref=0.3))
     assert float(st.e_int) == pytest.approx(1.0 + e * P.control_dt)
     l_cmd = float(G_SD.k_alpha * e + G_SD.k_alpha_i * 1.0)
-    # the command is eq. 7; the plate reference approaches it at the rate limit
+    # the command is eq. (5); the plate reference approaches it at the rate limit
     assert float(l_ref) == pytest.approx(max(l_cmd, 0.3 - P.l_rate * P.control_dt), abs=1e-6)
 
 
@@ -99,3 +100,25 @@ def test_attitude_rolls_toward_lateral_force_and_keeps_pitch_level():
     R = jp.array([[np.cos(th), 0, -np.sin(th)], [0, 1, 0], [np.sin(th), 0, np.cos(th)]])
     w, _ = attitude(AttitudeGains(), P, meas(R=R), (jp.array([0.0, 0, 30.0]), jp.asarray(0.0)), jp.zeros(3))
     assert float(w[3]) > 0
+
+
+def test_pi_law_is_eq_5_with_the_rate_limit_inactive():
+    # The plate reference already sits at eq. (5)'s command, so the rate limit does not
+    # act: a change of alpha moves the command by -k_alpha * dalpha (the P part), and a
+    # change of the integral by k_alpha_i * de_int (the I part), exactly.
+    alpha, e_int = 1.2, 2.0
+    e = P.alpha_max - alpha
+    l_cmd = float(G_SD.k_alpha * e + G_SD.k_alpha_i * e_int)
+    assert 0 < l_cmd < P.l_max
+
+    def l_ref(alpha, e_int):
+        out, st = self_displacement(G_SD, P, meas(alpha=alpha), ref(), state(e_int=e_int, l_ref=l_cmd))
+        return float(out), float(st.e_int)
+
+    l0, int0 = l_ref(alpha, e_int)
+    assert l0 == pytest.approx(l_cmd, abs=1e-6)  # at the command: no rate-limit step taken
+    assert int0 == pytest.approx(e_int + e * P.control_dt, rel=1e-6)  # integrates e_alpha dt
+    da = 1e-3  # rad, within one rate-limit step (l_rate dt = 0.4 mm per tick)
+    assert (l_ref(alpha + da, e_int)[0] - l0) == pytest.approx(-float(G_SD.k_alpha) * da, rel=1e-3)
+    de = 2e-3  # rad s
+    assert (l_ref(alpha, e_int + de)[0] - l0) == pytest.approx(float(G_SD.k_alpha_i) * de, rel=1e-3)

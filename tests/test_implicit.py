@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jp
 import numpy as np
 import pytest
-from mujoco import mjx
+from aerobull_jax._mjx import mjx
 
 from aerobull_jax import implicit, sim
 from aerobull_jax.tasks import task1

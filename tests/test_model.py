@@ -3,7 +3,7 @@ import numpy as np
 import jax
 import jax.numpy as jp
 import pytest
-from mujoco import mjx
+from aerobull_jax._mjx import mjx
 
 from aerobull_jax import model
 from aerobull_jax.control.allocation import allocate, wrench_of
@@ -38,9 +38,13 @@ def test_masses(built, params):
     assert params.m == 3.12 and params.m_S == 0.9
 
 
+#: one jitted forward for the module's tests (the same shapes: one compile)
+_forward = jax.jit(mjx.forward)
+
+
 def test_loads_in_mjx(built):
     d = mjx.make_data(built.mjx_model)
-    d = jax.jit(mjx.forward)(built.mjx_model, d)
+    d = _forward(built.mjx_model, d)
     assert np.all(np.isfinite(np.asarray(d.qacc)))
 
 
@@ -70,7 +74,7 @@ def test_hover_thrust_balances_weight_in_mjx(built, params):
     dx = mjx.make_data(built.mjx_model)
     dx = dx.replace(ctrl=jp.asarray(d_c.ctrl, dtype=jp.float32),
                     qpos=jp.asarray(d_c.qpos, dtype=jp.float32))
-    dx = jax.jit(mjx.forward)(built.mjx_model, dx)
+    dx = _forward(built.mjx_model, dx)
     np.testing.assert_allclose(np.asarray(dx.qacc)[:6], 0.0, atol=5e-3)
     np.testing.assert_allclose(np.asarray(dx.qacc), d_c.qacc, atol=5e-3)
 
@@ -99,7 +103,7 @@ def test_plate_moves_com_by_mS_over_m(built, params, l):
     d.qpos[built.idx.qpos_plate] = l
     mujoco.mj_forward(m, d)
     com = d.subtree_com[built.idx.base_body] - d.xpos[built.idx.base_body]
-    # eq. 4 is along x_B. The arm on its shoulder post raises the CoM by a few mm;
+    # eq. (4) is along x_B. The arm on its shoulder post raises the CoM by a few mm;
     # the seed ignores the vertical offset, and so may the controllers.
     np.testing.assert_allclose(com[:2], [params.m_S / params.m * l, 0], atol=1e-9)
     assert abs(com[2]) < 5e-3

@@ -23,7 +23,7 @@ def test_seed_statics_values():
 
 
 def test_arm_statics_eqs_5_6():
-    # eq. 5-6: with l_C = 0 all of T2 pushes; a longer l_C leaves less push.
+    # eqs. (6)-(7): with l_C = 0 all of T2 pushes; a longer l_C leaves less push.
     assert float(statics.f_h_arm(5.0, 0.0)) == pytest.approx(statics.T2)
     f1 = np.linspace(0.5, 15, 30)
     assert np.all(statics.f_h_arm(f1, 0.15) < statics.f_h_arm(f1, 0.10))

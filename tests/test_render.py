@@ -6,7 +6,8 @@ import sys
 
 import pytest
 
-from aerobull_jax import cli, model, render
+from aerobull_jax import model, render
+from aerobull_jax.jobs import common
 
 
 def test_still_image_is_rendered(tmp_path):
@@ -34,8 +35,8 @@ def test_without_gl_only_the_image_is_skipped(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(render, "_renderer", no_gl)
     b = model.build()
-    assert cli._still(str(tmp_path / "frame.png"), b, b.mj_model.qpos0) is None
-    assert cli._video(str(tmp_path), "run.gif", b, {"qpos": [b.mj_model.qpos0] * 2, "t": [0.0, 1.0]}) is None
+    assert common.still(str(tmp_path / "frame.png"), b, b.mj_model.qpos0) is None
+    assert common.video(str(tmp_path), "run.gif", b, {"qpos": [b.mj_model.qpos0] * 2, "t": [0.0, 1.0]}) is None
     err = capsys.readouterr().err
     assert "skipping frame.png" in err and "skipping run.gif" in err
     assert not any(tmp_path.iterdir())

@@ -1,19 +1,15 @@
-"""Batch studies: batched equals single, chunk- and device-independence, flag isolation,
-resume. Small batches (4) and a short horizon (12 s)."""
+"""Batch studies: a batched, sharded chunk equals each sample run alone (chunk- and
+device-independence, flag isolation), and resume. Four samples, a short horizon (12 s)."""
 
-import json
 import os
-import subprocess
-import sys
 
 import jax
 import numpy as np
 import pytest
-from mujoco import mjx
+from aerobull_jax._mjx import mjx
 
-from aerobull_jax import model, sim, sweeps
+from aerobull_jax import model, sweeps
 from aerobull_jax.params import Params
-from aerobull_jax.tasks import task1
 
 P = Params()
 # A: grippy. B: slippery, with its real CoM 2 cm ahead of where the controller believes
@@ -27,21 +23,18 @@ SPEC = sweeps.SweepSpec(table=TABLE, duration=12.0)
 
 @pytest.fixture(scope="module")
 def sweep4():
-    sw = sweeps.Sweep(SPEC, P, chunk=4)
+    """The four samples in one chunk, sharded over two JAX CPU devices (two each)."""
+    assert len(jax.devices()) >= 2, "conftest exposes one JAX CPU device per core"
+    sw = sweeps.Sweep(SPEC, P, chunk=4, devices=jax.devices()[:2])
     return sw, sw.run()
 
 
-def _single(i, sw):
-    """Sample i alone: its own MjModel, mjx.put_model, an un-vmapped rollout."""
-    s = sw.samples
-    v = model.Variant(mu=s["mu"][i], com_offset_x=s["com_offset_x"][i], extra_mass=s["extra_mass"][i])
-    b = model.build(P, v)
-    gains = task1.Gains().with_sd(s["k_alpha"][i], s["k_alpha_i"][i])
-    pp = task1.policy_params(P, v, gains, sw.cfg)
-    fn = jax.jit(sim.make_rollout(b, task1.make_policy(b.idx, b.mj_model.nu), sw.n_trace, sw.ticks,
-                                  fields=task1.METRIC_FIELDS))
-    trace, _ = fn(b.mjx_model, P, pp, task1.initial_data(b, sw.cfg, P), task1.Task1State.zero())
-    return b, {k: np.asarray(v) for k, v in task1.metrics_jax(trace, P).items()}
+@pytest.fixture(scope="module")
+def alone(tmp_path_factory):
+    """Each sample alone: chunks of one sample on one device, kept on disk."""
+    out = tmp_path_factory.mktemp("alone")
+    sw = sweeps.Sweep(SPEC, P, chunk=1, devices=jax.devices()[:1])
+    return sw, sw.run(str(out)), out
 
 
 def test_batched_model_has_each_samples_derived_constants(sweep4):
@@ -57,59 +50,40 @@ def test_batched_model_has_each_samples_derived_constants(sweep4):
                                        err_msg=jax.tree_util.keystr(path))
 
 
-def test_batched_run_equals_single_runs_and_a_flip_stays_put(sweep4):
-    sw, res = sweep4
-    t = res.table
-    # B goes bad and is flagged; it stays finite (its state freezes if it flips)
-    assert t["slipped"][1] and not t["nonfinite"][1]
+def test_batched_sharded_run_equals_each_sample_alone_and_a_flip_stays_put(sweep4, alone):
+    (sw, res), (sw1, res1, _) = sweep4, alone
+    assert (sw.chunk, len(sw.devices), sw1.chunk, len(sw1.devices)) == (4, 2, 1, 1)
+    t, t1 = res.table, res1.table
+    # B goes bad: its tip slides off and it flips, and it stays finite (its state freezes)
+    assert t["flipped"][1] and t["slipped"][1] and not t["nonfinite"][1]
     assert not any(t[k][[0, 2]].any() for k in sweeps.FLAGS)  # (D, at mu = 0.3, slips too)
-    for i in (0, 2):  # A and C shared a batch with the flipping B
-        _, single = _single(i, sw)
+    # A shared a device's batch with the flipping B, and equals its run alone; so does every
+    # sample where nothing slipped (after a slip the run is chaotic: assert_same_results)
+    sweeps.assert_same_results(t, t1)
+    assert not any(t1[k][[0, 2]].any() for k in sweeps.FLAGS)
+    for i in (0, 2):
         for k in sweeps.METRICS:
-            np.testing.assert_allclose(t[k][i], single[k], rtol=2e-4, atol=2e-5, equal_nan=True,
+            atol = 1e-3 if k.endswith("_mm") else 2e-5  # mm: 1 um of float rounding in a summed path
+            np.testing.assert_allclose(t[k][i], t1[k][i], rtol=2e-4, atol=atol, equal_nan=True,
                                        err_msg=f"sample {i} {k}")
 
 
-def test_results_do_not_depend_on_the_chunk_size(sweep4, tmp_path):
-    _, res4 = sweep4
-    sw2 = sweeps.Sweep(SPEC, P, chunk=2)
-    res2 = sw2.run(str(tmp_path))
-    sweeps.assert_same_results(res2.table, res4.table)
-    # resume: an interrupt after the first chunk keeps it on disk; --resume runs only the rest
-    os.remove(tmp_path / "chunks" / "chunk_00001.npz")
-    calls = []
+def test_an_interrupted_sweep_resumes_only_what_is_missing(alone):
+    sw, res, out = alone
+    # an interrupt after the first chunk keeps it on disk; --resume runs only the rest
+    os.remove(out / "chunks" / "chunk_00001.npz")
 
     def stop(done, total):
-        calls.append(done)
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        sw2.run(str(tmp_path), progress=stop)  # not resuming: recomputes chunk 0, then stops
-    assert (tmp_path / "chunks" / "chunk_00000.npz").exists()
-    assert not (tmp_path / "chunks" / "chunk_00001.npz").exists()
+        sw.run(str(out), progress=stop)  # not resuming: discards the chunks, recomputes chunk 0, stops
+    assert sorted(f for f in os.listdir(out / "chunks") if f.startswith("chunk_")) == ["chunk_00000.npz"]
     seen = []
-    res_r = sw2.run(str(tmp_path), resume=True, progress=lambda d, n: seen.append((d, n)))
-    assert seen == [(2, 2)]  # only chunk 1 ran
+    res_r = sw.run(str(out), resume=True, progress=lambda d, n: seen.append((d, n)))
+    assert seen == [(2, 4), (3, 4), (4, 4)]  # chunks 1 to 3 ran, chunk 0 came from disk
     for k in sweeps.METRICS:
-        np.testing.assert_allclose(res_r.table[k], res2.table[k], equal_nan=True, err_msg=k)
-
-
-def test_sharded_runs_on_1_2_and_4_devices_agree(tmp_path):
-    # 4 JAX CPU devices (on any number of cores); the 4-sample chunk is sharded 4, 2 and 1 ways
-    code = r"""
-import json, sys, numpy as np, jax
-from aerobull_jax import sweeps
-assert len(jax.devices()) == 4
-spec = sweeps.SweepSpec(table=json.loads(sys.argv[1]), duration=12.0)
-one = sweeps.Sweep(spec, chunk=4, devices=jax.devices()[:1]).run().table
-for n in (2, 4):
-    sweeps.assert_same_results(sweeps.Sweep(spec, chunk=4, devices=jax.devices()[:n]).run().table, one)
-print("ok")
-"""
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
-    r = subprocess.run([sys.executable, "-c", code, json.dumps(TABLE)], env=env, capture_output=True,
-                       text=True)
-    assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr[-1500:]
+        np.testing.assert_allclose(res_r.table[k], res.table[k], equal_nan=True, err_msg=k)
 
 
 def test_spec_validation_and_draws():

@@ -13,7 +13,7 @@ def test_task1_reproduces_the_seed(task1_default, params):
     m = task1.metrics(task1_default, params)
     assert m["zone2_reached"]
     assert m["alpha_zone2_deg"] >= 88.0
-    assert m["l_at_alpha90_m"] == pytest.approx(0.25, abs=0.03)  # seed: 0.25 m
+    assert m["l_at_alpha90_m"] == pytest.approx(0.25, abs=0.03)  # seed: 0.25 m (L was fitted to it)
     assert 0.25 <= m["l_star_m"] <= 0.31  # seed: 0.281 m
     assert not (m["flipped"] or m["slipped"] or m["nonfinite"] or m["contact_lost"])
     # Zone 3: the plate comes home and alpha falls
@@ -31,55 +31,80 @@ def test_task1_push_force_matches_the_impedance_setpoint(task1_default, params):
     # The set-point penetration times K_x is the commanded push (10 N).
     m = task1.metrics(task1_default, params)
     assert m["push_force_zone2_N"] == pytest.approx(10.0, rel=0.03)
-    # Zone 2 is static: the rotor forces along world x balance the wall's reaction.
+    # Zone 2 is static: the engine's rotor forces along world x balance the wall's reaction.
     # The back thrust is tilted by alpha + pitch and the front thrust by the pitch.
     tr = task1_default
     z2 = task1.zones(tr)["zone2"]
     pitch = tr["rpy"][z2][:, 1]
-    front = tr["thrust"][z2][:, [0, 1, 5, 6]].sum(axis=1)
-    back = tr["thrust"][z2][:, [2, 3, 4, 7]].sum(axis=1)
+    act = tr["act_force"][z2]
+    front = act[:, [0, 1, 5, 6]].sum(axis=1)
+    back = act[:, [2, 3, 4, 7]].sum(axis=1)
     fx = front * np.sin(pitch) + back * np.sin(tr["alpha"][z2] + pitch)
     np.testing.assert_allclose(fx.mean(), tr["f_n"][z2].mean(), rtol=0.01)
     # and most of the push is the back thrust, all horizontal (the seed's point)
     assert back.mean() > 0.9 * tr["f_n"][z2].mean()
 
 
-def test_mjx_matches_the_mujoco_c_engine(task1_default, task1_setup, params, built):
-    s = task1_setup
-    c = sim.rollout_c(built, s["policy"], params, task1.policy_params(params, cfg=s["cfg"]),
-                      task1.initial_qpos(built, s["cfg"], params), np.zeros(built.mj_model.nv),
-                      task1.Task1State.zero(), s["n"], s["ticks"])
-    mj, mc = task1.metrics(task1_default, params), task1.metrics(c, params)
-    assert mc["l_star_m"] == pytest.approx(mj["l_star_m"], rel=0.02)
-    assert mc["alpha_zone2_deg"] == pytest.approx(mj["alpha_zone2_deg"], rel=0.02)
-    # base trajectory: within 2% of the distance flown
-    travel = np.linalg.norm(c["p"][-1] - c["p"][0])
-    assert np.abs(task1_default["p"] - c["p"]).max() < 0.02 * travel
-    np.testing.assert_allclose(task1_default["l"], c["l"], atol=0.02 * mj["l_star_m"])
+def test_mjx_matches_the_mujoco_c_engine(task1_default, task1_c, params):
+    # The same controller on both engines, MJX float32 against C float64, the whole run:
+    # within 0.1 mm in l and in the base position (REPORT's tolerance; measured ~6 um).
+    np.testing.assert_allclose(task1_default["l"], task1_c["l"], rtol=0, atol=1e-4)
+    np.testing.assert_allclose(task1_default["p"], task1_c["p"], rtol=0, atol=1e-4)
+    mj, mc = task1.metrics(task1_default, params), task1.metrics(task1_c, params)
+    assert mc["l_star_m"] == pytest.approx(mj["l_star_m"], abs=1e-4)
+    assert mc["zone2_reached"] and not mc["flipped"]
 
 
-def test_over_displacement_flips_without_friction_and_holds_with_it(task1_setup, params, built):
+def test_over_displacement_flips_and_slides_without_friction_and_holds_with_it(task1_setup, params):
     # Plate forced to 0.31 m: d = 0.089 m, 1.3 cm past L. Without friction the
-    # vehicle pitches about the contact; with mu = 0.8 the static friction holds it
-    # (the quasi-static limit is d_max = L + mu N L0 / (m g) = 0.154 m).
+    # vehicle pitches about the contact and the tip slides down the wall; with mu = 0.8
+    # the static friction holds it (the quasi-static limit is d_max = L + mu N L0 / (m g)).
     s = task1_setup
     assert params.m_S / params.m * 0.31 > params.L + 0.01
     cfg = s["cfg"].replace(l_fixed=0.31)
     pp = task1.policy_params(params, cfg=cfg)
+    threshold_mm = 1e3 * sim.Health().slip_slide
 
     grippy = model.build(params, model.Variant(mu=0.8))
-    tr, _ = s["fn"](grippy.mjx_model, params, pp, task1.initial_data(grippy, cfg),
-                    task1.Task1State.zero())
+    tr, _ = s["fn"](grippy.mjx_model, params, pp, task1.initial_data(grippy, cfg), task1.Task1State.zero())
     held = task1.metrics(jax.tree.map(np.asarray, tr), params)
     assert not held["flipped"] and held["max_over_displacement_m"] > 0.01
+    assert held["slide_mm"] < threshold_mm and not held["slipped"]
 
     slick = model.build(params, model.Variant(mu=0.0))  # condim 1: a different structure
     fn = jax.jit(sim.make_rollout(slick, s["policy"], s["n"], s["ticks"]))
     tr = jax.tree.map(np.asarray, fn(slick.mjx_model, params, pp, task1.initial_data(slick, cfg),
                                       task1.Task1State.zero())[0])
-    assert tr["flipped"][-1] and not tr["nonfinite"][-1]
+    m = task1.metrics(tr, params)
+    assert tr["flipped"][-1] and m["flipped"] and not tr["nonfinite"][-1]
+    assert m["slide_mm"] > threshold_mm and m["slipped"]
     at = np.argmax(tr["flipped"])
     # it flips only once the CoM is past the front rotors
     assert params.m_S / params.m * tr["l"][at] > params.L
     # the frozen state after the flip stays finite and bounded
     assert np.all(np.isfinite(tr["p"])) and np.abs(tr["l"]).max() <= params.stroke + 1e-3
+
+
+def test_frictionless_contact_reports_its_own_forces(params):
+    # condim 1 contacts have one constraint row each: the tip's force must not pick up the
+    # end effector's row (both decoded from efc_force).
+    b = model.build(params, model.Variant(mu=0.0))
+    assert sim.contact_dims(b) == (1, 1)
+    from aerobull_jax._mjx import mjx
+
+    d = jax.jit(mjx.forward)(b.mjx_model, mjx.make_data(b.mjx_model))  # the contact frames
+    tip, ee = sim.contact_slots(b)
+    efc = np.zeros(d._impl.efc_force.shape)
+    addr = np.asarray(d._impl.contact.efc_address)
+    efc[addr[0]], efc[addr[1]] = 3.0, 7.0
+    d = d.tree_replace({"_impl.efc_force": jax.numpy.asarray(efc, dtype=d._impl.efc_force.dtype)})
+    f_tip, f_ee = np.asarray(sim.wall_force_mjx(d, tip, 1)), np.asarray(sim.wall_force_mjx(d, ee, 1))
+    np.testing.assert_allclose(np.abs(f_tip[0]), 3.0, rtol=1e-6)
+    np.testing.assert_allclose(np.abs(f_ee[0]), 7.0, rtol=1e-6)
+
+
+def test_slide_separates_creep_from_onset_and_sliding(task1_default, params):
+    # Stuck at mu = 0.5, the tip creeps (MuJoCo's soft friction) but does not slide.
+    m = task1.metrics(task1_default, params)
+    assert m["slide_mm"] == 0.0 < m["travel_mm"] < 5.0
+    assert 0.0 <= m["slide_onset_mm"] < 1e3 * sim.Health().slip_slide

@@ -1,4 +1,4 @@
-"""The arm (seed Fig. 8a) and Task 2 (seed Sec. VII-C)."""
+"""The arm (seed Fig. 10a) and Task 2 (seed Sec. VII-C)."""
 
 import jax
 import jax.numpy as jp
@@ -79,7 +79,7 @@ def test_min_l_star_reaches():
     gap = task2.Task2Config().ee_gap
     lo = task2.min_l_star(P)
     for l, reachable in ((lo, True), (lo - 0.01, False)):
-        target = task2.ee_target(P, l, gap)
+        target = task2.ee_target(P, l, gap, P.l_C)
         _, ee, _ = fk(arm(0.05), ik(arm(0.05), target))
         err = float(jp.linalg.norm(ee - target))
         assert (err < 1e-4) == reachable, (l, err)
@@ -101,13 +101,57 @@ def test_task2_ee_force_converges_to_5N(task2_run):
 
 def test_task2_torques_as_in_the_seed(task2_run):
     a, b = task2_run.metrics["a"], task2_run.metrics["b"]
-    assert b["tau_peak_Nm"] == pytest.approx(0.4, rel=0.25)  # seed: 0.4 N m
+    assert b["tau_peak_Nm"] == pytest.approx(0.4, rel=0.25)  # seed: 0.4 N m (m_tool was fitted to it)
     assert a["tau_peak_Nm"] <= b["tau_peak_Nm"] / 3
     # the displaced CoM lets the back rotors tilt fully; the non-displaced one cannot
     assert a["alpha_deg"] > 85 and b["alpha_deg"] < 60
-    # seed eqs. 5-6 where they apply (CoM on the front rotors)
-    sc = a["statics_check"]
-    assert sc["applies"] and abs(sc["rel_diff"]) < 0.1
+
+
+def test_task2_moment_budget_is_measured_and_closes(task2_run):
+    for k in task2.SCENARIOS:
+        m = task2_run.metrics[k]
+        bud = m["moment_budget_Nm"]
+        # the arm's moment is the EE force times its height above the frame contact (~l_C)
+        assert bud["arm"] == pytest.approx(m["ee_force_N"] * task2.Params().l_C, rel=0.1), k
+        # the paths are each computed from the engine's forces; at rest they sum to the arm's
+        carried = bud["back_thrust"] + bud["gravity"] + bud["tip_friction"] + bud["other"]
+        assert carried == pytest.approx(bud["arm"], rel=0.02), k
+        assert abs(m["residual_Nm"]) <= 0.02 * bud["arm"], k
+    a, b = task2_run.metrics["a"], task2_run.metrics["b"]
+    # (a): alpha is at 90 deg, so the back thrust carries nothing of it (eq. (6) does not hold,
+    # its assumptions fail): gravity through the CoM past the front rotors and tip friction do
+    assert a["f_g_measured_N"] < 0.05 and abs(a["moment_budget_Nm"]["back_thrust"]) < 0.01
+    assert a["com_ahead_of_front_rotors_m"] > 0.002 and a["moment_budget_Nm"]["gravity"] > 0.1
+    assert a["moment_budget_Nm"]["tip_friction"] > 0.03
+    assert a["eq67"]["f_g_eq6_N"] > 1.5  # what eq. (6) would have asked of the back thrust
+    # (b): the CoM is far behind: the back thrust carries its weight share and the arm's moment
+    assert b["com_ahead_of_front_rotors_m"] < -0.05
+    assert b["moment_budget_Nm"]["back_thrust"] > 2.0 and b["moment_budget_Nm"]["gravity"] < -1.8
+
+
+@pytest.fixture(scope="module")
+def statics_study():
+    # the eqs. (6)-(7) check case and one capped Fig. 8 case, in one vmapped rollout
+    return task2.statics_study(P, f_C1s=(4.0,), l_Cs=(0.15,))
+
+
+def test_eqs_6_and_7_hold_under_their_own_assumptions(statics_study):
+    # No vertical friction, the CoM on the front rotors, the arm pushing 5 N 0.05 m above the
+    # frame contact: eq. (6) gives f_g, eqs. (6)-(7) give the tilt and the push.
+    e = statics_study.check["eq67"]
+    assert e["f_g_measured_N"] == pytest.approx(e["f_g_eq6_N"], rel=0.05)  # REPORT: +-5%
+    assert abs(e["alpha_err_deg"]) < 0.5  # REPORT: +-0.5 deg; f_g = 0 would be 9.3 deg off
+    assert abs(e["f_h_rel_err"]) < 0.005  # REPORT: +-0.5%; f_g = 0 would be 1.3% off
+    assert abs(e["f_h_if_f_g_zero_N"] / e["f_h_eq7_N"] - 1) > 0.01  # the check can tell them apart
+
+
+def test_fig8_case_follows_eq_7_at_the_thrust_cap(statics_study):
+    fig8 = [r for r in statics_study.rows if r["kind"] == "fig8"]
+    assert len(fig8) == 1
+    e = fig8[0]["eq67"]
+    assert e is not None and e["T2_N"] == pytest.approx(20.0, abs=0.01)  # the back group at its cap
+    assert abs(e["f_h_rel_err"]) < 0.05  # REPORT: <= 5%
+    assert e["f_h_measured_N"] < 20.0 - 0.3  # the arm's moment costs push: eq. (7) gives 20 - 0.39 N
 
 
 def test_task2_steady_torques_match_the_static_arm(task2_run):

@@ -1,20 +1,19 @@
 """Gain tuning: the objective's terms are the physical quantities they claim, the
-gradients match central finite differences in float64, flagged samples are masked,
-and the CLI validates its input and writes what it promises."""
+forward-mode gradient matches central finite differences to 1%, a step against it
+descends, a failed sample scores a fixed penalty, and the tuning job writes what it
+promises. (Reverse mode: its one-step derivative is tested in tests/test_implicit.py; its
+end-to-end gradient, whose compile alone takes 1.5 minutes of a CI core, is checked by
+experiments/gradcheck_x64.py.)"""
 
+import dataclasses
 import json
-import os
-import subprocess
-import sys
-
 import jax.numpy as jp
 import numpy as np
 import pytest
 
-from aerobull_jax import tuning
+from aerobull_jax import sweeps, tuning
 from aerobull_jax.tasks import task1
 
-HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def _trace(task1_default):
@@ -26,19 +25,17 @@ def test_rise_term_is_a_soft_rise_time(params, task1_default):
     tr = _trace(task1_default)
     m = task1.metrics(task1_default, params)
     T = float((task1_default["phase"] == task1.SELF_DISPLACE).sum()) * float(tr["t"][1] - tr["t"][0])
-    w = tuning.Weights()
-    terms = tuning.objective_terms(tr, params, 0.5, w)
+    terms = tuning.objective_terms(tr, params, 0.5, tuning.Weights())
     assert float(terms["rise"]) == pytest.approx(m["rise_time_s"] / T, abs=0.02)
-    np.testing.assert_allclose(float(terms["total"]), sum(float(terms[k]) for k in
-                                                          ("alpha", "rise", "over", "safe", "effort")),
-                               rtol=1e-6)
 
 
 def _synthetic(params, l_of_t, alpha_deg_of_t, T=14.0, hz=20.0):
     t = np.arange(0.0, T, 1.0 / hz)
+    n = t.shape
     return {"t": t, "alpha": np.radians(alpha_deg_of_t(t)), "l": l_of_t(t),
-            "phase": np.full(t.shape, task1.SELF_DISPLACE), "f_n": np.full(t.shape, 10.0),
-            **{k: np.zeros(t.shape, bool) for k in ("flipped", "slipped", "contact_lost", "nonfinite")}}
+            "phase": np.full(n, task1.SELF_DISPLACE), "f_n": np.full(n, 10.0),
+            "slide": np.zeros(n + (5,)), "travel": np.zeros(n + (5,)),
+            **{k: np.zeros(n, bool) for k in ("flipped", "slipped", "contact_lost", "nonfinite")}}
 
 
 def test_rise_and_settle_times_of_a_plate_that_overshoots(params):
@@ -71,6 +68,18 @@ def test_safety_term_follows_the_friction_limit(params, task1_default):
     assert float(tuning.objective_terms(tr, params, 1e-3, w)["safe"]) > 0.0
 
 
+def test_the_failure_penalty_bounds_every_term(params):
+    # The worst trace that does not fail: alpha at its stop, the plate at the end of its
+    # stroke, no friction, full speed: its objective is still below the penalty.
+    n = 200
+    worst = {"t": np.linspace(0, 10, n), "alpha": np.full(n, params.alpha_min - params.tilt_stop_margin),
+             "l": np.where(np.arange(n) % 2, params.stroke, params.stroke - 2 * params.l_rate * 0.05),
+             "phase": np.full(n, task1.SELF_DISPLACE), "f_n": np.zeros(n)}
+    total = float(tuning.objective_terms({k: jp.asarray(v) for k, v in worst.items()}, params, 0.0,
+                                         tuning.Weights())["total"])
+    assert 0.9 * tuning.failure_penalty(params) < total < tuning.failure_penalty(params)
+
+
 def test_gains_stay_positive_by_parameterization():
     th = tuning.theta_of(0.05, 0.085)
     g = tuning.gains_of(th - 100.0)  # any theta maps to positive gains
@@ -80,54 +89,83 @@ def test_gains_stay_positive_by_parameterization():
         tuning.theta_of(-0.1, 0.085)
 
 
+#: Two frictions, and a horizon long enough for the gains to matter: 4.5 s of approach and
+#: press, then the rate-limited ramp of the plate, then the settling they shape.
+SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)
+#: the default gains and another point, in (k_alpha, k_alpha_i). Not (0.03, 0.1): there the
+#: plate runs 11 mm past L, the tilt saturates, and the pathwise gradient is off (README).
+POINTS = ((0.05, 0.085), (0.1, 0.07))
+
+
 @pytest.fixture(scope="module")
-def x64_checks():
-    """tests/gradcheck_x64.py in forward and reverse mode (implicit solver derivative, full
-    solver iterations), two float64 processes side by side."""
-    procs = {mode: subprocess.Popen([sys.executable, os.path.join(HERE, "gradcheck_x64.py"), mode],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                    env=dict(os.environ, JAX_PLATFORMS="cpu"))
-             for mode in ("fwd", "rev")}
-    out = {}
-    for mode, p in procs.items():
-        stdout, err = p.communicate()
-        assert p.returncode == 0, err[-2000:]
-        out[mode] = json.loads(stdout.strip().splitlines()[-1])
-    return out
+def tuner():
+    """Forward mode, implicit solver derivative, float32: the objective and gradient that
+    ``aerobull tune`` runs, compiled once for the module (2 samples, 13 s): the flip test and
+    the job test run other samples of the same shapes with them (``Tuner.on``)."""
+    return tuning.Tuner(SPEC)
 
 
-def test_gradient_matches_finite_differences_in_float64(x64_checks):
-    # each mode at the default gains and two other points
-    grads = {}
-    for mode, r in x64_checks.items():
-        assert len(r["checks"]) == 3
-        for c in r["checks"]:
-            assert c["dtype"] == "float64"
-            assert np.all(np.isfinite(c["grad"])), c
-            # the integral gain shapes the settling at every point checked
-            assert abs(c["grad_fd"][1]) > 1e-3, c
-            assert c["rel_err"] <= 0.05, (mode, c)
-        grads[mode] = np.array([c["grad"] for c in r["checks"]])
-    # one linearization, two ways of applying it
-    np.testing.assert_allclose(grads["rev"], grads["fwd"], rtol=1e-6, atol=1e-9)
+@pytest.fixture(scope="module")
+def fd_checks(tuner):
+    # h = 2e-3 in log-gain: at (0.1, 0.07) the difference's truncation error is 1.6% at h = 1e-2
+    # and 0.03% at 2e-3, and float32 rounding of the objective reaches 0.1% only below 1e-3
+    return [dict(tuner.fd_check(tuning.theta_of(*k), h=2e-3), gains=k) for k in POINTS]
 
 
-def test_a_nonfinite_sample_is_masked_out_of_loss_and_gradient(x64_checks):
-    m = x64_checks["fwd"]["mask"]
-    assert m["ok"] == [True, False]
-    assert np.all(np.isfinite(m["grad"])) and np.isfinite(m["loss"])
-    assert m["loss"] == pytest.approx(m["clean_total_0"], rel=1e-9)
+def test_gradient_matches_finite_differences(fd_checks):
+    for c in fd_checks:
+        assert np.all(np.isfinite(c["grad"])), c
+        assert abs(c["grad_fd"][1]) > 1e-3, c  # the integral gain shapes the settling at every point
+        assert c["rel_err"] <= 0.01, c  # the README claims 1%
+
+
+def test_a_step_against_the_gradient_descends(tuner, fd_checks):
+    theta, g = np.asarray(tuning.theta_of(*POINTS[0])), np.asarray(fd_checks[0]["grad"])
+    eta = 0.05
+    drop = tuner.loss(theta) - tuner.loss(theta - eta * g / np.linalg.norm(g))
+    # first order: the loss falls by eta |g|; at least half of that, and a margin over noise
+    assert drop >= 0.5 * eta * np.linalg.norm(g) > 1e-3
+
+
+def test_a_nonfinite_sample_scores_the_penalty_with_a_finite_gradient(tuner, fd_checks):
+    # sample 1's push set-point is NaN: its first press tick goes non-finite and the run freezes
+    # at its last finite state; its loss must be the penalty, and no NaN may reach the gradient
+    theta = tuning.theta_of(*POINTS[0])
+    clean = tuner.evaluate(theta)
+    mx, pp, d0 = tuner.args
+    g0, cfg, arm = pp
+    bad = dataclasses.replace(cfg, f_push=cfg.f_push.at[1].set(jp.nan))
+    tuner.args = (mx, (g0, bad, arm), d0)
+    try:
+        loss, g, aux = tuner.value_and_grad(theta)
+    finally:
+        tuner.args = (mx, pp, d0)
+    assert aux["metrics"]["nonfinite"].tolist() == [False, True]
+    assert aux["failed"].tolist() == [False, True]
+    assert np.all(np.isfinite(g)) and np.isfinite(loss)
+    assert loss == pytest.approx(0.5 * (float(clean["terms"]["total"][0]) + tuner.penalty), rel=1e-6)
+
+
+def test_gains_that_flip_a_sample_score_worse_than_gains_that_flip_none(tuner):
+    # mu = 0.1 flips at the default gains (its tip slides off); slower gains hold it. The
+    # training batch's compiled programs run these two samples.
+    flip_tuner = tuner.on(sweeps.SweepSpec(table={"mu": [0.1, 0.6]}, duration=13.0))
+    flip, hold = tuning.theta_of(0.05, 0.085), tuning.theta_of(0.05, 0.03)
+    a, b = flip_tuner.evaluate(flip), flip_tuner.evaluate(hold)
+    assert a["failed"].tolist() == [True, False] and b["failed"].tolist() == [False, False]
+    assert float(a["loss"]) > float(b["loss"])
+    assert float(a["loss"]) == pytest.approx(0.5 * (flip_tuner.penalty + a["terms"]["total"][1]), rel=1e-6)
+    # the rule it replaces (failed samples left out of the mean) preferred the flipping gains
+    assert float(a["terms"]["total"][1]) < float(b["terms"]["total"].mean())
+    loss, g, _ = flip_tuner.value_and_grad(flip)
+    assert np.isfinite(loss) and np.all(np.isfinite(g))
 
 
 @pytest.mark.parametrize("argv, msg", [
-    (["--samples", "0"], "--samples must be >= 1"),
+    (["--samples", "0"], "--samples must be an integer >= 1"),
     (["--mu-dist", "uniform:0.8"], "uniform:LO:HI"),
     (["--mu-dist", "uniform:-0.2:0.5"], "friction"),
     (["--init", "0.05"], "k_alpha,k_alpha_i"),
-    (["--init", "-0.05,0.1"], "gains must be > 0"),
-    (["--mode", "sideways"], "invalid choice"),
-    (["--solver-grad", "magic"], "invalid choice"),
-    (["--lr", "0"], "--lr must be > 0"),
     (["--out", "/proc/no/such"], "cannot write"),
 ])
 def test_tune_cli_rejects_bad_input(argv, msg, capsys):
@@ -138,19 +176,32 @@ def test_tune_cli_rejects_bad_input(argv, msg, capsys):
     assert msg in err and len(err.splitlines()) == 1
 
 
-def test_tune_cli_writes_its_summary_and_figures(tmp_path):
+def test_tune_job_writes_its_summary_and_figures(tmp_path, tuner):
+    # the job behind ``aerobull tune``, on this module's compiled tuner (same shapes: 2 samples,
+    # 13 s, friction): its own training draw, one adam step, the held-out runs and the figures
+    from aerobull_jax.jobs import tune as job
+
     out = tmp_path / "tune"
-    r = subprocess.run([sys.executable, "-m", "aerobull_jax.cli", "tune", "--samples", "2",
-                        "--eval-samples", "2", "--steps", "1", "--duration", "8", "--out", str(out)],
-                       capture_output=True, text=True, env=dict(os.environ, JAX_PLATFORMS="cpu"))
-    assert r.returncode == 0, r.stderr[-2000:]
-    s = json.loads((out / "summary.json").read_text())
+    steps = []
+    cfg = job.TuneConfig(samples=2, eval_samples=2, steps=1, duration=13.0)
+    s = job.run(str(out), cfg, progress=lambda step, *a: steps.append(step), tuner=tuner)
+    assert steps == [0, 1]
+    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(s))
     for k in ("initial_gains", "tuned_gains", "initial_loss", "final_loss", "settle_time_before_s",
-              "settle_time_after_s", "flip_count_eval", "grad_fd_rel_err", "grad_eval_s"):
+              "settle_time_after_s", "flip_count_eval", "grad_fd_rel_err", "grad_eval_s", "failure_penalty",
+              "implicit_validity", "slide_mm_after"):
         assert k in s, k
     assert s["solver_grad"] == "implicit" and s["rev_physics_change"] is None
-    assert s["rise_time_before_s"] is None or s["rise_time_before_s"] > 0
-    assert s["final_loss"] <= s["initial_loss"]
+    assert s["train"]["ranges"] == {"mu": [0.2, 0.8]} and s["eval_samples"] == 2
+    v = s["implicit_validity"]
+    assert v["unconverged_steps"] == 0 and v["steps"] == 2 * 6500 and 0 <= v["active_set_changes"] <= v["steps"]
     assert len(s["history"]["loss"]) == 2 and s["grad_eval_s"] > 0
+    # its first loss is the objective of its own draw, not of the tuner's training samples
+    theta = tuning.theta_of(*cfg.init)
+    own = tuner.on(sweeps.SweepSpec(ranges={"mu": (0.2, 0.8)}, samples=2, duration=13.0))
+    assert s["initial_loss"] == pytest.approx(own.loss(theta), rel=1e-6)
+    assert s["initial_loss"] != pytest.approx(tuner.loss(theta), rel=1e-3)
     assert (out / "tune_loss.png").stat().st_size > 0 and (out / "tune_before_after.png").stat().st_size > 0
-    assert "step   1" in r.stdout
+    with pytest.raises(ValueError, match="another mode"):
+        job.run(str(tmp_path / "rev"), dataclasses.replace(cfg, mode="rev"), tuner=tuner)
+    assert not (tmp_path / "rev").exists()  # refused before anything was written

@@ -75,15 +75,51 @@ class Allocation:
     virtual: jax.Array  # (5,) the virtual inputs v, before saturation
 
 
-def allocate(p: Params, wrench, d) -> Allocation:
+def _sqrt_pos(x):
+    """sqrt(x) for x > 0, else 0, with a finite gradient everywhere."""
+    pos = x > 0
+    return jp.where(pos, jp.sqrt(jp.where(pos, x, 1.0)), 0.0)
+
+
+def cap_back_thrust(p: Params, wrench, d, v, T_max):
+    """The virtual inputs ``v`` with the back group's total thrust |(H, V_b)| held to T_max (N).
+
+    Where the unconstrained solution asks for more, the Fz and tau_y rows of the
+    allocation are solved again with the horizontal part H as the unknown that
+    gives: ``F_f + V_b = Fz`` and ``-(L-d) F_f + (L+d) V_b + h_r H = tau_y`` give
+    ``V_b = a - b H``, and ``V_b^2 + H^2 = T_max^2`` then fixes H >= 0. So the
+    commanded moment is kept, and the push gets what T_max leaves: the trade-off
+    of seed eqs. (3) and (7), with T2 = T_max. Where even H = 0 cannot give the
+    asked V_b, V_b is clipped to T_max.
+    """
+    F_f, V_b, H, F_roll, delta = v
+    Fz, tau_y = wrench[1], wrench[3]
+    a = (tau_y + (p.L - d) * Fz) / (2 * p.L)
+    b = p.h_r / (2 * p.L)
+    # (1 + b^2) H^2 - 2 a b H + a^2 - T^2 = 0
+    disc = (a * b) ** 2 - (1 + b * b) * (a * a - T_max * T_max)
+    H_c = jp.maximum((a * b + _sqrt_pos(disc)) / (1 + b * b), 0.0)
+    V_c = jp.where(disc > 0, a - b * H_c, jp.clip(a, -T_max, T_max))
+    H_c = jp.where(disc > 0, H_c, 0.0)
+    over = H * H + V_b * V_b > T_max * T_max
+    V_new = jp.where(over, V_c, V_b)
+    H_new = jp.where(over, jp.sign(H) * H_c, H)
+    F_new = jp.where(over, Fz - V_new, F_f)
+    return jp.stack([F_new, V_new, H_new, F_roll, delta])
+
+
+def allocate(p: Params, wrench, d, T_back_max=None) -> Allocation:
     """Rotor thrusts and alpha for a desired body wrench.
 
     Args:
       p: vehicle parameters (nominal: the controller's model).
       wrench: (5,) [Fx (N), Fz (N), tau_x, tau_y, tau_z (N m)] about the CoM, body axes.
-      d: CoM displacement along x_B in m (seed eq. 4, from the measured plate position).
+      d: CoM displacement along x_B in m (seed eq. (4), from the measured plate position).
+      T_back_max: N, optional cap on the back group's total thrust (``cap_back_thrust``).
     """
     v = jp.linalg.solve(allocation_matrix(d, p), wrench)
+    if T_back_max is not None:
+        v = cap_back_thrust(p, wrench, d, v, T_back_max)
     F_f, V_b, H, F_roll, delta = v
     # Guarded atan2: alpha is 0 and its gradient finite when no back thrust is asked.
     small = H * H + V_b * V_b < EPS

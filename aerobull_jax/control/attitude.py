@@ -22,7 +22,9 @@ class AttitudeGains:
     K_R: jax.Array = dataclasses.field(default_factory=lambda: jp.array([5.0, 5.0, 2.0]))  # N m/rad
     K_W: jax.Array = dataclasses.field(default_factory=lambda: jp.array([0.7, 0.6, 0.5]))  # N m s/rad
     K_I: jax.Array = dataclasses.field(default_factory=lambda: jp.array([2.0, 2.0, 0.5]))  # N m/(rad s)
-    i_max: jax.Array = dataclasses.field(default_factory=lambda: jp.array(0.8))  # N m, integral bound
+    # N m, integral bound (chosen): against the wall the integral carries the arm's moment and the
+    # free-flight model's error about the push's moment, up to 1.2 + 1.0 N m in the Fig. 8 study
+    i_max: jax.Array = dataclasses.field(default_factory=lambda: jp.array(2.5))
     J: jax.Array = dataclasses.field(default_factory=lambda: jp.array([0.035, 0.032, 0.06]))  # kg m^2
 
 

@@ -1,4 +1,4 @@
-"""The full cascade of the seed's Fig. 5: impedance -> attitude -> allocation, plus the
+"""The full cascade of the seed's Fig. 6: impedance -> attitude -> allocation, plus the
 PI self-displacement of the plate. One pure function of (gains, params, measurement,
 reference, state) that returns (command, new state)."""
 
@@ -64,9 +64,9 @@ def cascade(gains: Gains, p: Params, meas: Measurement, ref: Reference, state: C
     """One control tick (100 Hz): returns (Command, new CascadeState)."""
     F_world, z_int = impedance(gains.impedance, p, meas, ref, state.z_int)
     wrench, e_int = attitude(gains.attitude, p, meas, (F_world, ref.yaw), state.e_int)
-    # The allocation uses the CoM the controller believes in: d = (m_S/m) l (eq. 4).
+    # The allocation uses the CoM the controller believes in: d = (m_S/m) l (eq. (4)).
     d = p.m_S / p.m * meas.l
-    alloc = allocate(p, wrench, d)
+    alloc = allocate(p, wrench, d, ref.T_back_max)
     alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, p.control_dt)
     l_ref, sd = self_displacement(gains.sd, p, meas, ref, state.sd)
     cmd = Command(thrust=alloc.thrust, alpha=alpha_ref, l=l_ref)

@@ -1,4 +1,4 @@
-"""CoM self-displacement, seed eq. 7: ``l = k_alpha e_alpha + k_alpha_i * int(e_alpha)``,
+"""CoM self-displacement, seed eq. (5): ``l = k_alpha e_alpha + k_alpha_i * int(e_alpha)``,
 with ``e_alpha = alpha_max - alpha``.
 
 The plate moves until the back rotors reach alpha_max = 90 deg, i.e. until the CoM
@@ -25,15 +25,16 @@ from aerobull_jax.params import Params
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class SelfDisplacementGains:
-    """Gains of eq. 7 and of its contact gate.
+    """Gains of eq. (5) and of its contact gate.
 
-    Defaults: with the plate limited to 0.04 m/s, the integral runs ahead of the
-    plate while alpha rises. The plate then carries on a little past d = L, and
-    the wall friction holds it there. This is the seed's Zone 2: alpha is at
-    90 deg from l = 0.24 m, and the plate settles at l* = 0.28 m. Below
-    k_alpha_i = 0.08, alpha creeps up to 90 deg too slowly for the 14 s phase.
-    Above 0.1, the plate runs to the end of its stroke, and at low friction
-    it flips.
+    Defaults: k_alpha = 0.05 m/rad is chosen; **k_alpha_i = 0.085 m/(rad s) is
+    calibrated** to the seed's Task 1 (l* = 0.281 m). With the plate limited to
+    0.04 m/s, the integral runs ahead of the plate while alpha rises. The plate
+    then carries on a little past d = L, and the wall friction holds it there.
+    This is the seed's Zone 2: alpha is at 90 deg from l = 0.24 m, and the plate
+    settles at l* = 0.28 m. Below k_alpha_i = 0.08, alpha creeps up to 90 deg too
+    slowly for the 14 s phase. Above 0.1, the plate runs to the end of its stroke,
+    and at low friction it flips. The gate (2 N for 0.3 s) is chosen.
     """
 
     k_alpha: jax.Array = dataclasses.field(default_factory=lambda: jp.array(0.05))  # m/rad

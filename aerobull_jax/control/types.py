@@ -36,6 +36,11 @@ class Reference:
     sd_enable: jax.Array  # () bool, self-displacement allowed
     plate_home: jax.Array  # () bool, drive the plate back to l = 0
     l_fixed: jax.Array  # () m, plate target instead of the PI law; < 0: use the PI law
+    T_back_max: jax.Array  # () N, cap on the back group's total thrust (NO_CAP: the rotors' own limit)
+
+
+#: N, a back-thrust cap that never binds (the rotors' ``u_max`` limits them first).
+NO_CAP = 1e6
 
 
 def hat(w):

@@ -5,8 +5,8 @@ Phases (jittable: ``jnp.where`` on traced values, no Python control flow):
 0. APPROACH: from hover, a minimum-jerk way-point to a stand-off in front of the wall.
 1. PRESS: the set-point moves "inside" the wall, so that the impedance controller
    pushes with ``f_push``; wait for stable contact.
-2. SELF_DISPLACE: the PI law (seed eq. 7) moves the plate. Zone 1 is while alpha
-   rises; Zone 2 starts when alpha first reaches 89 deg (seed Fig. 6).
+2. SELF_DISPLACE: the PI law (seed eq. (5)) moves the plate. Zone 1 is while alpha
+   rises; Zone 2 starts when alpha first reaches 89 deg (seed Fig. 9).
 3. RETURN (Zone 3): the plate goes back to l = 0 and alpha falls.
 """
 
@@ -18,16 +18,17 @@ import time
 import jax
 import jax.numpy as jp
 import numpy as np
-from mujoco import mjx
+from aerobull_jax._mjx import mjx
 
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim
 from aerobull_jax.control.arm import ArmModel, ArmReference, arm_control
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade
-from aerobull_jax.control.types import Measurement, Reference
+from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
 
 APPROACH, PRESS, SELF_DISPLACE, RETURN = 0, 1, 2, 3
+F_PUSH_N = 10.0  # N, the default push: the set-point's penetration times K_x
 ALPHA_REACHED_DEG = 89.0  # the seed's "alpha ~ 90 deg"; l_at_alpha90 is read here
 
 
@@ -45,11 +46,11 @@ class Task1Config:
     t_approach: jax.Array = _f(3.0)  # s
     t_press: jax.Array = _f(1.0)  # s, ramp of the set-point into the wall
     t_stable: jax.Array = _f(0.5)  # s, stable contact needed before self-displacement
-    f_push: jax.Array = _f(10.0)  # N, set-point penetration times K_x
+    f_push: jax.Array = _f(F_PUSH_N)  # N, set-point penetration times K_x
     t_sd: jax.Array = _f(14.0)  # s, Zones 1 and 2
     t_return: jax.Array = _f(7.0)  # s, Zone 3
     yaw: jax.Array = _f(0.0)  # rad
-    l_fixed: jax.Array = _f(-1.0)  # m, drive the plate to this l instead of eq. 7; < 0: eq. 7
+    l_fixed: jax.Array = _f(-1.0)  # m, drive the plate to this l instead of eq. (5); < 0: eq. (5)
 
     def replace(self, **kw) -> "Task1Config":
         return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
@@ -57,7 +58,7 @@ class Task1Config:
     @property
     def t_sd_earliest(self) -> float:
         """s, the earliest self-displacement can start (``contact_started`` needs the press
-        done), so eq. 7's gains cannot act on anything before it."""
+        done), so eq. (5)'s gains cannot act on anything before it."""
         return float(self.t_approach + self.t_press)
 
     @property
@@ -120,7 +121,7 @@ def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, s
     phase = st.phase + to_press.astype(jp.int32) + to_sd.astype(jp.int32) + to_return.astype(jp.int32)
     t_sd_start = jp.where(to_sd, t, st.t_sd_start)
     ref = Reference(p=p_ref, v=v_ref, yaw=cfg.yaw, sd_enable=phase == SELF_DISPLACE,
-                    plate_home=phase == RETURN, l_fixed=cfg.l_fixed)
+                    plate_home=phase == RETURN, l_fixed=cfg.l_fixed, T_back_max=jp.asarray(NO_CAP))
     return ref, dataclasses.replace(st, phase=phase, t_sd_start=t_sd_start, t_contact=t_contact)
 
 
@@ -161,7 +162,7 @@ def make_policy(idx: model_mod.Index, nu: int):
         ref, st = reference(cfg, gains, p, t, meas, st)
         cmd, cst = cascade(gains, p, meas, ref, st.cascade)
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, stow_reference(p))
-        info = dict(phase=st.phase, expect_contact=st.phase >= SELF_DISPLACE,
+        info = dict(phase=st.phase, expect_contact=st.phase >= SELF_DISPLACE, scored=st.phase == SELF_DISPLACE,
                     alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
         return ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
@@ -185,7 +186,7 @@ def initial_data(built: model_mod.Built, cfg: Task1Config, params: Params = Para
 
 # ----------------------------------------------------------------------------- metrics
 def zone_masks(phase, alpha_deg):
-    """(zone1, zone2, zone3) boolean masks over the samples (seed Fig. 6); JAX arrays.
+    """(zone1, zone2, zone3) boolean masks over the samples (seed Fig. 9); JAX arrays.
 
     Zone 2 begins where alpha first reaches 89 deg while self-displacing.
     """
@@ -202,7 +203,8 @@ def zones(trace) -> dict:
 
 
 #: Trace fields that ``metrics_jax`` reads; a sweep records only these.
-METRIC_FIELDS = ("t", "alpha", "l", "phase", "f_n", "flipped", "slipped", "contact_lost", "nonfinite")
+METRIC_FIELDS = ("t", "alpha", "l", "phase", "f_n", "flipped", "slipped", "contact_lost", "nonfinite", "slide", "travel",
+                 "solver_unconverged", "solver_active_changes")
 SETTLED_DEG = 88.0  # deg: alpha within 2 deg of 90 counts as reached (rise) and settled
 SETTLE_BAND = 0.02  # -: l within 2 % of its travel of the final l counts as settled
 SETTLE_BAND_MIN = 0.001  # m: the band of a plate that hardly moved
@@ -264,13 +266,20 @@ def metrics_jax(trace, p: Params) -> dict:
     }
     for k in ("flipped", "slipped", "contact_lost", "nonfinite"):
         out[k] = trace[k][-1]
+    slide = trace["slide"][-1]  # the run's totals, per phase (sim.SLIDE_NOTE)
+    out["slide_onset_mm"] = 1e3 * slide[PRESS]
+    out["slide_mm"] = 1e3 * slide[SELF_DISPLACE]
+    out["slide_return_mm"] = 1e3 * slide[RETURN]
+    out["travel_mm"] = 1e3 * trace["travel"][-1][SELF_DISPLACE]
+    for k in ("solver_unconverged", "solver_active_changes"):  # counted with the implicit derivative
+        out[k] = trace[k][-1] if k in trace else jp.zeros((), jp.int32)
     out["d_star_m"] = p.m_S / p.m * out["l_star_m"]
     return out
 
 
 def metrics(trace, p: Params) -> dict:
     """``metrics_jax`` of a NumPy trace, as plain Python numbers."""
-    m = metrics_jax({k: jp.asarray(trace[k]) for k in METRIC_FIELDS}, p)
+    m = metrics_jax({k: jp.asarray(trace[k]) for k in METRIC_FIELDS if k in trace}, p)
     return {k: (bool(v) if v.dtype == bool else float(v)) for k, v in m.items()}
 
 
@@ -310,11 +319,6 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
     hook = None if progress is None else (lambda i: progress(int(i), n_samples))
     rollout = jax.jit(sim.make_rollout(built, policy, n_samples, ticks_per_sample, progress=hook))
     d0 = initial_data(built, cfg, params)
-    t0 = time.perf_counter()
-    compiled = rollout.lower(built.mjx_model, params, pp, d0, Task1State.zero()).compile()
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    trace, _ = compiled(built.mjx_model, params, pp, d0, Task1State.zero())
-    trace = jax.tree.map(np.asarray, jax.block_until_ready(trace))
-    run_s = time.perf_counter() - t0
+    (trace, _), compile_s, run_s = sim.compile_and_run(rollout, built.mjx_model, params, pp, d0,
+                                                       Task1State.zero())
     return Task1Run(trace, metrics(trace, params), compile_s, run_s, "mjx")

@@ -1,6 +1,6 @@
 """Seed Task 2: the arm pushes on the wall, with a displaced and a non-displaced CoM.
 
-The operation flow of the seed's Fig. 8 (jittable phase logic):
+The operation flow of the seed's Fig. 7 (jittable phase logic):
 
 0. APPROACH and 1. PRESS, as in Task 1: contact with the alignment frame.
 2. DISPLACE: the plate goes to its ideal position l* (from a Task 1 run or
@@ -17,23 +17,24 @@ beams 0.2 m. Both run in one vmapped rollout: same structure, stacked models.
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import jax
 import jax.numpy as jp
+import mujoco
 import numpy as np
 
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim, statics
 from aerobull_jax.control.arm import ArmModel, ArmReference, arm_control, ik
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade
-from aerobull_jax.control.types import Measurement, Reference
-from aerobull_jax.params import G, Params
+from aerobull_jax.control.types import NO_CAP, Measurement, Reference
+from aerobull_jax.params import Params
 from aerobull_jax.tasks import task1
 
 APPROACH, PRESS, DISPLACE, EXTEND, PUSH = 0, 1, 2, 3, 4
 SCENARIOS = ("a", "b")
 STEADY_S = 2.0  # s, the end of PUSH over which steady values are averaged
+EE_GAP_M = 0.01  # m, the end effector's pre-contact stand-off from the wall
 
 
 def _f(x):
@@ -44,13 +45,19 @@ def _f(x):
 @dataclasses.dataclass(frozen=True)
 class Task2Config:
     flight: task1.Task1Config = dataclasses.field(default_factory=task1.Task1Config)
-    l_target: jax.Array = _f(0.28)  # m, plate position during the push (a: l*, b: 0)
+    l_target: jax.Array = _f(0.28)  # m, plate position before the push (a: l*, b: 0)
+    l_push: jax.Array = _f(-1.0)  # m, plate position during the push; < 0: stay at l_target
     t_displace: jax.Array = _f(9.0)  # s, allowed for the plate to reach l_target and settle
     t_extend: jax.Array = _f(2.0)  # s, arm unfolding
     t_ramp: jax.Array = _f(1.0)  # s, force ramp
     t_push: jax.Array = _f(6.0)  # s, pushing
     f_arm: jax.Array = _f(5.0)  # N, normal force of the end effector (seed: 5 N)
-    ee_gap: jax.Array = _f(0.01)  # m, pre-contact stand-off of the end effector
+    ee_gap: jax.Array = _f(EE_GAP_M)  # m, pre-contact stand-off of the end effector
+    l_C: jax.Array = _f(0.05)  # m, EE contact height above the frame tip's (seed: 0.05 m in Task 2)
+    T_back_max: jax.Array = _f(NO_CAP)  # N, cap on the back group's thrust (the Fig. 8 study: T2)
+    f_push_extra: jax.Array = _f(0.0)  # N, extra push asked of the vehicle, ramped in as PUSH begins
+    t_push_ramp: jax.Array = _f(3.0)  # s, its ramp
+    t_arm_delay: jax.Array = _f(0.0)  # s, from the start of PUSH to the start of the arm's force ramp
 
     def replace(self, **kw) -> "Task2Config":
         return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
@@ -77,28 +84,41 @@ class Task2State:
                           cascade=CascadeState.zero())
 
 
-def ee_target(p: Params, l, gap):
+def ee_target(p: Params, l, gap, l_C):
     """EE set-point relative to the shoulder (plate x-z, m): ``gap`` before the wall,
-    l_C above the frame tip. The wall is at x_B = L + L0 while the tip touches it."""
+    ``l_C`` (m) above the frame tip. The wall is at x_B = L + L0 while the tip touches it."""
     x = p.x_tip - p.r_ee - gap - (l + p.arm_mount_x)
-    z = p.h_r + p.l_C - p.arm_mount_z
+    z = p.h_r + l_C - p.arm_mount_z
     return jp.array([x, z])
 
 
 def arm_reference(cfg: Task2Config, p: Params, arm: ArmModel, t, meas: Measurement, st: Task2State):
     stow = jp.array([p.q_stow1, p.q_stow2])
-    q_pre = ik(arm, ee_target(p, meas.l, cfg.ee_gap))
+    q_pre = ik(arm, ee_target(p, meas.l, cfg.ee_gap, cfg.l_C))
     s, _ = task1.minjerk((t - st.t_phase) / cfg.t_extend)
     q_des = jp.where(st.phase == EXTEND, stow + s * (q_pre - stow), stow)
-    ramp = jp.clip((t - st.t_phase) / cfg.t_ramp, 0.0, 1.0)
+    ramp = jp.clip((t - st.t_phase - cfg.t_arm_delay) / cfg.t_ramp, 0.0, 1.0)
     pushing = st.phase == PUSH
     return ArmReference(force_mode=pushing, q=q_des, f_push=jp.where(pushing, cfg.f_arm * ramp, 0.0),
-                        z=ee_target(p, meas.l, 0.0)[1])
+                        z=ee_target(p, meas.l, 0.0, cfg.l_C)[1])
+
+
+def plate_target(cfg: Task2Config, phase, t_in):
+    """m, the plate set-point: l_target, then, once the arm's force is in (t_in s into
+    PUSH), a ramp over t_ramp to l_push (if l_push >= 0)."""
+    s = jp.clip((t_in - cfg.t_arm_delay - cfg.t_ramp) / cfg.t_ramp, 0.0, 1.0)
+    moving = (phase == PUSH) & (cfg.l_push >= 0)
+    return jp.where(moving, cfg.l_target + s * (cfg.l_push - cfg.l_target), cfg.l_target)
 
 
 def reference(cfg: Task2Config, gains: Gains, p: Params, t, meas: Measurement, st: Task2State):
     f = cfg.flight
     p_ref, v_ref = task1.flight_setpoint(f, gains, p, t, st.phase >= PRESS)
+    # the extra push: the set-point goes deeper into the wall as PUSH begins
+    t_in = t - st.t_phase
+    s = jp.clip(t_in / cfg.t_push_ramp, 0.0, 1.0)
+    extra = jp.where(st.phase == PUSH, cfg.f_push_extra * s, 0.0) / gains.impedance.K[0]
+    p_ref = p_ref + jp.array([1.0, 0.0, 0.0]) * extra
     stable, t_contact = task1.contact_started(f, gains, p, t, meas, st.t_contact)
     go = jp.stack([
         (st.phase == APPROACH) & (t >= f.t_approach),
@@ -109,7 +129,9 @@ def reference(cfg: Task2Config, gains: Gains, p: Params, t, meas: Measurement, s
     phase = st.phase + go.astype(jp.int32)
     t_phase = jp.where(go, t, st.t_phase)
     ref = Reference(p=p_ref, v=v_ref, yaw=f.yaw, sd_enable=phase >= DISPLACE,
-                    plate_home=jp.asarray(False), l_fixed=cfg.l_target)
+                    plate_home=jp.asarray(False),
+                    l_fixed=plate_target(cfg, phase, t_in),
+                    T_back_max=cfg.T_back_max)
     return ref, dataclasses.replace(st, phase=phase, t_phase=t_phase, t_contact=t_contact)
 
 
@@ -122,7 +144,8 @@ def make_policy(idx: model_mod.Index, nu: int):
         cmd, cst = cascade(gains, p, meas, ref, st.cascade)  # the arm is a disturbance to it
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R,
                           arm_reference(cfg, p, arm, t, meas, st))
-        info = dict(phase=st.phase, expect_contact=st.phase >= DISPLACE, alpha_ref=cmd.alpha,
+        info = dict(phase=st.phase, expect_contact=st.phase >= DISPLACE, scored=st.phase == PUSH,
+                    alpha_ref=cmd.alpha,
                     l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
         return task1.ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
@@ -130,58 +153,156 @@ def make_policy(idx: model_mod.Index, nu: int):
 
 
 # ----------------------------------------------------------------------------- metrics
-def metrics(trace, p: Params) -> dict:
-    """Steady-state and peak numbers of one scenario's trace (NumPy)."""
-    t = np.asarray(trace["t"])
-    phase = np.asarray(trace["phase"])
+def steady_mask(trace):
+    """The last ``STEADY_S`` of PUSH, over which steady values are averaged (all False if no push)."""
+    t, phase = np.asarray(trace["t"]), np.asarray(trace["phase"])
     push = phase == PUSH
-    nan = float("nan")
-    m = {"flipped": bool(trace["flipped"][-1]), "nonfinite": bool(trace["nonfinite"][-1]),
-         "contact_lost": bool(trace["contact_lost"][-1]), "l_m": nan, "push_reached": bool(push.any())}
     if not push.any():
+        return push
+    return push & (t >= t[push][-1] - STEADY_S)
+
+
+def _moments(built: model_mod.Built, p: Params, trace, i) -> dict:
+    """Pitch moments (N m, about y_B) of every external force on the vehicle at trace sample i.
+
+    The axis is the front rotors' thrust line at the frame tip's height, the point
+    (L, 0, h_r) of the body frame: the seed's moment point for eq. (6). The forces
+    are the engine's: each rotor's ``actuator_force`` along its site's axis (and its
+    drag torque, ``gear[5]`` times the thrust), gravity at the whole vehicle's CoM
+    (MuJoCo's ``subtree_com``), and the wall's forces on the tip and the end
+    effector at their contact points. In a steady push their sum is the rate of
+    change of angular momentum, about 0.
+    """
+    m = built.mj_model
+    idx = built.idx
+    d = mujoco.MjData(m)
+    d.qpos[:] = trace["qpos"][i]
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    b = idx.base_body
+    R = d.xmat[b].reshape(3, 3)
+    P = d.xpos[b] + R @ np.array([p.L, 0.0, p.h_r])
+
+    def moment(pos_w, F_w, tau_w=None):
+        r, F = R.T @ (np.asarray(pos_w) - P), R.T @ np.asarray(F_w)
+        out = np.cross(r, F)[1]
+        return out + (0.0 if tau_w is None else (R.T @ tau_w)[1])
+
+    act = np.asarray(trace["act_force"][i])
+    out = {"back_thrust": 0.0, "front_thrust": 0.0, "rotor_drag": 0.0}
+    f_back = np.zeros(3)
+    for n in range(1, 9):
+        a = idx.act_rotor[n - 1]
+        site = m.site(f"rotor{n}").id
+        axis = d.site_xmat[site].reshape(3, 3)[:, 2]
+        F = act[a] * axis
+        key = "front_thrust" if n in model_mod.FRONT else "back_thrust"
+        out[key] += moment(d.site_xpos[site], F)
+        out["rotor_drag"] += (R.T @ (act[a] * m.actuator_gear[a, 5] * axis))[1]
+        if n in model_mod.BACK:
+            f_back += R.T @ F
+    mass = float(m.body_subtreemass[b])
+    g = np.asarray(m.opt.gravity)
+    com = d.subtree_com[b]
+    out["gravity"] = moment(com, mass * g)
+    wall_x = p.x_wall
+    tip, ee = d.site_xpos[m.site("tip").id], d.site_xpos[m.site("ee").id]
+    f_tip, f_ee = np.asarray(trace["f_tip_w"][i]), np.asarray(trace["f_ee_w"][i])
+    at = lambda pos: np.array([wall_x, pos[1], pos[2]])  # noqa: E731  contact point on the wall
+    out["tip_normal"] = moment(at(tip), [f_tip[0], 0.0, 0.0])
+    out["tip_friction"] = moment(at(tip), [0.0, f_tip[1], f_tip[2]])
+    out["ee_normal"] = moment(at(ee), [f_ee[0], 0.0, 0.0])
+    out["ee_friction"] = moment(at(ee), [0.0, f_ee[1], f_ee[2]])
+    out["f_g_measured_N"] = float(f_back[2])
+    out["f_h_back_N"] = float(f_back[0])
+    out["T2_N"] = float(np.linalg.norm(f_back[[0, 2]]))
+    out["com_ahead_of_front_rotors_m"] = float((R.T @ (com - d.xpos[b]))[0] - p.L)
+    out["tip_friction_N"] = float((R.T @ f_tip)[2])
+    out["ee_friction_N"] = float((R.T @ f_ee)[2])
+    return out
+
+
+def moment_budget(built: model_mod.Built, p: Params, trace, mask) -> dict:
+    """How the arm's moment f_C1 l_C is carried in the steady push, in N m (``mask``: samples).
+
+    ``arm`` is the moment of the EE's normal force about the front-rotor axis at the
+    frame tip's height (nose up); each path is the opposing moment of one kind of
+    force, so that ``back_thrust + gravity + tip_friction + other = arm`` holds when
+    the vehicle is at rest. ``other`` is the sum of ``other_parts`` (front thrust,
+    EE friction, the tip's normal force, rotor drag), each computed, not a remainder;
+    ``residual_Nm`` is what the paths leave over, the vehicle's rate of change of
+    angular momentum (small when the push is steady).
+    """
+    rows = [_moments(built, p, trace, i) for i in np.flatnonzero(mask)]
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+    other_parts = {k: mean[k] for k in ("front_thrust", "ee_friction", "tip_normal", "rotor_drag")}
+    budget = {"back_thrust": mean["back_thrust"], "gravity": mean["gravity"],
+              "tip_friction": mean["tip_friction"], "other": sum(other_parts.values()),
+              "arm": -mean["ee_normal"]}
+    residual = budget["arm"] - sum(budget[k] for k in ("back_thrust", "gravity", "tip_friction", "other"))
+    return {"moment_budget_Nm": budget, "other_parts_Nm": other_parts, "residual_Nm": residual,
+            **{k: mean[k] for k in ("f_g_measured_N", "f_h_back_N", "T2_N", "com_ahead_of_front_rotors_m",
+                                    "tip_friction_N", "ee_friction_N")}}
+
+
+def metrics(trace, p: Params, built: model_mod.Built, l_C: float) -> dict:
+    """Steady-state and peak numbers of one scenario's trace (NumPy), with its moment budget."""
+    t = np.asarray(trace["t"])
+    push = np.asarray(trace["phase"]) == PUSH
+    nan = float("nan")
+    slide = 1e3 * np.asarray(trace["slide"][-1])  # mm per phase (sim.SLIDE_NOTE)
+    m = {"flipped": bool(trace["flipped"][-1]), "nonfinite": bool(trace["nonfinite"][-1]),
+         "contact_lost": bool(trace["contact_lost"][-1]), "slipped": bool(trace["slipped"][-1]),
+         "l_m": nan, "push_reached": bool(push.any()), "l_C_m": float(l_C),
+         "slide_onset_mm": float(slide[PRESS]), "slide_displace_mm": float(slide[DISPLACE]),
+         "slide_push_mm": float(slide[PUSH]), "travel_push_mm": float(1e3 * np.asarray(trace["travel"][-1])[PUSH])}
+    if not push.any() or m["flipped"] or m["nonfinite"]:
         return dict(m, tau1_Nm=nan, tau2_Nm=nan, tau_peak_Nm=nan, ee_force_N=nan, frame_force_N=nan,
-                    alpha_deg=nan, statics_check=None)
-    steady = push & (t >= t[push][-1] - STEADY_S)
+                    alpha_deg=nan, eq67=None, moment_budget_Nm=None)
+    steady = steady_mask(trace)
     tau = np.abs(np.asarray(trace["tau_arm"]))
-    back = np.asarray(trace["thrust"])[:, [2, 3, 4, 7]].sum(axis=1)
     f_ee = np.asarray(trace["f_ee"])
     f_tip = np.asarray(trace["f_n"])
-    alpha = np.asarray(trace["alpha"])
-    l = np.asarray(trace["l"])
     m.update(
         tau1_Nm=float(tau[steady, 0].mean()), tau2_Nm=float(tau[steady, 1].mean()),
         tau_peak_Nm=float(tau[push].max()),
         ee_force_N=float(f_ee[steady].mean()), frame_force_N=float(f_tip[steady].mean()),
-        alpha_deg=float(np.degrees(alpha[steady].mean())), l_m=float(l[steady].mean()),
+        alpha_deg=float(np.degrees(np.asarray(trace["alpha"])[steady].mean())),
+        pitch_deg=float(np.degrees(np.asarray(trace["rpy"])[steady, 1].mean())),
+        l_m=float(np.asarray(trace["l"])[steady].mean()),
         ee_contact_lost=bool((f_ee[steady] < 0.5).any()),
+        t_steady_s=[float(t[steady][0]), float(t[steady][-1])],
     )
-    m["statics_check"] = statics_check(p, T2=float(back[steady].mean()), f_C1=m["ee_force_N"],
-                                       f_C2=m["frame_force_N"], l=m["l_m"])
+    m.update(moment_budget(built, p, trace, steady))
+    m["eq67"] = eq67_check(p, f_C1=m["ee_force_N"], f_C2=m["frame_force_N"], l_C=l_C, T2=m["T2_N"],
+                           f_g_measured=m["f_g_measured_N"], alpha_deg=m["alpha_deg"])
     return m
 
 
-def statics_check(p: Params, T2, f_C1, f_C2, l) -> dict:
-    """Compare the measured push f_C1 + f_C2 with seed eqs. 5-6 for the measured thrust.
+def eq67_check(p: Params, f_C1, f_C2, l_C, T2, f_g_measured, alpha_deg) -> dict:
+    """Seed eqs. (6)-(7) against the measured push, for the model's l1 + l2 = 2 L.
 
-    Eq. 5 takes moments about the front rotors with the CoM on them (r_l = 0):
-    the back thrust's vertical part, f_g = f_C1 l_C / (l1 + l2), carries the
-    arm's moment. Eq. 6 then gives the push, ``f_h = sqrt(T2^2 - f_g^2)``. The
-    equations hold only near r_l = 0 (``applies``). Scenario (b) has its CoM
-    midway (r_l = 0.5), where the back thrust carries half the weight as well.
-    For it, ``f_h_general_N`` adds eq. 1's share, ``m g r_l``, to f_g.
+    Eq. (6): moments about the front rotors, with the CoM on them and no friction,
+    leave the back thrust's vertical part ``f_g = f_C1 l_C / (l1 + l2)`` to carry
+    the arm's moment. With the back thrust T2 (measured, or the cap that holds it),
+    the tilt is then ``alpha = arccos(f_g / T2)`` and eq. (7) gives the push
+    ``f_h = f_C1 + f_C2 = sqrt(T2^2 - f_g^2)``. Each prediction sits beside the
+    measured value, and ``f_h_if_f_g_zero_N`` (= T2) is what a vehicle that carried
+    the moment some other way would push. ``f_h_from_measured_f_g_N`` is eq. (7)
+    with the measured f_g: the horizontal force balance, which holds whatever
+    carries the moment.
     """
     l12 = 2 * p.L
-    r_l = float(statics.r_l_from_d(p.m_S / p.m * l, p.L))
-    fg = float(statics.f_g_arm(f_C1, p.l_C, l12))
-    fh = float(statics.f_h_arm(f_C1, p.l_C, T2, l12))
-    fg_general = fg + p.m * G * max(r_l, 0.0)
-    fh_general = float(np.sqrt(max(T2 ** 2 - fg_general ** 2, 0.0)))
-    measured = f_C1 + f_C2
-    rel = lambda ref: (measured - ref) / ref if ref > 0 else None  # noqa: E731
-    return {"T2_N": T2, "l_C_m": p.l_C, "l1_plus_l2_m": l12, "r_l": r_l,
-            "applies": abs(r_l) < 0.05, "f_g_N": fg, "f_h_eq6_N": fh,
-            "f_C1_plus_f_C2_N": measured, "rel_diff": rel(fh),
-            "f_h_general_N": fh_general, "rel_diff_general": rel(fh_general)}
+    f_g6 = float(statics.f_g_arm(f_C1, l_C, l12))
+    f_h7 = float(statics.f_h_arm(f_C1, l_C, T2, l12))
+    alpha6 = float(np.degrees(np.arccos(np.clip(f_g6 / T2, -1.0, 1.0)))) if T2 > 0 else float("nan")
+    f_h = f_C1 + f_C2
+    rel = lambda x, ref: (x - ref) / ref if ref else float("nan")  # noqa: E731
+    return {"l1_plus_l2_m": l12, "l_C_m": l_C, "T2_N": T2, "f_C1_N": f_C1, "f_h_measured_N": f_h,
+            "f_g_eq6_N": f_g6, "f_g_measured_N": f_g_measured, "f_g_rel_err": rel(f_g_measured, f_g6),
+            "alpha_eq67_deg": alpha6, "alpha_measured_deg": alpha_deg, "alpha_err_deg": alpha_deg - alpha6,
+            "f_h_eq7_N": f_h7, "f_h_rel_err": rel(f_h, f_h7), "f_h_if_f_g_zero_N": T2,
+            "f_h_from_measured_f_g_N": float(np.sqrt(max(T2 ** 2 - f_g_measured ** 2, 0.0)))}
 
 
 # ----------------------------------------------------------------------------- runner
@@ -199,9 +320,9 @@ def scenarios(params: Params, l_star: float, mu: float = 0.5):
     base = Task2Config()
     move = lambda l: float(l / params.l_rate + 2.0)  # noqa: E731  plate travel, then settle
     a = (model_mod.Variant(mu=mu, arm_L1=0.05, arm_L2=0.05),
-         base.replace(l_target=l_star, t_displace=move(l_star)))
+         base.replace(l_target=l_star, t_displace=move(l_star), l_C=params.l_C))
     b = (model_mod.Variant(mu=mu, arm_L1=0.2, arm_L2=0.2),
-         base.replace(l_target=0.0, t_displace=move(l_star)))  # same timeline as (a)
+         base.replace(l_target=0.0, t_displace=move(l_star), l_C=params.l_C))  # same timeline as (a)
     return {"a": a, "b": b}
 
 
@@ -221,15 +342,9 @@ def run(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu
     mx = model_mod.stack_models([builts[k].mjx_model for k in SCENARIOS])
     pp = stack([(gains, cfgs[k], task1.arm_model(params, sc[k][0])) for k in SCENARIOS])
     d0 = stack([task1.initial_data(builts[k], cfgs[k].flight, params) for k in SCENARIOS])
-    t0 = time.perf_counter()
-    compiled = batched.lower(mx, params, pp, d0, Task2State.zero()).compile()
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    trace, _ = compiled(mx, params, pp, d0, Task2State.zero())
-    trace = jax.tree.map(np.asarray, jax.block_until_ready(trace))
-    run_s = time.perf_counter() - t0
+    (trace, _), compile_s, run_s = sim.compile_and_run(batched, mx, params, pp, d0, Task2State.zero())
     traces = {k: jax.tree.map(lambda x: x[i], trace) for i, k in enumerate(SCENARIOS)}
-    mets = {k: metrics(traces[k], params) for k in SCENARIOS}
+    mets = {k: metrics(traces[k], params, builts[k], float(cfgs[k].l_C)) for k in SCENARIOS}
     return Task2Run(traces, mets, compile_s, run_s, l_star)
 
 
@@ -238,4 +353,127 @@ def min_l_star(params: Params, L1: float = 0.05, L2: float = 0.05) -> float:
     reach = 0.98 * (L1 + L2)  # a little short of straight, where J^T has authority along x
     z = params.h_r + params.l_C - params.arm_mount_z
     x_max = float(np.sqrt(max(reach ** 2 - z ** 2, 0.0)))
-    return params.x_tip - params.r_ee - float(Task2Config().ee_gap) - params.arm_mount_x - x_max
+    return params.x_tip - params.r_ee - EE_GAP_M - params.arm_mount_x - x_max
+
+
+# ----------------------------------------------------------------------------- eqs. (6)-(7) and Fig. 8
+def com_x(built: model_mod.Built, p: Params, l: float, q_arm) -> float:
+    """m, x_B of the whole vehicle's CoM (MuJoCo's ``subtree_com``) with the plate at l
+    and the arm at ``q_arm``, in the base frame."""
+    m = built.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = model_mod.stowed_qpos(built, p)
+    d.qpos[built.idx.qpos_plate] = l
+    d.qpos[built.idx.qpos_arm:built.idx.qpos_arm + 2] = np.asarray(q_arm)
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    b = built.idx.base_body
+    return float(d.subtree_com[b][0] - d.xpos[b][0])
+
+
+def l_com_on_front_rotors(built: model_mod.Built, p: Params, arm: ArmModel, l_C: float) -> float:
+    """m, the plate position at which the CoM of the actual model, its arm in the
+    pushing pose (the EE on the wall, l_C above the tip), sits on the front rotors.
+
+    Eq. (4) places it at m L / m_S for a stowed arm; the unfolded arm moves the
+    CoM a few mm, which eq. (6) would feel as gravity's moment. Bisection on the
+    engine's own CoM, which grows with l.
+    """
+    def err(l):
+        return com_x(built, p, l, np.asarray(ik(arm, ee_target(p, l, 0.0, l_C)))) - p.L
+
+    lo, hi = 0.0, p.l_max
+    if err(lo) > 0 or err(hi) < 0:
+        raise ValueError(f"no plate position in [0, {hi:.3f}] m puts the CoM on the front rotors")
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if err(mid) < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+#: The seed's Fig. 8: f_C1 from 0 to 8 N for l_C = 0.05 (the Task 2 operation point), 0.1
+#: and 0.15 m (the figure's two), at the seed's T2 = 20 N.
+FIG8_F_C1 = tuple(float(x) for x in range(0, 9))
+FIG8_L_C = (0.05, 0.10, 0.15)
+FIG8_T2 = 20.0
+#: m, how far short of its push position the plate waits while the arm unfolds (statics study)
+WAIT_SHORT_M = 0.02
+
+
+@dataclasses.dataclass
+class StaticsStudy:
+    rows: list  # one dict per simulated case: its inputs, eq67_check and the budget
+    check: dict  # the eqs. (6)-(7) case at the seed's operation point (f_C1 = 5 N, l_C = 0.05 m)
+    compile_s: float
+    run_s: float
+
+
+def statics_study(params: Params = Params(), f_C1s=FIG8_F_C1, l_Cs=FIG8_L_C, T2: float = FIG8_T2,
+                  beams: float = 0.1, f_push: float = 25.0, sample_hz: float = 20.0,
+                  t_ramp: float = 4.0,
+                  mu_lateral: float = 0.5, gains: Gains | None = None) -> StaticsStudy:
+    """Seed eqs. (6)-(7) under their own assumptions, by simulation, in one vmapped rollout.
+
+    The seed's Sec. VI-C assumes no friction and the CoM on the front rotors, in
+    its planar (x-z) model. So the wall here has no friction along the vertical
+    (``Variant.mu_z = 0``, MuJoCo's floor of 1e-5), and ``mu_lateral`` across:
+    a wall frictionless in both directions leaves the pushing vehicle unstable
+    in yaw (the tilted back thrust turns with the body and nothing holds the tip
+    sideways; the front rotors then saturate on yaw), a mode the planar statics
+    do not have. The plate stands where
+    the CoM of the actual model, arm unfolded, is on the front-rotor line
+    (``l_com_on_front_rotors``). The arm (beams of ``beams`` m, long enough to reach
+    0.15 m up) pushes f_C1 at l_C above the frame contact.
+
+    - Fig. 8 cases: the back group is capped at ``T2`` (the allocation's
+      ``cap_back_thrust``) and the impedance set-point asks for ``f_push`` > T2,
+      so the vehicle pushes as hard as T2 allows: the measured f_h = f_C1 + f_C2
+      is eq. (7)'s curve if eq. (6) holds. The vehicle presses with the usual
+      10 N; the extra push is ramped in once the arm pushes and the plate is in
+      place (``f_push_extra``), because a saturated press on a wall without
+      vertical friction pitches the vehicle far.
+    - the check case: f_C1 = 5 N at l_C = 0.05 m with the usual 10 N set-point and
+      no cap; eqs. (6)-(7) with the measured T2 predict its tilt and its push.
+    """
+    gains = Gains() if gains is None else gains
+    variant = model_mod.Variant(mu=mu_lateral, mu_z=0.0, arm_L1=beams, arm_L2=beams)
+    built = model_mod.build(params, variant)
+    arm = task1.arm_model(params, variant)
+    move = lambda l: float(l / params.l_rate + 2.0)  # noqa: E731
+    l_com = {l_C: l_com_on_front_rotors(built, params, arm, l_C) for l_C in sorted({*l_Cs, 0.05})}
+    # Quasi-static loading, each step ramped over t_ramp: the extra push into the T2 cap
+    # (the CoM still short of the line, so alpha has margin), then the arm's force, then
+    # the plate onto the line (a 2 cm step in 0.5 s is a 0.18 N m step of moment, which
+    # drives alpha into its stop); then STEADY_S + 4 s of hold. A 1.2 N m arm moment ramped
+    # in over 1 s pitches the vehicle 17 deg before its attitude integral has caught up.
+    t_push = 3 * t_ramp + STEADY_S + 4.0
+    base = Task2Config().replace(t_ramp=t_ramp, t_push_ramp=t_ramp, t_push=t_push)
+    cases = []
+    # The plate waits short of the line while the arm unfolds and pushes, then moves onto
+    # it: with the CoM on the front rotors and nothing pushing, alpha is at its 90 deg stop
+    # and no pitch authority is left, so the arm's moment must be there first.
+    wait = lambda l: max(l - WAIT_SHORT_M, 0.0)  # noqa: E731
+    # The plate servo gives under the arm's reaction by f_C1 / plate_kp (1.25 mm at 5 N, 0.3 mm
+    # of CoM); l_push adds it back, so that the plate stands at l_com while the arm pushes.
+    for l_C in l_Cs:
+        for f in f_C1s:
+            cfg = base.replace(l_target=wait(l_com[l_C]), l_push=l_com[l_C] + f / params.plate_kp,
+                               t_displace=move(l_com[l_C]), l_C=l_C, f_arm=f, T_back_max=T2,
+                               f_push_extra=f_push - float(base.flight.f_push), t_arm_delay=t_ramp)
+            cases.append(({"kind": "fig8", "l_C_m": l_C, "f_C1_set_N": f, "T2_cap_N": T2}, cfg))
+    cfg = base.replace(l_target=wait(l_com[0.05]), l_push=l_com[0.05] + 5.0 / params.plate_kp,
+                       t_displace=move(l_com[0.05]), l_C=0.05, f_arm=5.0)
+    cases.append(({"kind": "check", "l_C_m": 0.05, "f_C1_set_N": 5.0, "T2_cap_N": None}, cfg))
+    ticks, n = sim.sampling(params, cases[0][1].duration, sample_hz)
+    rollout = sim.make_rollout(built, make_policy(built.idx, built.mj_model.nu), n, ticks)
+    batched = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, None, None)))
+    pp = jax.tree.map(lambda *a: jp.stack(a), *[(gains, c, arm) for _, c in cases])
+    d0 = task1.initial_data(built, base.flight, params)
+    (trace, _), compile_s, run_s = sim.compile_and_run(batched, built.mjx_model, params, pp, d0,
+                                                       Task2State.zero())
+    rows = []
+    for i, (info, _) in enumerate(cases):
+        tr = jax.tree.map(lambda x: x[i], trace)
+        m = metrics(tr, params, built, info["l_C_m"])
+        rows.append(dict(info, l_plate_m=l_com[info["l_C_m"]], **m))
+    return StaticsStudy(rows=rows, check=rows[-1], compile_s=compile_s, run_s=run_s)

@@ -1,0 +1,69 @@
+"""The ``aerobull`` command line: one small module per command, argument parsing and printing only.
+
+The work is in ``aerobull_jax.jobs``. A user error (a bad value, an unknown
+option, an unwritable --out) prints one line on stderr and exits with status 2,
+checked before anything is compiled or written. Anything else is a bug and
+keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from aerobull_jax.cli import reproduce, statics, sweep, task1, task2, tune
+from aerobull_jax.cli.common import EXIT_USAGE, RANGE_UNITS, Parser, UserError
+
+COMMANDS = (statics, task1, task2, sweep, tune, reproduce)
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog="aerobull",
+                    description="AEROBULL differentiable simulator (JAX + MuJoCo MJX): reproduce the seed "
+                                "paper's statics and tasks, and run batch studies.")
+    sub = parser.add_subparsers(dest="cmd", metavar="COMMAND", parser_class=Parser)
+    sub.required = True
+    for cmd in COMMANDS:
+        cmd.add(sub)
+    return parser
+
+
+def _join_negative_values(argv):
+    """'--com-offset-x -0.01:0.01' -> '--com-offset-x=-0.01:0.01': argparse would take the
+    value for an option."""
+    opts = {"--" + k.replace("_", "-") for k in RANGE_UNITS} | {"--mu-dist", "--init", "--seed", "--samples",
+                                                              "--chunk", "--mu", "--duration", "--force",
+                                                              "--push-force", "--G0", "--T2", "--l-star",
+                                                              "--k-alpha", "--k-alpha-i", "--sample-hz",
+                                                              "--steps", "--eval-samples", "--lr", "--l-rate"}
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in opts and i + 1 < len(argv) and argv[i + 1].startswith("-") \
+                and argv[i + 1][1:2] in "0123456789.":
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+def main(argv=None) -> int:
+    from aerobull_jax import devices, render
+
+    render.choose_backend()  # before anything imports mujoco
+    devices.expose_cpu_cores()  # before JAX starts: a CPU sweep shards over every core
+    parser = build_parser()
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    try:
+        args = parser.parse_args(argv)
+        return args.func(args)
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,106 @@
+"""``aerobull sweep``: parse, check, call ``jobs.sweep.run``, print."""
+
+import os
+import sys
+
+from aerobull_jax.cli.common import (RANGE_UNITS, UserError, add_range_options, checked, finite_float,
+                                     integer, note, value_range)
+
+GAIN_NAMES = ("k_alpha", "k_alpha_i", "K_x", "D_x")
+
+
+def add(sub):
+    p = sub.add_parser("sweep", help="Monte Carlo or grid sweep of Task 1 over friction, mass and gains",
+                       description="Run Task 1's self-displacement for many samples, vmapped and chunked, and "
+                                   "report l*, alpha, settle time, over-displacement, tip slide and the health "
+                                   "flags of each. Ranges are lo:hi (uniform) or one value. Writes sweep.npz, "
+                                   "sweep.csv, three figures and summary.json.")
+    add_range_options(p, tuple(RANGE_UNITS), "range of {k} in {unit}")
+    p.add_argument("--gains", default=None, metavar="NAME=LO:HI,...",
+                   help="gain ranges: k_alpha, k_alpha_i (eq. (5)), K_x, D_x (impedance along x)")
+    p.add_argument("--samples", type=integer, default=64, help="number of random samples (default 64)")
+    p.add_argument("--grid", default=None, metavar="NAME=N,...",
+                   help="sample these ranges on a grid of N points each instead (with --samples random "
+                        "draws of the other ranges at each grid point)")
+    p.add_argument("--seed", type=integer, default=0, help="random seed, >= 0 (default 0)")
+    p.add_argument("--chunk", type=integer, default=None,
+                   help="samples per vmapped chunk (default: 64 per CPU device, 65536 per GPU)")
+    p.add_argument("--duration", type=finite_float, default=None,
+                   help="simulated time per sample in s (default: up to the end of Zone 2, 19 s)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the chunks of this same sweep already in OUT/chunks (refused if they "
+                        "come from another spec, Params, options or code)")
+    p.add_argument("--out", default="figures/sweep", help="output folder (default: figures/sweep)")
+    p.set_defaults(func=main)
+
+
+def _pairs(text, what):
+    out = {}
+    for item in filter(None, text.split(",")):
+        if "=" not in item:
+            raise UserError(f"{what}: expected name=value items, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip().replace("-", "_")] = v.strip()
+    return out
+
+
+def ranges_of(args) -> dict:
+    ranges = {k: getattr(args, k) for k in RANGE_UNITS if getattr(args, k) is not None}
+    for k, v in _pairs(args.gains or "", "--gains").items():
+        if k not in GAIN_NAMES:
+            raise UserError(f"--gains: unknown gain {k!r} (known: {', '.join(GAIN_NAMES)})")
+        try:
+            ranges[k] = value_range(v)
+        except Exception as e:  # noqa: BLE001 - argparse's type error, as one line
+            raise UserError(f"--gains {k}: {e}") from None
+    return ranges
+
+
+def main(args) -> int:
+    from aerobull_jax.jobs import checks, common
+    from aerobull_jax.jobs import sweep as job
+    from aerobull_jax.params import Params
+
+    ranges = ranges_of(args)
+    grid = {}
+    for k, v in _pairs(args.grid or "", "--grid").items():
+        try:
+            grid[k] = int(v)
+        except ValueError:
+            raise UserError(f"--grid {k}: the number of points must be an integer, got {v!r}") from None
+    if args.chunk is not None:
+        checked(checks.count, "--chunk", args.chunk)
+    spec = checked(job.make_spec, ranges, args.samples, grid, args.seed, args.duration)
+    if args.chunk is not None and args.chunk > spec.n:
+        note(f"note: --chunk {args.chunk} is more than the sweep's samples ({spec.n}); the chunk is capped "
+             f"at {spec.n}")
+    checked(common.prepare_out, args.out)
+    params = Params()
+
+    def started(sw):
+        note(f"sweep: {spec.n} samples over {', '.join(ranges) or 'nothing (all defaults)'}; "
+             f"{-(-spec.n // sw.chunk)} chunk(s) of {sw.chunk} on {len(sw.devices)} {sw.devices[0].platform} "
+             f"device(s); {sw.steps_per_env} physics steps each; compiling (about 15 s)...")
+        started.sweep = sw
+
+    try:
+        s = checked(job.run, args.out, spec, params, args.chunk, args.resume,
+                    progress=common.progress_bar("chunks"), on_start=started)
+    except KeyboardInterrupt:
+        sw = getattr(started, "sweep", None)
+        kept = 0 if sw is None else sw.kept_chunks
+        print(f"\nerror: interrupted; {kept} finished chunk(s) are kept in {os.path.join(args.out, 'chunks')}; "
+              f"run the same command with --resume to go on", file=sys.stderr)
+        return 130
+    q = s["l_star_quantiles_m"]
+    print(f"{s['count']} samples: flip probability {s['flip_probability']:.3f}, slip probability "
+          f"{s['slip_probability']:.3f} (tip slide > {s['slip_threshold_mm']:g} mm while self-displacing), "
+          f"{s['nonfinite_count']} non-finite")
+    if q:
+        print(f"l* quantiles [m]: 5% {q['q05']:.4f}, 25% {q['q25']:.4f}, 50% {q['q50']:.4f}, "
+              f"75% {q['q75']:.4f}, 95% {q['q95']:.4f}")
+    tput = s["env_steps_per_s"]
+    print(f"compile {s['compile_s'] or 0:.1f} s, run {s['run_s']:.1f} s, write {s['write_s']:.1f} s"
+          + (f", {tput:,.0f} env-steps/s" if tput else " (every chunk resumed from disk)"))
+    print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
+    return 0

@@ -1,0 +1,53 @@
+"""``aerobull task1``: parse, check, call ``jobs.task1.run``, print."""
+
+from aerobull_jax.cli.common import checked, finite_float
+
+
+def add(sub):
+    p = sub.add_parser("task1", help="seed Task 1: push with the frame, self-displace the CoM",
+                       description="Seed Task 1: approach the wall, push with the alignment frame, move the "
+                                   "plate with the PI law of eq. (5) until alpha = 90 deg (Zones 1-2), then "
+                                   "bring it home (Zone 3). Writes task1_alpha_l.png (seed Fig. 9), "
+                                   "task1_trace.npz and summary.json.")
+    p.add_argument("--mu", type=finite_float, default=0.5, help="tip/wall friction (seed: 0.5)")
+    p.add_argument("--k-alpha", type=finite_float, default=0.05, help="proportional gain of eq. (5) in m/rad")
+    p.add_argument("--k-alpha-i", type=finite_float, default=0.085,
+                   help="integral gain of eq. (5) in m/(rad s) (default 0.085)")
+    p.add_argument("--push-force", type=finite_float, default=10.0,
+                   help="push set by the impedance set-point inside the wall, in N (default 10)")
+    p.add_argument("--duration", type=finite_float, default=None,
+                   help="simulated time in s (default: every phase, 26 s)")
+    p.add_argument("--engine", choices=("mjx", "c"), default="mjx",
+                   help="physics: MJX (jitted, default) or the MuJoCo C engine (oracle)")
+    p.add_argument("--sample-hz", type=finite_float, default=50.0,
+                   help="trace sample rate in Hz (default 50; the controller runs at 100)")
+    p.add_argument("--video", action="store_true", help="also write task1.gif (needs offscreen GL)")
+    p.add_argument("--out", default="figures/task1", help="output folder (default: figures/task1)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from aerobull_jax.jobs import common
+    from aerobull_jax.jobs import task1 as job
+    from aerobull_jax.params import Params
+
+    params = Params()
+    checked(job.check, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
+            args.engine, args.sample_hz)
+    checked(common.prepare_out, args.out)
+    s = job.run(args.out, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
+                args.engine, args.sample_hz, args.video, progress=common.progress_bar("simulating"))
+    rows = [("l at alpha = 89 deg [m]", "l_at_alpha90_m", "0.25"), ("l* (mean l in Zone 2) [m]", "l_star_m", "0.281"),
+            ("alpha in Zone 2 [deg]", "alpha_zone2_deg", "about 90"),
+            ("push force in Zone 2 [N]", "push_force_zone2_N", "-"),
+            ("tip slide, self-displacement [mm]", "slide_mm", "-"),
+            ("l at the end of Zone 3 [m]", "l_end_zone3_m", "0")]
+    print(f"{'quantity':<36}{'measured':>10}  seed")
+    for name, key, seed in rows:
+        v = s.get(key)
+        print(f"{name:<36}{'-' if v is None else f'{v:.4f}':>10}  {seed}")
+    flags = [k for k in ("flipped", "slipped", "contact_lost", "nonfinite") if s.get(k)]
+    print("health: " + (", ".join(flags) if flags else "ok (no flip, slip, contact loss or NaN)"))
+    print(f"compile {s['compile_s']:.1f} s, run {s['run_s']:.2f} s")
+    print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
+    return 0

@@ -1,0 +1,112 @@
+"""Input checks of the jobs, pure and fast: each raises ``ValueError`` with one line.
+
+The CLI runs them before anything is compiled or written; the jobs run them
+again, so a Python caller gets the same errors. Each bound is a physical or
+numerical limit, stated with its reason in the message.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+from aerobull_jax.params import G, Params
+
+#: -, the largest wall friction accepted: twice that of rubber on dry concrete (about 1);
+#: past it the Coulomb model of a tip on a wall means little.
+MU_MAX = 2.0
+#: N, the least push: the contact gate of eq. (5) needs a tip force above 2 N
+#: (``SelfDisplacementGains.f_contact``) before the plate may move.
+PUSH_MIN = 2.5
+#: s, Task 1's self-displacement starts at the earliest after approach (3 s), press (1 s)
+#: and stable contact (0.5 s); a scored run must hold at least 1 s of it.
+SD_START_S = 4.5
+SCORED_MIN_S = SD_START_S + 1.0
+
+
+def finite(name: str, x: float) -> float:
+    if not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise ValueError(f"{name} must be a finite number, got {x!r}")
+    return float(x)
+
+
+def positive(name: str, x: float) -> float:
+    if finite(name, x) <= 0:
+        raise ValueError(f"{name} must be > 0, got {x:g}")
+    return float(x)
+
+
+def mu(x: float, name: str = "--mu") -> float:
+    finite(name, x)
+    if not 0 <= x <= MU_MAX:
+        raise ValueError(f"{name} (friction) must be within [0, {MU_MAX:g}], got {x:g} "
+                         f"(past twice rubber on dry concrete the Coulomb model means little)")
+    return float(x)
+
+
+def seed(x: int, name: str = "--seed") -> int:
+    if not isinstance(x, int) or x < 0:
+        raise ValueError(f"{name} must be an integer >= 0, got {x}")
+    return x
+
+
+def count(name: str, x: int, lo: int = 1) -> int:
+    if not isinstance(x, int) or x < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {x}")
+    return x
+
+
+def sample_hz(hz: float, duration: float | None = None, p: Params = Params(),
+              name: str = "--sample-hz") -> float:
+    """A trace rate whose period is a whole number of control ticks (exact rational arithmetic)."""
+    positive(name, hz)
+    ticks = Fraction(p.control_hz) / Fraction(str(hz))
+    if ticks.denominator != 1:
+        raise ValueError(f"{name} must divide the {p.control_hz} Hz control rate into whole ticks "
+                         f"(e.g. 50, 20, 10, 0.5), got {hz:g}")
+    if duration is not None and 2 * float(ticks) / p.control_hz > duration:
+        raise ValueError(f"{name} {hz:g} gives fewer than 2 samples in {duration:g} s")
+    return float(hz)
+
+
+def scored_duration(d: float | None, name: str = "--duration") -> float | None:
+    """A duration long enough for the self-displacement phase the command scores."""
+    if d is None:
+        return None
+    positive(name, d)
+    if d < SCORED_MIN_S:
+        raise ValueError(f"{name} must be at least {SCORED_MIN_S:g} s: self-displacement starts "
+                         f"at {SD_START_S:g} s at the earliest and is scored for 1 s or more; got {d:g}")
+    return float(d)
+
+
+def push_max(p: Params = Params()) -> float:
+    """N, the largest push the back rotors can make before the CoM moves: at l = 0 they also
+    carry half the weight (r_l = 0.5), so ``sqrt((4 u_max)^2 - (m g / 2)^2)``."""
+    return math.sqrt((4 * p.u_max) ** 2 - (0.5 * p.m * G) ** 2)
+
+
+def push_force(f: float, p: Params = Params(), name: str = "--push-force") -> float:
+    positive(name, f)
+    hi = push_max(p)
+    if not PUSH_MIN <= f <= hi:
+        raise ValueError(f"{name} must be within [{PUSH_MIN:g}, {hi:.1f}] N: the contact gate needs "
+                         f"more than 2 N, and 4 back rotors of {p.u_max:g} N that also carry half "
+                         f"the weight push at most {hi:.1f} N; got {f:g}")
+    return float(f)
+
+
+def arm_force(f: float, f_push: float = 10.0, name: str = "--force") -> float:
+    positive(name, f)
+    if not f < f_push:
+        raise ValueError(f"{name} must be below the vehicle's {f_push:g} N push: the alignment frame "
+                         f"carries the rest (f_C2 = f_h - f_C1 > 0); got {f:g}")
+    return float(f)
+
+
+def statics(G0: float, T2: float):
+    positive("--G0", G0)
+    positive("--T2", T2)
+    if T2 > G0:
+        raise ValueError(f"--T2 must not exceed --G0: the r_l where f_c = 0 is T2/G0 = {T2 / G0:.3g}, "
+                         f"outside the rotor span r_l in [0, 1]")

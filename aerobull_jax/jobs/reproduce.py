@@ -1,0 +1,130 @@
+"""``aerobull reproduce``: the main job. The seed's statics, Task 1, Task 2 and eqs. (6)-(7),
+every figure, and REPORT.md with each number's kind (calibrated, prediction or sanity)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+import traceback
+
+from aerobull_jax.jobs import common
+from aerobull_jax.params import Params
+
+#: Figures of a reproduce run and the seed figure each one redoes.
+IMAGES = {"force_com.png": "seed Fig. 3", "force_arm.png": "Fig. 8, the seed's statics",
+          "force_arm_sim.png": "Fig. 8 by simulation", "task1/task1_alpha_l.png": "Fig. 9",
+          "task2/task2_joint_torques.png": "Fig. 10b", "task2_frame.png": "Fig. 1"}
+#: Trace rate of the Task 1 runs compared between the engines, Hz.
+PARITY_HZ = 50.0
+
+
+def task1_parity(out1: str, params: Params) -> dict:
+    """Task 1 on the MuJoCo C engine (float64) against the MJX run in ``out1`` (float32).
+
+    Both run the same jitted controller; the largest differences over the whole
+    run of the plate position l and the base position p.
+    """
+    import numpy as np
+
+    from aerobull_jax import model
+    from aerobull_jax.tasks import task1
+
+    with np.load(os.path.join(out1, "task1_trace.npz")) as z:
+        mjx_tr = {k: z[k] for k in ("t", "l", "p")}
+    t0 = time.perf_counter()
+    c = task1.run(params, model.Variant(), engine="c", sample_hz=PARITY_HZ)
+    n = min(len(mjx_tr["t"]), len(c.trace["t"]))
+    return {"max_dl_m": float(np.max(np.abs(mjx_tr["l"][:n] - c.trace["l"][:n]))),
+            "max_dp_m": float(np.max(np.abs(mjx_tr["p"][:n] - c.trace["p"][:n]))),
+            "samples": int(n), "c_metrics": common.jsonable(c.metrics), "c_run_s": time.perf_counter() - t0}
+
+
+def statics_sim(out: str, params: Params) -> dict:
+    """Eqs. (6)-(7) under their own assumptions and the seed's Fig. 8, by simulation
+    (``task2.statics_study``); writes force_arm_sim.png and statics_sim/summary.json."""
+    from aerobull_jax import plots
+    from aerobull_jax.tasks import task2
+
+    st = task2.statics_study(params)
+    fig8 = [r for r in st.rows if r["kind"] == "fig8"]
+    held = [r for r in fig8 if r["eq67"] is not None]
+    dev = max(abs(r["eq67"]["f_h_rel_err"]) for r in held) if held else None
+    plots.force_arm_sim(out, fig8, task2.FIG8_T2, 2 * params.L)
+    summary = {"fig8_max_rel_dev": dev, "fig8_cases": len(fig8), "fig8_held": len(held),
+               "fig8_not_held": [{"l_C_m": r["l_C_m"], "f_C1_N": r["f_C1_set_N"]} for r in fig8
+                                 if r["eq67"] is None],
+               "check": st.check, "rows": st.rows, "T2_cap_N": task2.FIG8_T2, "l1_plus_l2_m": 2 * params.L,
+               "compile_s": st.compile_s, "run_s": st.run_s}
+    summary = common.jsonable(summary)
+    common.prepare_out(os.path.join(out, "statics_sim"))
+    common.write_summary(os.path.join(out, "statics_sim"), summary)
+    return summary
+
+
+def reproduce(out: str = "figures", params: Params = Params()) -> dict:
+    """Run every stage, write every figure, REPORT.md and summary.json; return the summary.
+
+    The stages: the statics figures; Task 1 on MJX; Task 1 on the MuJoCo C engine
+    (engine parity); Task 2 at the l* where Task 1's plate settled; the eqs.
+    (6)-(7) and Fig. 8 study. A stage that fails is recorded (its rows FAIL, its
+    error is listed in REPORT.md) and the others still run. ``all_pass`` is
+    False if any row fails.
+    """
+    from aerobull_jax import report
+    from aerobull_jax.jobs import statics as statics_job
+    from aerobull_jax.jobs import task1 as task1_job
+    from aerobull_jax.jobs import task2 as task2_job
+
+    t_start = time.perf_counter()
+    common.prepare_out(out)
+    results, errors, times = {}, {}, {}
+
+    def stage(name, fn):
+        t0 = time.perf_counter()
+        try:
+            results[name] = fn()
+        except Exception as e:  # noqa: BLE001 - a failed stage is reported, not raised
+            results[name] = None
+            errors[name] = f"{type(e).__name__}: {e}".splitlines()[0][:300]
+            common.log(f"reproduce: stage {name} failed: {errors[name]}")
+            common.log("".join(traceback.format_exception(e))[-1500:])
+        times[name] = time.perf_counter() - t0
+
+    out1, out2 = os.path.join(out, "task1"), os.path.join(out, "task2")
+    stage("statics", lambda: statics_job.run(out, params=params))
+    stage("task1", lambda: task1_job.run(out1, params=params))
+    stage("parity", lambda: task1_parity(out1, params))
+
+    def task2():
+        s1 = results["task1"]
+        if not s1 or s1.get("l_end_zone2_m") is None:
+            raise RuntimeError("Task 1 did not reach Zone 2, so there is no l* for Task 2")
+        return task2_job.run(out2, params=params, l_star=s1["l_end_zone2_m"])
+
+    stage("task2", task2)
+    stage("statics_sim", lambda: statics_sim(out, params))
+    frame = os.path.join(out2, "task2_frame.png")
+    if os.path.exists(frame) and results.get("task2") and "task2_frame.png" in results["task2"]["files"]:
+        shutil.copy(frame, os.path.join(out, "task2_frame.png"))
+    elif os.path.exists(os.path.join(out, "task2_frame.png")):
+        os.remove(os.path.join(out, "task2_frame.png"))  # an old image must not pass for this run's
+    rows = report.rows(results["statics"], results["task1"], results["task2"], results["parity"],
+                       results["statics_sim"], params)
+    images = {k: v for k, v in IMAGES.items() if os.path.exists(os.path.join(out, k))
+              and _written_now(os.path.join(out, k), t_start)}
+    total_s = time.perf_counter() - t_start
+    report.write(os.path.join(out, "REPORT.md"), rows, total_s, images, errors)
+    summary = {"statics": results["statics"], "task1": results["task1"], "task2": results["task2"],
+               "task1_parity": results["parity"],
+               "statics_sim": {k: v for k, v in (results["statics_sim"] or {}).items() if k != "rows"},
+               "report": [r._asdict() for r in rows], "all_pass": all(r.passed for r in rows),
+               "errors": errors, "stage_s": times, "wall_s": total_s, "images": images}
+    summary = common.jsonable(summary)
+    common.write_summary(out, summary)
+    return summary
+
+
+def _written_now(path, since):
+    """The file was written by this run (an old figure of another run must not be listed)."""
+    return os.path.getmtime(path) >= since - 1.0

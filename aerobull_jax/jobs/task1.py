@@ -1,0 +1,68 @@
+"""``aerobull task1``: the seed's Task 1, CoM self-displacement by eq. (5)."""
+
+from __future__ import annotations
+
+import os
+
+from aerobull_jax.jobs import checks, common
+from aerobull_jax.params import Params
+
+#: Trace fields written to task1_trace.npz and rendered.
+ENGINES = ("mjx", "c")
+
+
+def check(params: Params, mu=0.5, k_alpha=0.05, k_alpha_i=0.085, push_force=10.0, duration=None,
+          engine="mjx", sample_hz=50.0):
+    checks.mu(mu)
+    checks.positive("--k-alpha", k_alpha)
+    checks.positive("--k-alpha-i", k_alpha_i)
+    checks.push_force(push_force, params)
+    if duration is not None:
+        checks.positive("--duration", duration)
+    if engine not in ENGINES:
+        raise ValueError(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    checks.sample_hz(sample_hz, duration)
+
+
+def run(out: str = "figures/task1", params: Params = Params(), mu: float = 0.5, k_alpha: float = 0.05,
+        k_alpha_i: float = 0.085, push_force: float = 10.0, duration: float | None = None,
+        engine: str = "mjx", sample_hz: float = 50.0, video: bool = False, progress=None) -> dict:
+    """Run Task 1 once and write task1_alpha_l.png (seed Fig. 9), task1_trace.npz and summary.json.
+
+    ``engine`` is "mjx" (jitted ``lax.scan``) or "c" (the MuJoCo C engine, float64,
+    with the same jitted controller). Returns the summary: Task 1's metrics
+    (``task1.metrics``) and the run's settings and timings.
+    """
+    import numpy as np
+
+    from aerobull_jax import model, plots
+    from aerobull_jax.control.cascade import Gains
+    from aerobull_jax.tasks import task1
+
+    check(params, mu, k_alpha, k_alpha_i, push_force, duration, engine, sample_hz)
+    common.prepare_out(out)
+    cfg = task1.Task1Config().replace(f_push=push_force)
+    duration = cfg.duration if duration is None else duration
+    variant = model.Variant(mu=mu)
+    gains = Gains().with_sd(k_alpha, k_alpha_i)
+    common.log(f"task 1 on {engine}: mu = {mu:g}, k_alpha = {k_alpha:g} m/rad, k_alpha_i = {k_alpha_i:g} "
+               f"m/(rad s), {duration:g} s simulated")
+    if engine == "mjx":
+        common.log("compiling the MJX rollout (about 10 s on a CPU)...")
+    res = task1.run(params, variant, gains, cfg, duration=duration, engine=engine, sample_hz=sample_hz,
+                    progress=progress)
+    trace = res.trace
+    np.savez_compressed(os.path.join(out, "task1_trace.npz"), **trace)
+    fig = plots.task1_alpha_l(out, trace, task1.zones(trace), res.metrics,
+                              title=f"Task 1 ({engine}), $\\mu$ = {mu:g}")
+    files = [os.path.basename(fig), "task1_trace.npz"]
+    if video:
+        v = common.video(out, "task1.gif", model.build(params, variant), trace)
+        if v:
+            files.append(v)
+    summary = dict(res.metrics, mu=mu, k_alpha=k_alpha, k_alpha_i=k_alpha_i, push_force_N=push_force,
+                   duration_s=duration, engine=engine, compile_s=res.compile_s, run_s=res.run_s,
+                   L_m=params.L, l_ideal_m=params.l_ideal, stroke_m=params.stroke, files=files)
+    summary = common.jsonable(summary)
+    common.write_summary(out, summary)
+    return summary

@@ -1,0 +1,233 @@
+"""Write the README's measured numbers from the committed output files, so that none can go stale.
+
+Every number of a measurement in README.md sits in a block between
+``<!-- begin NAME -->`` and ``<!-- end NAME -->``, rendered here from the file
+that the command which measured it wrote (figures/*/summary.json, figures/REPORT.md,
+experiments/results/*). tests/test_readme.py renders each block again and fails if
+the README differs, so a re-run that changes a number must also update the README:
+
+    python experiments/readme.py          # rewrite the blocks in README.md
+    python experiments/readme.py --check  # exit 1 if any block is stale
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BLOCK = re.compile(r"(<!-- begin (\w+) -->\n)(.*?)(<!-- end \2 -->)", re.S)
+
+
+def _load(rel):
+    with open(os.path.join(ROOT, rel)) as f:
+        return json.load(f) if rel.endswith(".json") else f.read()
+
+
+def _exists(rel):
+    return os.path.exists(os.path.join(ROOT, rel))
+
+
+def f(x, fmt=".3f", none="-"):
+    return none if x is None else format(x, fmt)
+
+
+# ----------------------------------------------------------------------------- blocks
+def report():
+    text = _load("figures/REPORT.md")
+    body = text[text.index("## The seed, reproduced"):text.index("Figures:")].strip()
+    return body.replace("## ", "### ") + "\n\nFrom `figures/REPORT.md`, as `aerobull reproduce` wrote it."
+
+
+def reproduce_time():
+    s = _load("figures/summary.json")
+    st = s["stage_s"]
+    return (f"On this project's 2-core CPU it took {s['wall_s']:.0f} s, compiles included (statics "
+            f"{st['statics']:.0f} s, Task 1 {st['task1']:.0f} s, Task 1 on the C engine {st['parity']:.0f} s, "
+            f"Task 2 {st['task2']:.0f} s, the eqs. (6)-(7) study {st['statics_sim']:.0f} s), and "
+            f"{sum(r['passed'] for r in s['report'])} of {len(s['report'])} checks passed.")
+
+
+def params():
+    sys.path.insert(0, ROOT)
+    from aerobull_jax.params import Params, field_docs
+
+    p = Params()
+    lines = ["| field | value | unit, and where it comes from |", "|---|---|---|"]
+    for name, doc in field_docs().items():
+        v = getattr(p, name)
+        val = f"{v:.6g}" if isinstance(v, float) else str(v)
+        lines.append(f"| `{name}` | {val} | {doc} |")
+    return "\n".join(lines)
+
+
+def task1():
+    s = _load("figures/task1/summary.json")
+    c = _load("figures/summary.json")["task1_parity"]
+    cm = c["c_metrics"]
+    rows = [("l when alpha first reaches 89 deg [m]", "l_at_alpha90_m", "0.25", ".3f"),
+            ("l* (mean l in Zone 2) [m]", "l_star_m", "0.281", ".4f"),
+            ("l at the end of Zone 2 (where it settles) [m]", "l_end_zone2_m", "0.281", ".4f"),
+            ("alpha in Zone 2 [deg]", "alpha_zone2_deg", "about 90", ".2f"),
+            ("push force in Zone 2 [N]", "push_force_zone2_N", "-", ".2f"),
+            ("rise time to 88 deg [s]", "rise_time_s", "-", ".2f"),
+            ("tip slide while self-displacing [mm]", "slide_mm", "-", ".2f"),
+            ("tip travel (creep) while self-displacing [mm]", "travel_mm", "-", ".2f"),
+            ("l at the end of Zone 3 [m]", "l_end_zone3_m", "0", ".4f")]
+    out = ["| quantity (mu = 0.5) | seed | MJX (float32) | MuJoCo C (float64) |", "|---|---|---|---|"]
+    for name, k, seed, fmt in rows:
+        out.append(f"| {name} | {seed} | {f(s.get(k), fmt)} | {f(cm.get(k), fmt)} |")
+    out.append("")
+    out.append(f"Over the whole run the two engines differ by at most {1e6 * c['max_dl_m']:.1f} um in l and "
+               f"{1e6 * c['max_dp_m']:.1f} um in the base position (REPORT: within 0.1 mm). The MJX run took "
+               f"{s['compile_s']:.1f} s to compile and {s['run_s']:.2f} s to simulate {s['duration_s']:.0f} s; the C "
+               f"engine, with the same jitted controller called from Python every tick, {c['c_run_s']:.1f} s.")
+    return "\n".join(out)
+
+
+def task2():
+    s = _load("figures/task2/summary.json")
+    out = ["| scenario | plate l [m] | beams [m] | peak abs(tau) [N m] | steady tau1, tau2 [N m] | EE force [N] "
+           "| frame force [N] | alpha [deg] | f_g measured [N] |", "|---|---|---|---|---|---|---|---|---|"]
+    for k, name, beams in (("a", "(a) displaced CoM", 0.05), ("b", "(b) non-displaced CoM", 0.2)):
+        m = s[k]
+        out.append(f"| {name} | {m['l_m']:.3f} | {beams:g} | {m['tau_peak_Nm']:.3f} | {m['tau1_Nm']:.3f}, "
+                   f"{m['tau2_Nm']:.3f} | {m['ee_force_N']:.2f} | {m['frame_force_N']:.2f} | {m['alpha_deg']:.1f} | "
+                   f"{m['f_g_measured_N']:.2f} |")
+    out += ["", "How the arm's moment f_C1 l_C is carried (N m, about the front rotors at the frame tip's "
+                "height; `moment_budget_Nm` in `figures/task2/summary.json`):", "",
+            "| scenario | arm | back thrust | gravity (CoM offset) | tip friction | other | residual | CoM ahead of the "
+            "front rotors [mm] | eq. (6)'s f_g [N] |", "|---|---|---|---|---|---|---|---|---|"]
+    for k in ("a", "b"):
+        m, b = s[k], s[k]["moment_budget_Nm"]
+        out.append(f"| ({k}) | {b['arm']:.3f} | {b['back_thrust']:.3f} | {b['gravity']:.3f} | {b['tip_friction']:.3f} "
+                   f"| {b['other']:.3f} | {m['residual_Nm']:+.4f} | {1e3 * m['com_ahead_of_front_rotors_m']:.1f} "
+                   f"| {m['eq67']['f_g_eq6_N']:.2f} |")
+    ratio = s["a"]["tau_peak_Nm"] / s["b"]["tau_peak_Nm"]
+    out += ["", f"The peak torque of (a) is {ratio:.2f} of (b)'s. Tip slides during the push: (a) "
+                f"{s['a']['slide_push_mm']:.2f} mm, (b) {s['b']['slide_push_mm']:.2f} mm."]
+    return "\n".join(out)
+
+
+def statics_sim():
+    s = _load("figures/statics_sim/summary.json")
+    e = s["check"]["eq67"]
+    held = [r for r in s["rows"] if r["kind"] == "fig8" and r["eq67"] is not None]
+    worst = max(held, key=lambda r: abs(r["eq67"]["f_h_rel_err"]))
+    fails = ", ".join(f"(l_C {r['l_C_m']:g} m, f_C1 {r['f_C1_N']:g} N)" for r in s["fig8_not_held"])
+    typical = sorted(abs(r["eq67"]["f_h_rel_err"]) for r in held)[len(held) // 2]
+    return "\n".join([
+        "| the eqs. (6)-(7) case: f_C1 = 5 N at l_C = 0.05 m | eq. (6)-(7) | simulated |", "|---|---|---|",
+        f"| f_g, the back thrust's vertical part [N] | {e['f_g_eq6_N']:.4f} | {e['f_g_measured_N']:.4f} "
+        f"({100 * e['f_g_rel_err']:+.2f}%) |",
+        f"| alpha [deg] | {e['alpha_eq67_deg']:.3f} | {e['alpha_measured_deg']:.3f} |",
+        f"| f_h = f_C1 + f_C2 [N] (T2 = {e['T2_N']:.3f} N measured) | {e['f_h_eq7_N']:.4f} | "
+        f"{e['f_h_measured_N']:.4f} ({100 * e['f_h_rel_err']:+.3f}%) |",
+        f"| f_h if the moment were carried some other way (f_g = 0) | {e['f_h_if_f_g_zero_N']:.4f} | |",
+        "",
+        f"Fig. 8 by simulation: {s['fig8_held']} of {s['fig8_cases']} cases held, and there the measured f_h is "
+        f"within {100 * s['fig8_max_rel_dev']:.2f}% of eq. (7) (the largest, at l_C = {worst['l_C_m']:g} m, "
+        f"f_C1 = {worst['eq67']['f_C1_N']:.1f} N; the median {100 * typical:.2f}%). The cases that did not hold: "
+        f"{fails}. One rollout of {s['fig8_cases'] + 1} vehicles: {s['compile_s']:.0f} s compile, "
+        f"{s['run_s']:.0f} s run."])
+
+
+def sweep():
+    s = _load("figures/sweep/summary.json")
+    q = s["l_star_quantiles_m"]
+    return (f"`figures/sweep` ({s['count']} samples, `aerobull sweep --mu 0.1:1.0 --com-offset-x -0.01:0.01 "
+            f"--samples {s['count']}`): flip probability {s['flip_probability']:.3f}; slip probability "
+            f"{s['slip_probability']:.3f} (a tip slide above {s['slip_threshold_mm']:g} mm while self-displacing); "
+            f"median onset slide {s['slide_onset_mm_median']:.2f} mm; l* quantiles 5/50/95% {q['q05']:.3f} / "
+            f"{q['q50']:.3f} / {q['q95']:.3f} m; {s['env_steps_per_s']:,.0f} env-steps/s on "
+            f"{s['devices']} CPU device(s), compile {s['compile_s']:.0f} s.")
+
+
+def tune():
+    out = ["| | initial | tuned (default plate) | initial | tuned (`--l-rate 0.1`) |", "|---|---|---|---|---|"]
+    a, b = _load("figures/tune/summary.json"), _load("figures/tune_fast_plate/summary.json")
+    g = lambda s, w: f"{s[w]['k_alpha']:.3f}, {s[w]['k_alpha_i']:.3f}"  # noqa: E731
+    rows = [("k_alpha [m/rad], k_alpha_i [m/(rad s)]", lambda s: g(s, "initial_gains"), lambda s: g(s, "tuned_gains")),
+            ("objective", lambda s: f"{s['initial_loss']:.3f}", lambda s: f"{s['final_loss']:.3f} "
+             f"({100 * s['loss_reduction']:.0f}% lower)"),
+            ("held-out median settle time [s]", lambda s: f(s["settle_time_before_s"], ".2f"),
+             lambda s: f(s["settle_time_after_s"], ".2f")),
+            ("held-out median rise time to 88 deg [s]", lambda s: f(s["rise_time_before_s"], ".2f"),
+             lambda s: f(s["rise_time_after_s"], ".2f")),
+            ("held-out median max d - L [mm]", lambda s: f(1e3 * s["over_displacement_before_m"], ".1f"),
+             lambda s: f(1e3 * s["over_displacement_after_m"], ".1f")),
+            ("held-out flips", lambda s: str(s["flip_count_eval_before"]), lambda s: str(s["flip_count_eval"]))]
+    for name, before, after in rows:
+        out.append(f"| {name} | {before(a)} | {after(a)} | {before(b)} | {after(b)} |")
+    out.append("")
+    for s, name in ((a, "default plate"), (b, "fast plate")):
+        v = s["implicit_validity"] or {}
+        out.append(f"- {name}: {s['train']['samples']} training samples of {s['train']['duration_s']:.0f} s, "
+                   f"{len(s['history']['loss']) - 1} adam steps in {s['tune_s']:.0f} s; {s['eval_samples']} held-out "
+                   f"samples; gradient vs central differences {s['grad_fd_rel_err']:.1e}; one gradient "
+                   f"{s['grad_over_forward']:.2f} x one forward rollout; failure penalty {s['failure_penalty']:g}; "
+                   f"unconverged solver steps {v.get('unconverged_steps_total', '-')}, active-set changes in the last "
+                   f"gradient {v.get('active_set_changes', '-')} of {v.get('steps', '-')} steps.")
+    return "\n".join(out)
+
+
+def results(name):
+    def render():
+        return "```\n" + _load(f"experiments/results/{name}").strip() + "\n```"
+    return render
+
+
+def gpu():
+    import glob
+
+    found = sorted(glob.glob(os.path.join(ROOT, "experiments", "results", "gpu_*.md")))
+    if not found:
+        return ("Not measured yet: no device machine could be started in any session so far (each try is "
+                "listed in the closing notes of issue 14).")
+    return "\n\n".join(_load(os.path.relpath(p, ROOT)).strip() for p in found)
+
+
+def gradcheck_rev():
+    c = _load("experiments/results/gradcheck_x64_rev.json")["checks"][0]
+    return (f"Reverse mode end to end (`python experiments/gradcheck_x64.py rev`, float64, h = {c['h']:g}, at "
+            f"(k_alpha, k_alpha_i) = ({c['gains'][0]:g}, {c['gains'][1]:g})): relative error "
+            f"{100 * c['rel_err']:.2f}% against central differences. It is not in the suite: its compile "
+            f"alone takes 1.5 minutes of a CI core. The suite checks its one-step derivative (the "
+            f"transpose of the forward one, at the full solver iterations).")
+
+
+BLOCKS = {"report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
+          "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev,
+          "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
+          "bench_cli": results("bench_cli_cpu2.txt")}
+
+
+def render(text: str) -> str:
+    def sub(m):
+        name = m.group(2)
+        if name not in BLOCKS:
+            raise KeyError(f"README block {name!r} has no renderer")
+        return m.group(1) + BLOCKS[name]().rstrip() + "\n" + m.group(4)
+    return BLOCK.sub(sub, text)
+
+
+def main(check=False):
+    path = os.path.join(ROOT, "README.md")
+    with open(path) as fh:
+        text = fh.read()
+    new = render(text)
+    if check:
+        if new != text:
+            print("README.md is stale: run python experiments/readme.py", file=sys.stderr)
+            return 1
+        return 0
+    with open(path, "w") as fh:
+        fh.write(new)
+    print(f"wrote {len(BLOCK.findall(new))} blocks to README.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main("--check" in sys.argv[1:]))

@@ -1,0 +1,114 @@
+"""Every command refuses bad input on one line with exit status 2, before anything is
+compiled or written: a table of bad invocations, run in this process."""
+
+import pytest
+
+from aerobull_jax import cli
+
+BAD = [
+    # (argv, words the one line must hold)
+    (["nonsense"], "invalid choice"),
+    ([], "required"),
+    (["statics", "--bogus"], "unrecognized arguments"),
+    (["statics", "--G0", "abc"], "not a number"),
+    (["statics", "--G0", "-5"], "--G0 must be > 0"),
+    (["statics", "--G0", "0"], "--G0 must be > 0"),
+    (["statics", "--T2", "nan"], "not a finite number"),
+    (["statics", "--T2", "inf"], "not a finite number"),
+    (["statics", "--T2", "40", "--G0", "30"], "must not exceed --G0"),
+    (["task1", "--mu", "-0.5"], "--mu (friction)"),
+    (["task1", "--mu", "5"], "within [0, 2]"),
+    (["task1", "--k-alpha", "0"], "--k-alpha must be > 0"),
+    (["task1", "--k-alpha-i", "-1"], "--k-alpha-i must be > 0"),
+    (["task1", "--duration", "0"], "--duration must be > 0"),
+    (["task1", "--duration", "-3"], "--duration must be > 0"),
+    (["task1", "--engine", "bullet"], "invalid choice"),
+    (["task1", "--sample-hz", "30"], "whole ticks"),
+    (["task1", "--sample-hz", "0.3"], "whole ticks"),
+    (["task1", "--sample-hz", "0"], "--sample-hz must be > 0"),
+    (["task1", "--sample-hz", "0.01", "--duration", "10"], "fewer than 2 samples"),
+    (["task1", "--push-force", "inf"], "not a finite number"),
+    (["task1", "--push-force", "1000"], "at most 37.0 N"),
+    (["task1", "--push-force", "1"], "contact gate"),
+    (["task2", "--l-star", "0.1"], "--l-star must be within"),
+    (["task2", "--l-star", "0.5"], "--l-star must be within"),
+    (["task2", "--force", "0"], "--force must be > 0"),
+    (["task2", "--force", "50"], "below the vehicle's 10 N push"),
+    (["task2", "--force", "12"], "below the vehicle's 10 N push"),
+    (["task2", "--mu", "-1"], "--mu (friction)"),
+    (["task2", "--mu", "0"], "needs friction"),
+    (["task2", "--mu", "3"], "within [0, 2]"),
+    (["task2", "--sample-hz", "7"], "whole ticks"),
+    (["sweep", "--samples", "0"], "--samples must be an integer >= 1"),
+    (["sweep", "--samples", "abc"], "not an integer"),
+    (["sweep", "--mu", "-0.1:0.5"], "friction"),
+    (["sweep", "--mu", "0.1:5"], "within [0, 2]"),
+    (["sweep", "--mu", "0.9:0.5"], "lo <= hi"),
+    (["sweep", "--mu", "0.1:0.2:0.3"], "lo:hi"),
+    (["sweep", "--gains", "k_beta=0.1:0.2"], "unknown gain"),
+    (["sweep", "--gains", "k_alpha"], "name=value"),
+    (["sweep", "--chunk", "0"], "--chunk must be an integer >= 1"),
+    (["sweep", "--grid", "mu=x", "--mu", "0.2:0.4"], "integer"),
+    (["sweep", "--grid", "z0=3"], "has no range"),
+    (["sweep", "--com-offset-x", "-0.2:0.01"], "com_offset_x"),
+    (["sweep", "--seed", "-1"], "--seed must be an integer >= 0"),
+    (["sweep", "--duration", "3"], "at least 5.5 s"),
+    (["sweep", "--extra-mass", "-0.1:0.2"], "extra_mass"),
+    (["tune", "--samples", "0"], "--samples must be an integer >= 1"),
+    (["tune", "--eval-samples", "0"], "--eval-samples must be an integer >= 1"),
+    (["tune", "--steps", "-1"], "--steps must be an integer >= 0"),
+    (["tune", "--mu-dist", "uniform:0.8"], "uniform:LO:HI"),
+    (["tune", "--mu-dist", "uniform:0.8:0.2"], "LO <= HI"),
+    (["tune", "--mu-dist", "uniform:-0.2:0.5"], "friction"),
+    (["tune", "--mu-dist", "uniform:0:0.5"], "stay above 0"),
+    (["tune", "--init", "0.05"], "k_alpha,k_alpha_i"),
+    (["tune", "--init", "-0.05,0.1"], "gains must be > 0"),
+    (["tune", "--mode", "sideways"], "invalid choice"),
+    (["tune", "--solver-grad", "magic"], "invalid choice"),
+    (["tune", "--lr", "0"], "--lr must be > 0"),
+    (["tune", "--seed", "-1"], "--seed must be an integer >= 0"),
+    (["tune", "--duration", "3"], "at least 5.5 s"),
+    (["tune", "--l-rate", "0"], "--l-rate must be > 0"),
+    (["tune", "--com-offset-x", "-0.2:0.01"], "com_offset_x"),
+    (["reproduce", "--bogus"], "unrecognized arguments"),
+]
+
+
+@pytest.fixture(scope="module")
+def compiles():
+    """Names of the JAX compile events seen (jax.monitoring), so a test can assert none."""
+    import jax
+
+    seen = []
+
+    def listen(event, duration, **kw):
+        if "compile" in event:
+            seen.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    return seen
+
+
+@pytest.mark.parametrize("argv, words", BAD, ids=[" ".join(a) or "(none)" for a, _ in BAD])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(argv, words, capsys, tmp_path, compiles):
+    out = tmp_path / "out"
+    full = argv + ["--out", str(out)] if argv and argv[0] != "nonsense" else argv
+    before = len(compiles)
+    assert cli.main(full) == 2
+    assert len(compiles) == before, compiles[before:]  # refused before anything was compiled
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("error:") and "Traceback" not in err[0]
+    assert words in err[0], err[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("cmd", ["statics", "task1", "task2", "sweep", "tune", "reproduce"])
+def test_an_unwritable_out_is_one_line(cmd, capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert cli.main([cmd, "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write to output folder" in err[0]
+
+assert len(BAD) >= 40

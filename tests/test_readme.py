@@ -1,0 +1,55 @@
+"""The README holds no stale number, and its Python API example runs."""
+
+import os
+import re
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "experiments"))
+
+import readme  # noqa: E402
+
+
+def _text():
+    with open(os.path.join(ROOT, "README.md")) as f:
+        return f.read()
+
+
+def test_every_measured_block_is_rendered_from_the_committed_outputs():
+    text = _text()
+    names = [m.group(2) for m in readme.BLOCK.finditer(text)]
+    assert set(names) == set(readme.BLOCKS), set(readme.BLOCKS) ^ set(names)
+    for m in readme.BLOCK.finditer(text):
+        want = readme.BLOCKS[m.group(2)]().rstrip() + "\n"
+        assert m.group(3) == want, f"README block {m.group(2)!r} is stale: run python experiments/readme.py"
+
+
+def test_the_reproduce_table_is_report_md():
+    # the README's table is REPORT.md's, row for row
+    with open(os.path.join(ROOT, "figures", "REPORT.md")) as f:
+        report = f.read()
+    rows = [line for line in report.splitlines() if line.startswith("| ") and "kind" not in line]
+    assert len(rows) >= 15
+    for row in rows:
+        assert row in _text(), row
+
+
+def test_quick_start_has_exactly_two_commands():
+    text = _text()
+    start = text.index("## Quick start")
+    section = text[start:text.index("\n## ", start + 10)]
+    blocks = re.findall(r"```bash\n(.*?)```", section, re.S)
+    assert [b.strip() for b in blocks] == ["pip install . && aerobull reproduce", "pip install '.[test]' && pytest"]
+
+
+def test_the_python_api_example_runs(tmp_path):
+    text = _text()
+    code = re.search(r"<!-- api-example -->\n```python\n(.*?)```", text, re.S).group(1)
+    # the same calls, one sample of 6 s: the program of tests/test_resume.py (their xdist group)
+    code = code.replace("samples=4)", "samples=1, duration=6.0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                       env=dict(os.environ, JAX_PLATFORMS="cpu"))
+    assert r.returncode == 0, r.stderr[-1500:]
+    lines = r.stdout.strip().splitlines()
+    assert len(lines) == 2 and lines[0].startswith("mu = ") and "tip slide" in lines[0]

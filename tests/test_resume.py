@@ -1,0 +1,120 @@
+"""Resume that cannot lie: a sweep killed mid-run (SIGKILL, then an interrupt) resumes to
+exactly the table of an uninterrupted run, and chunks of another sweep are refused."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from aerobull_jax import sweeps
+from aerobull_jax.params import Params
+
+ARGS = ["sweep", "--mu", "0.3:0.9", "--samples", "6", "--chunk", "1", "--duration", "6"]
+
+
+def _sweep(out, *extra, wait=True):
+    cmd = [sys.executable, "-m", "aerobull_jax.cli", *ARGS, *extra, "--out", str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ, JAX_PLATFORMS="cpu"))
+    if wait:
+        stdout, stderr = p.communicate(timeout=300)
+        assert p.returncode == 0, stderr[-2000:]
+    return p
+
+
+def _table(out):
+    with np.load(out / "sweep.npz") as z:
+        return {k: z[k] for k in z.files}
+
+
+def _wait_for_chunks(out, n, p, timeout=180):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        done = [f for f in os.listdir(out / "chunks")] if (out / "chunks").exists() else []
+        if sum(f.startswith("chunk_") for f in done) >= n:
+            return
+        assert p.poll() is None, p.stderr.read()[-2000:]
+        time.sleep(0.05)
+    raise AssertionError(f"no {n} chunks after {timeout} s")
+
+
+def _same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)  # bit for bit: same machine, same code
+
+
+def test_sigkill_then_interrupt_then_resume_equals_an_uninterrupted_run(reference, tmp_path, monkeypatch, capsys):
+    from aerobull_jax import cli
+
+    # SIGKILL once two chunks are on disk: whole chunks only, no table
+    p = _sweep(tmp_path, wait=False)
+    _wait_for_chunks(tmp_path, 2, p)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    kept = sorted(f for f in os.listdir(tmp_path / "chunks") if f.startswith("chunk_"))
+    assert 2 <= len(kept) < 5 and not (tmp_path / "sweep.npz").exists()
+    for f in kept:  # no half-written chunk can pass for a whole one: each one on disk loads
+        with np.load(tmp_path / "chunks" / f) as z:
+            assert "fingerprint" in z.files
+    # resume here, and interrupt it (what Ctrl-C raises) once it has added a chunk: a clean
+    # exit 130 that says what it kept
+    run_chunk = sweeps.Sweep.run_chunk
+
+    def one_then_interrupt(self, idx, pp_map=None):
+        if getattr(self, "_ran_one", False):
+            raise KeyboardInterrupt
+        self._ran_one = True
+        return run_chunk(self, idx, pp_map)
+
+    monkeypatch.setattr(sweeps.Sweep, "run_chunk", one_then_interrupt)
+    capsys.readouterr()
+    assert cli.main([*ARGS, "--resume", "--out", str(tmp_path)]) == 130
+    monkeypatch.undo()
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "interrupted" in last and "chunk(s) are kept" in last
+    n = int(last.split("interrupted; ")[1].split(" finished")[0])
+    assert n == len([f for f in os.listdir(tmp_path / "chunks") if f.startswith("chunk_")]) == len(kept) + 1
+    # and resume to the end in a fresh process: bit for bit the uninterrupted run
+    _sweep(tmp_path, "--resume")
+    _same(_table(tmp_path), reference)
+
+
+@pytest.fixture(scope="module")
+def reference_dir(tmp_path_factory):
+    # uninterrupted, in this process: the same compiled program as the subprocesses' (the cache)
+    from aerobull_jax import cli
+
+    out = tmp_path_factory.mktemp("whole")
+    assert cli.main([*ARGS, "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(reference_dir):
+    return _table(reference_dir)
+
+
+def test_resume_refuses_chunks_of_another_sweep(reference_dir):
+    # the chunks of the reference run (ARGS); every refusal comes before anything is compiled
+    spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=6, duration=6.0)
+    assert len(sweeps.Sweep(spec, chunk=1).check_resume(str(reference_dir))) == 6  # the same sweep
+    with pytest.raises(sweeps.StaleChunks, match="differs in: params"):
+        sweeps.Sweep(spec, Params(l_rate=0.05), chunk=1).check_resume(str(reference_dir))
+    with pytest.raises(sweeps.StaleChunks, match="differs in: spec"):
+        sweeps.Sweep(sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=6, duration=6.0, seed=1),
+                     chunk=1).check_resume(str(reference_dir))
+    with pytest.raises(sweeps.StaleChunks, match="options"):
+        sweeps.Sweep(spec, chunk=1, iterations=5).check_resume(str(reference_dir))
+    with pytest.raises(sweeps.StaleChunks, match="chunk"):
+        sweeps.Sweep(spec, chunk=2).check_resume(str(reference_dir))
+
+
+def test_the_fingerprint_covers_the_code(monkeypatch):
+    a = sweeps._code_hash()
+    monkeypatch.setattr(sweeps, "_ROLLOUT_SOURCES", sweeps._ROLLOUT_SOURCES[1:])
+    assert sweeps._code_hash() != a
