@@ -81,6 +81,7 @@ class Variant:
     com_offset_y: float = 0.0  # m, base CoM error along y_B
     extra_mass: float = 0.0  # kg, unmodelled payload at the base CoM
     plate_mass_error: float = 0.0  # kg, plate heavier (+) or lighter (-) than m_S
+    motor_tau: float = -1.0  # s, the rotors' true thrust time constant; < 0: Params.motor_tau
     arm_L1: float = 0.05  # m, first arm beam (seed Task 2: 0.05 in scenario a, 0.2 in b)
     arm_L2: float = 0.05  # m, second arm beam
 
@@ -206,6 +207,10 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
         a = spec.actuator(f"rotor{i}")
         a.gear = [0, 0, 1, 0, 0, -ROTORS[i][3] * p.k_tau]
         a.ctrlrange = [0, p.u_max]
+        # the rotor's lag: thrust (act) follows ctrl with time constant motor_tau, integrated
+        # exactly by the engine (MuJoCo's filterexact, the same in MJX and C); 0 is no lag. A
+        # variant's own tau is the true vehicle's; the controller keeps Params.motor_tau.
+        _set_lag(a, v.motor_tau if v.motor_tau >= 0 else p.motor_tau)
     # The arm: beams of variant length, light links and a heavy tool.
     mount = [p.arm_mount_x, 0, p.arm_mount_z]
     spec.site("arm_mount").pos = mount
@@ -231,11 +236,13 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     tilt.armature = p.servo_armature
     spec.actuator("tilt").ctrlrange = [p.alpha_min, p.alpha_max]
     _set_position_gains(spec.actuator("tilt"), p.servo_kp, p.servo_kv)
+    _set_force_limit(spec.actuator("tilt"), p.servo_tau_max)
     plate = spec.joint("plate")
     plate.range = [0, p.stroke]
     plate.armature = p.plate_armature
     spec.actuator("plate").ctrlrange = [0, p.stroke]
     _set_position_gains(spec.actuator("plate"), p.plate_kp, p.plate_kv)
+    _set_force_limit(spec.actuator("plate"), p.plate_f_max)
 
     # Masses. The base ipos balances the tilt frame so that the nominal CoM is
     # at O_B with l = 0 (seed: the CoM coincides with the CoG in free flight).
@@ -295,6 +302,27 @@ def stowed_qpos(built: "Built", p: Params) -> np.ndarray:
     qpos = np.array(built.mj_model.qpos0, dtype=np.float64)
     qpos[built.idx.qpos_arm:built.idx.qpos_arm + 2] = [p.q_stow1, p.q_stow2]
     return qpos
+
+
+def _set_lag(act, tau):
+    """A first-order lag of time constant tau (s) from ctrl to the actuator's input; 0: none."""
+    if tau > 0:
+        act.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
+        act.dynprm[0] = tau
+        act.actlimited = False
+    else:
+        act.dyntype = mujoco.mjtDyn.mjDYN_NONE
+        act.dynprm[0] = 1.0
+
+
+def _set_force_limit(act, f_max):
+    """Clamp the actuator's force to +-f_max (N or N m); 0: no limit."""
+    if f_max > 0:
+        act.forcelimited = True
+        act.forcerange = [-f_max, f_max]
+    else:
+        act.forcelimited = False
+        act.forcerange = [0.0, 0.0]
 
 
 def _set_position_gains(act, kp, kv):

@@ -84,6 +84,7 @@ class Params:
     I_base_zz: float = _field(0.040, "kg m^2, base body inertia about z_B (chosen)")
 
     # --- rotors (chosen; T2 = 20 N of the seed's statics fits in the back group) ---
+    motor_tau: float = _field(0.03, "s, time constant of each rotor's thrust after its command, a first-order lag (chosen: brushless rotors of 10-inch propellers measure 20-50 ms; 0 is the ideal rotor)")
     u_max: float = _field(10.0, "N, maximum thrust of one rotor (chosen: at d = L the 4 front rotors carry all of m g = 30.6 N, 7.7 N each, plus control margin)")
     k_tau: float = _field(0.016, "m, rotor drag torque over thrust (chosen: typical of 10-inch propellers)")
 
@@ -95,12 +96,14 @@ class Params:
     servo_kp: float = _field(2.0, "N m/rad, servo position gain (chosen)")
     servo_kv: float = _field(0.08, "N m s/rad, servo damping (chosen: about critical)")
     servo_armature: float = _field(1e-3, "kg m^2, reflected gearbox inertia of the servo (chosen)")
+    servo_tau_max: float = _field(2.0, "N m, torque limit of the tilt servo (chosen: a 20 kg cm hobby servo; 0 is no limit)")
 
     # --- linear actuator of the plate ---
     l_rate: float = _field(0.04, "m/s, plate speed limit (chosen, a lead-screw actuator)")
     plate_kp: float = _field(4000.0, "N/m, plate position gain (chosen: a stiff lead screw; the arm's 5 N push moves it 1.25 mm)")
     plate_kv: float = _field(120.0, "N s/m, plate damping (chosen: about critical for 1 kg)")
     plate_armature: float = _field(0.1, "kg, reflected lead-screw inertia (chosen)")
+    plate_f_max: float = _field(40.0, "N, force limit of the plate's lead-screw drive (chosen: a small stepper on a 2 mm lead; 0 is no limit)")
     l_margin: float = _field(0.002, "m, software limit of the plate command short of the far end stop (chosen: a servo held against a stop chatters, and so do its gradients)")
 
     # --- 2-DoF arm on the plate (seed Fig. 10a; masses and pose chosen, arm light, tool heavy) ---
@@ -140,8 +143,8 @@ class Params:
         for name in positive:
             if vals[name] <= 0:
                 raise ValueError(f"Params.{name} must be > 0, got {vals[name]}")
-        for name in ("m_tilt", "h_r", "coax_gap", "mu", "servo_kv", "plate_kv",
-                     "servo_armature", "plate_armature", "l_margin", "tilt_stop_margin"):
+        for name in ("m_tilt", "h_r", "coax_gap", "mu", "servo_kv", "plate_kv", "motor_tau", "servo_tau_max",
+                     "plate_f_max", "servo_armature", "plate_armature", "l_margin", "tilt_stop_margin"):
             if vals[name] < 0:
                 raise ValueError(f"Params.{name} must be >= 0, got {vals[name]}")
         if self.m_S >= self.m:
@@ -209,6 +212,15 @@ class Params:
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)
+
+    def ideal(self) -> "Params":
+        """The idealized vehicle of the first round: thrust follows its command at once, and the
+        tilt servo and the plate drive have no force limit (``--ideal``)."""
+        return self.replace(motor_tau=0.0, servo_tau_max=0.0, plate_f_max=0.0)
+
+    @property
+    def is_ideal(self) -> bool:
+        return self.motor_tau == 0 and self.servo_tau_max == 0 and self.plate_f_max == 0
 
 
 def field_docs() -> dict[str, str]:

@@ -257,3 +257,77 @@ def tune_before_after(out_dir, traces, initial, tuned):
     axes[1, 0].set_ylabel("l [m]")
     axes[0, 0].legend(fontsize=7, loc="lower right")
     return _save(fig, os.path.join(out_dir, "tune_before_after.png"))
+
+
+def energy_push(out_dir, rows, push_force):
+    """The rotors' steady power (left) and the tip friction's share of the weight (right)
+    against the plate position, one line per wall friction, at one push force."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.5, 3.6))
+    for mu in sorted({r["mu"] for r in rows}):
+        rs = [r for r in rows if r["mu"] == mu and r["held"]]
+        l = [r["l_m"] for r in rs]
+        a1.plot(l, [r["power_W"] for r in rs], "o-", ms=3, label=rf"$\mu$ = {mu:g}")
+        a2.plot(l, [100 * r["friction_share_of_weight"] for r in rs], "o-", ms=3, label=rf"$\mu$ = {mu:g}")
+        bad = [r["l_m"] for r in rows if r["mu"] == mu and not r["held"]]
+        if bad:
+            a1.plot(bad, [a1.get_ylim()[0]] * len(bad), "x", color=a1.lines[-1].get_color())
+    a1.set_xlabel("plate position $l$ [m]")
+    a1.set_ylabel("rotors' electrical power [W]")
+    a1.set_title(f"pushing {push_force:g} N")
+    a2.set_xlabel("plate position $l$ [m]")
+    a2.set_ylabel("weight carried by tip friction [%]")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    return _save(fig, os.path.join(out_dir, "energy_push.png"))
+
+
+def factor_map(out_dir, table, x, y, z, name, label, bins=(8, 6)):
+    """The mean of ``z`` (a 0/1 flag or a quantity) over bins of two sweep factors."""
+    xs, ys, zs = (np.asarray(table[k], dtype=float) for k in (x, y, z))
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    xe = np.linspace(xs.min(), xs.max() + 1e-12, bins[0] + 1)
+    ye = np.linspace(ys.min(), ys.max() + 1e-12, bins[1] + 1)
+    cnt, _, _ = np.histogram2d(xs, ys, [xe, ye])
+    tot, _, _ = np.histogram2d(xs, ys, [xe, ye], weights=np.nan_to_num(zs))
+    with np.errstate(invalid="ignore"):
+        mean = np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+    im = ax.pcolormesh(xe, ye, mean.T, cmap="magma_r", shading="flat")
+    fig.colorbar(im, ax=ax, label=label)
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.set_title(f"{len(xs)} samples")
+    return _save(fig, os.path.join(out_dir, name))
+
+
+def factor_spread(out_dir, effects, name="robust_factors.png"):
+    """Each factor's share of the variance of l* and of the flips (first-order, binned)."""
+    names = list(effects)
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    xs = np.arange(len(names))
+    ax.bar(xs - 0.2, [100 * effects[n]["l_star"] for n in names], 0.4, label="l* variance")
+    ax.bar(xs + 0.2, [100 * effects[n]["flipped"] for n in names], 0.4, label="flip variance")
+    ax.set_xticks(xs, names, rotation=20, fontsize=8)
+    ax.set_ylabel("share explained by the factor alone [%]")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    return _save(fig, os.path.join(out_dir, name))
+
+
+def gate_noise(out_dir, rows):
+    """The contact gate's decision time and false-trigger time against the sensor noise scale."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
+    for gate in ("observer", "load cell"):
+        rs = [r for r in rows if r["gate"] == gate]
+        s = [r["sensor_noise"] for r in rs]
+        a1.plot(s, [np.nan if r["gate_delay_s_median"] is None else r["gate_delay_s_median"] for r in rs], "o-",
+                label=gate)
+        a2.plot(s, [r["false_gate_s_mean"] for r in rs], "o-", label=gate)
+    a1.set_xlabel("sensor noise scale S")
+    a1.set_ylabel("decision time, median [s]")
+    a2.set_xlabel("sensor noise scale S")
+    a2.set_ylabel("false-trigger time per run, mean [s]")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    return _save(fig, os.path.join(out_dir, "gate.png"))

@@ -122,6 +122,16 @@ def rows(st: dict | None, t1: dict | None, t2: dict | None, parity: dict | None,
     return R
 
 
+def moved(realistic: list[Row], ideal: list[Row]) -> list[dict]:
+    """The rows whose value differs between the realistic and the ideal vehicle."""
+    out = []
+    for r, i in zip(realistic, ideal):
+        if _ok(r.measured) and _ok(i.measured) and r.measured != i.measured and r.quantity.startswith("Task"):
+            out.append({"quantity": r.quantity, "ideal": i.measured, "realistic": r.measured,
+                        "change": r.measured - i.measured, "passed_ideal": i.passed, "passed": r.passed})
+    return out
+
+
 def _fmt(x):
     return "FAILED TO RUN" if not _ok(x) else f"{x:.4g}"
 
@@ -136,7 +146,8 @@ def table(rs: list[Row], kinds=KINDS) -> str:
     return "\n".join(lines)
 
 
-def write(path: str, rs: list[Row], wall_s: float, images: dict, errors: dict | None = None) -> str:
+def write(path: str, rs: list[Row], wall_s: float, images: dict, errors: dict | None = None,
+          moved_rows: list | None = None) -> str:
     """REPORT.md. ``images`` maps each figure actually written to the seed figure it redoes."""
     n = sum(r.passed for r in rs)
     with open(path, "w") as f:
@@ -151,6 +162,17 @@ def write(path: str, rs: list[Row], wall_s: float, images: dict, errors: dict | 
         f.write(table(rs, ("calibrated", "prediction")) + "\n\n")
         f.write("## Sanity checks\n\n")
         f.write(table(rs, ("sanity",)) + "\n\n")
+        if moved_rows:
+            f.write("## Rows that moved from the idealized vehicle\n\n")
+            f.write("The realistic vehicle (rotor lag, servo and plate limits, sensor noise, the momentum "
+                    "observer for the contact gate) against the first round's ideal one, same seed values. "
+                    "Which part moves which row: `python experiments/realism_attribution.py` (the README "
+                    "renders its table).\n\n")
+            f.write("| quantity | ideal | realistic | change |\n|---|---|---|---|\n")
+            for m in moved_rows:
+                f.write(f"| {m['quantity'].replace('|', chr(92) + '|')} | {_fmt(m['ideal'])} | {_fmt(m['realistic'])} | "
+                        f"{m['change']:+.3g} |\n")
+            f.write("\n")
         if errors:
             f.write("## Stages that failed\n\n")
             for k, v in errors.items():

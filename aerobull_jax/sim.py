@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 from aerobull_jax._mjx import mjx
 
-from aerobull_jax import implicit
+from aerobull_jax import energy, gusts, implicit, sensing
 from aerobull_jax.control.types import Measurement, quat_to_mat
 from aerobull_jax.model import Built, Index
 from aerobull_jax.params import Params
@@ -54,6 +54,36 @@ class Health:
     f_contact: float = 0.5  # N, least normal force that counts as contact
     lost_s: float = 0.2  # s, contact missing this long while expected = lost
     v_diverged: float = 50.0  # m/s or rad/s, any joint velocity above this is a blow-up
+
+
+# ----------------------------------------------------------------------------- the environment
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Env:
+    """The sensing and the air around a run (pytree leaves: a sweep batches them per sample).
+
+    ``noise_scale`` times ``sensing.SensorNoise``'s standard deviations corrupts what
+    the controllers measure (1: the realistic level, 0: exact), ``delay`` whole
+    control ticks late (0 to ``sensing.MAX_DELAY``); ``gust`` is the wind on the
+    base (``gusts.Gust``). ``key`` seeds this run's noise and gusts. The health
+    flags and the trace always read the true state.
+    """
+
+    noise_scale: jax.Array
+    delay: jax.Array  # int32, control ticks
+    gust: gusts.Gust
+    key: jax.Array  # a PRNG key (uint32[2])
+    noise: sensing.SensorNoise = dataclasses.field(default_factory=sensing.SensorNoise)
+
+    @staticmethod
+    def make(seed: int = 0, noise_scale: float = 1.0, delay: int = 0, gust: gusts.Gust | None = None) -> "Env":
+        return Env(noise_scale=jp.asarray(noise_scale, dtype=float), delay=jp.asarray(delay, jp.int32),
+                   gust=gusts.Gust() if gust is None else gust, key=jax.random.PRNGKey(seed))
+
+    @staticmethod
+    def quiet(seed: int = 0) -> "Env":
+        """Exact measurements, no delay, still air: the idealized vehicle's world."""
+        return Env.make(seed, noise_scale=0.0)
 
 
 # ----------------------------------------------------------------------------- measurement
@@ -165,21 +195,27 @@ class Flags:
     # under solver_grad="implicit" only: stopped at the iteration cap, active set changed
     unconverged: jax.Array
     active_changes: jax.Array
+    energy: jax.Array  # (N_PHASES,) J, the rotors' electrical energy per phase (energy.rotor_power)
+    time: jax.Array  # (N_PHASES,) s, time spent in each phase
 
     @staticmethod
     def zero():
         f = jp.zeros((), bool)
         i = jp.zeros((), jp.int32)
         return Flags(f, f, f, f, jp.zeros(()), jp.zeros(N_PHASES), jp.zeros(()), jp.zeros(N_PHASES),
-                     jp.zeros(2), f, i, i, i)
+                     jp.zeros(2), f, i, i, i, jp.zeros(N_PHASES), jp.zeros(N_PHASES))
 
     @property
     def done(self):
         return self.flipped | self.nonfinite
 
 
+#: The power model of the energy tally (``energy.PowerModel``'s documented values).
+POWER = energy.PowerModel()
+
+
 def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Measurement,
-                 qpos, qvel, tip_force, mu, info) -> Flags:
+                 qpos, qvel, tip_force, mu, info, rotor_thrust=None) -> Flags:
     """Latch the health flags and sum the tip's slide after one control tick.
 
     ``meas`` and ``tip_force`` are the tick's inputs; the flip and blow-up checks
@@ -214,20 +250,25 @@ def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Meas
     e = tip - anchor
     disp = jp.where(moving, jp.maximum(jp.sqrt(e @ e + 1e-12) - 1e-6, 0.0), 0.0)
     travel = flags.travel.at[phase].max(disp)
+    # the energy the rotors draw over this tick (a frozen run draws none) and the time in the phase
+    live = ~flags.done
+    power = 0.0 if rotor_thrust is None else jp.sum(energy.rotor_power(POWER, rotor_thrust))
+    energy_j = flags.energy.at[phase].add(jp.where(live, power * p.control_dt, 0.0))
+    time_s = flags.time.at[phase].add(jp.where(live, p.control_dt, 0.0))
     t_lost = jp.where(expect_contact & ~loaded, flags.t_lost + p.control_dt, 0.0)
     return Flags(flipped=flags.flipped | flipped, slipped=slide_scored > health.slip_slide,
                  contact_lost=flags.contact_lost | (t_lost > health.lost_s),
                  nonfinite=flags.nonfinite | nonfinite, t_lost=t_lost, slide=slide,
                  slide_scored=slide_scored, travel=travel, anchor=anchor, anchored=moving,
                  anchor_phase=jp.where(new, phase, flags.anchor_phase), unconverged=flags.unconverged,
-                 active_changes=flags.active_changes)
+                 active_changes=flags.active_changes, energy=energy_j, time=time_s)
 
 
 # ----------------------------------------------------------------------------- the trace
 TRACE_FIELDS = ("t", "p", "rpy", "v", "alpha", "alpha_ref", "l", "l_ref", "d", "f_n", "f_t",
-                "f_ee", "f_tip_w", "f_ee_w", "act_force", "q_arm", "tau_arm", "thrust", "phase", "qpos",
+                "f_ee", "f_gate", "f_tip_w", "f_ee_w", "act_force", "q_arm", "tau_arm", "thrust", "phase", "qpos",
                 "flipped", "slipped", "contact_lost", "nonfinite", "slide", "slide_scored", "travel",
-                "solver_unconverged", "solver_active_changes")
+                "solver_unconverged", "solver_active_changes", "energy", "phase_time")
 
 
 def rpy(R):
@@ -249,10 +290,11 @@ def sample(p: Params, t, meas: Measurement, tip_force, ee_force, act_force, info
         t=t, p=meas.p, rpy=jax.lax.stop_gradient(rpy(meas.R)), v=meas.v, alpha=meas.alpha,
         alpha_ref=info["alpha_ref"], l=meas.l, l_ref=info["l_ref"], d=p.m_S / p.m * meas.l,
         f_n=meas.f_n, f_t=tip_force[1:], f_ee=meas.f_ee, q_arm=meas.q_arm,
-        tau_arm=info["tau_arm"], thrust=info["thrust"], phase=info["phase"],
+        tau_arm=info["tau_arm"], thrust=info["thrust"], phase=info["phase"], f_gate=info["f_gate"],
         flipped=flags.flipped, slipped=flags.slipped, contact_lost=flags.contact_lost,
         nonfinite=flags.nonfinite, slide=flags.slide, slide_scored=flags.slide_scored, travel=flags.travel,
-        solver_unconverged=flags.unconverged, solver_active_changes=flags.active_changes)
+        solver_unconverged=flags.unconverged, solver_active_changes=flags.active_changes,
+        energy=flags.energy, phase_time=flags.time)
 
 
 def sampling(p: Params, duration: float, sample_hz: float) -> tuple:
@@ -269,10 +311,23 @@ def sampling(p: Params, duration: float, sample_hz: float) -> tuple:
 Policy = Callable
 
 
-def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate):
+def _sense(env: Env, line, key, true: Measurement):
+    """What the controller reads this tick: the true measurement with noise, ``delay`` ticks old."""
+    seen = sensing.corrupt(true, env.noise, env.noise_scale, key)
+    return sensing.delayed(line, seen, env.delay)
+
+
+def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate, env, line, key):
+    """One controller tick: (true measurement, ctrl, policy state, info, delay line, gust key)."""
+    k_noise, k_gust = jax.random.split(key)
     meas = measure(idx, qpos, qvel, tip_force, ee_force)
-    ctrl, pstate, info = policy(pp, p, t, meas, pstate)
-    return meas, ctrl, pstate, info
+    seen, line = _sense(env, line, k_noise, meas)
+    ctrl, pstate, info = policy(pp, p, t, seen, pstate)
+    return meas, ctrl, pstate, info, line, k_gust
+
+
+def _rotor_thrust(idx, act_force):
+    return act_force[jp.asarray(idx.act_rotor)]
 
 
 # ----------------------------------------------------------------------------- MJX
@@ -284,7 +339,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
                  health: Health = Health(), progress: Callable | None = None,
                  fields: tuple | None = None, remat: bool = False, solver_grad: str = "unrolled",
                  frozen_samples: int = 0, unroll: int = 1):
-    """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0) -> (trace, final)``.
+    """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0, env=None) -> (trace, final)``.
 
     Pure and jittable; wrap it in ``jax.jit`` and ``jax.vmap`` as needed. The
     model is an argument, so a stack of variants (``model.stack_models``) can be
@@ -306,7 +361,8 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     act yet (Task 1's eq. (5) gains before self-displacement can start) the
     derivatives are the same, and that stretch carries no tangents.
     ``unroll`` unrolls the scan over a tick's physics steps (``lax.scan``'s
-    ``unroll``); the values are the same.
+    ``unroll``); the values are the same. ``env`` (``Env``) is the sensing and the
+    wind; None is ``Env.quiet()``, exact measurements in still air.
     """
     if not 0 <= frozen_samples <= n_samples:
         raise ValueError(f"frozen_samples must be in [0, {n_samples}], got {frozen_samples}")
@@ -325,7 +381,10 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     tip_dim, ee_dim = contact_dims(built)
     tip_pair = idx.tip_pair
 
-    def rollout(mx: mjx.Model, p: Params, pp, data0: mjx.Data, pstate0):
+    base = idx.base_body
+
+    def rollout(mx: mjx.Model, p: Params, pp, data0: mjx.Data, pstate0, env: Env | None = None):
+        env = Env.quiet() if env is None else env
         substeps = p.substeps
         mu = mx.pair_friction[tip_pair, 0]
 
@@ -335,16 +394,20 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             return (d, n_unc + info["unconverged"], n_chg + info["active_changed"]), None
 
         def tick(pp, carry):
-            d, pstate, flags, k = carry
+            d, pstate, flags, k, key, wind, line = carry
             t = k * p.control_dt
             f_tip = wall_force_mjx(d, tip_slot, tip_dim)
             f_ee = wall_force_mjx(d, ee_slot, ee_dim)
-            meas, ctrl, pstate_new, info = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
-                                                 f_tip, f_ee, pstate)
+            key, k_tick = jax.random.split(key)
+            meas, ctrl, pstate_new, info, line_new, k_gust = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
+                                                                   f_tip, f_ee, pstate, env, line, k_tick)
+            wind_new = gusts.step(env.gust, wind, k_gust, p.control_dt)
+            d_in = d.replace(ctrl=ctrl, xfrc_applied=d.xfrc_applied.at[base, :3].set(wind))
             zero = jp.zeros((), jp.int32)
-            (d_new, n_unc, n_chg), _ = jax.lax.scan(physics, (d.replace(ctrl=ctrl), zero, zero), None,
+            (d_new, n_unc, n_chg), _ = jax.lax.scan(physics, (d_in, zero, zero), None,
                                                     length=substeps, unroll=unroll)
-            flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip, mu, info)
+            flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip, mu, info,
+                                     _rotor_thrust(idx, d.actuator_force))
             flags_new = dataclasses.replace(flags_new, unconverged=flags.unconverged + n_unc,
                                             active_changes=flags.active_changes + n_chg)
             # A flipped or non-finite run stops at its last good state.
@@ -352,7 +415,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             d_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), d, d_new)
             pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
             rec = sample(p, t, meas, f_tip, f_ee, d.actuator_force, info, flags_new, d.qpos)
-            return (d_new, pstate_new, flags_new, k + 1), {f: rec[f] for f in record}
+            return (d_new, pstate_new, flags_new, k + 1, key, wind_new, line_new), {f: rec[f] for f in record}
 
         tick_fn = jax.checkpoint(tick) if remat else tick
 
@@ -367,7 +430,12 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
                 return carry, jax.tree.map(lambda x: x[-1], recs)
             return jax.lax.scan(chunk, carry, first + jp.arange(n))
 
-        carry = (data0, pstate0, Flags.zero(), jp.zeros((), jp.int32))
+        f_tip0 = wall_force_mjx(data0, tip_slot, tip_dim)
+        line0 = sensing.DelayLine.filled(measure(idx, data0.qpos, data0.qvel, f_tip0,
+                                                 wall_force_mjx(data0, ee_slot, ee_dim)))
+        key, k_wind = jax.random.split(env.key)
+        carry = (data0, pstate0, Flags.zero(), jp.zeros((), jp.int32), key,
+                 gusts.stationary(env.gust, k_wind), line0)
         parts = []
         if frozen_samples:
             carry, tr = chunks(jax.lax.stop_gradient(pp), carry, 0, frozen_samples)
@@ -376,7 +444,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             carry, tr = chunks(pp, carry, frozen_samples, n_samples - frozen_samples)
             parts.append(tr)
         trace = parts[0] if len(parts) == 1 else jax.tree.map(lambda *a: jp.concatenate(a), *parts)
-        d, pstate, flags, _ = carry
+        d, pstate, flags = carry[:3]
         return trace, (d, pstate, flags)
 
     return rollout
@@ -398,12 +466,14 @@ def compile_and_run(fn, *args):
 # ----------------------------------------------------------------------------- MuJoCo C
 def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0,
               n_samples: int, ticks_per_sample: int, health: Health = Health(),
-              progress: Callable | None = None):
+              progress: Callable | None = None, env: Env | None = None):
     """The same closed loop on the MuJoCo C engine (``mj_step``), float64.
 
-    The controller is the same jitted tick the MJX rollout uses; only the
-    physics engine differs. Returns a trace dict of NumPy arrays.
+    The controller, the sensing and the gusts are the same jitted functions the
+    MJX rollout uses, from the same keys; only the physics engine differs.
+    Returns a trace dict of NumPy arrays.
     """
+    env = Env.quiet() if env is None else env
     m = built.mj_model
     d = mujoco.MjData(m)
     d.qpos[:] = qpos0
@@ -414,14 +484,25 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
     mu = float(m.pair_friction[idx.tip_pair, 0])
 
     @jax.jit
-    def step_ctrl(pp, t, qpos, qvel, f_tip, f_ee, pstate):
-        return _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, f_ee, pstate)
+    def step_ctrl(pp, t, qpos, qvel, f_tip, f_ee, pstate, line, key, wind):
+        key, k_tick = jax.random.split(key)
+        meas, ctrl, pstate, info, line, k_gust = _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, f_ee,
+                                                       pstate, env, line, k_tick)
+        return meas, ctrl, pstate, info, line, key, gusts.step(env.gust, wind, k_gust, p.control_dt)
 
     @jax.jit
     def post(flags, meas, qpos, qvel, f_tip, f_ee, act_force, t, info, qpos_tick):
-        flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, info)
+        flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, info,
+                             _rotor_thrust(idx, act_force))
         return flags, sample(p, t, meas, f_tip, f_ee, act_force, info, flags, qpos_tick)
 
+    @jax.jit
+    def start(qpos, qvel, f_tip, f_ee):
+        line = sensing.DelayLine.filled(measure(idx, qpos, qvel, f_tip, f_ee))
+        key, k_wind = jax.random.split(env.key)
+        return line, key, gusts.stationary(env.gust, k_wind)
+
+    line, key, wind = start(d.qpos.copy(), d.qvel.copy(), *wall_forces_c(m, d, pairs))
     pstate = pstate0
     flags = Flags.zero()
     recs = []
@@ -431,12 +512,13 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
             f_tip, f_ee = wall_forces_c(m, d, pairs)
             t = k * p.control_dt
             k += 1
-            meas, ctrl, pstate_new, info = step_ctrl(pp, np.float32(t), d.qpos.copy(),
-                                                     d.qvel.copy(), f_tip, f_ee, pstate)
+            meas, ctrl, pstate_new, info, line_new, key, wind_new = step_ctrl(
+                pp, np.float32(t), d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, pstate, line, key, wind)
             qpos_tick, act_tick = d.qpos.copy(), d.actuator_force.copy()
             if not bool(flags.done):
                 qpos_prev, qvel_prev, act_prev = d.qpos.copy(), d.qvel.copy(), d.act.copy()
                 d.ctrl[:] = np.asarray(ctrl)
+                d.xfrc_applied[idx.base_body, :3] = np.asarray(wind)
                 for _ in range(p.substeps):
                     mujoco.mj_step(m, d)
             flags_new, rec = post(flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, act_tick,
@@ -445,7 +527,8 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
                 d.qpos[:], d.qvel[:], d.act[:] = qpos_prev, qvel_prev, act_prev
                 mujoco.mj_forward(m, d)
             if not bool(flags_new.done):
-                pstate = pstate_new
+                pstate, line = pstate_new, line_new
+            wind = wind_new
             flags = flags_new
         recs.append(jax.tree.map(np.asarray, rec))
         if progress is not None:

@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from aerobull_jax import gusts, sensing
 from aerobull_jax import model as model_mod
 from aerobull_jax._mjx import mjx
 from aerobull_jax import sim
@@ -54,15 +55,26 @@ PARAMS = {
     "D_x": (22.0, "N s/m, impedance damping along x"),
     "y0": (0.0, "m, initial lateral position"),
     "z0": (1.0, "m, initial altitude"),
+    "motor_tau": (Params().motor_tau, "s, the rotors' thrust time constant (the vehicle's; the controller keeps Params')"),
+    "sensor_noise": (1.0, "-, scale on the sensor noise's standard deviations (sensing.SensorNoise)"),
+    "delay": (0.0, "control ticks of measurement delay (rounded to a whole tick)"),
+    "gust_sigma": (0.0, "N, standard deviation of each gust force component"),
+    "gust_tau": (1.0, "s, gust correlation time"),
+    "wind_x": (0.0, "N, mean wind force along world x (toward the wall)"),
 }
 MASS_PARAMS = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
+#: Parameters of the run's environment (sim.Env), batched like the gains: no model compile.
+ENV_PARAMS = ("sensor_noise", "delay", "gust_sigma", "gust_tau", "wind_x")
 METRICS = ("l_star_m", "l_at_alpha90_m", "l_end_zone2_m", "alpha_zone2_deg", "rise_time_s",
            "settle_time_s", "max_over_displacement_m", "push_force_zone2_N", "slide_mm", "slide_onset_mm", "travel_mm",
+           "gate_delay_s", "false_gate_s", "power_sd_W", "energy_J",
            "flipped", "slipped", "contact_lost", "nonfinite")
 _BOUNDS = {"mu": (1e-3, 2.0), "com_offset_x": (-0.05, 0.05), "com_offset_y": (-0.05, 0.05),
            "plate_mass_error": (-0.5, 0.5), "extra_mass": (0.0, 1.0), "k_alpha": (0.0, 1.0),
            "k_alpha_i": (1e-4, 1.0), "K_x": (1.0, 200.0), "D_x": (0.0, 200.0), "y0": (-1.0, 1.0),
-           "z0": (0.3, 3.0)}
+           "z0": (0.3, 3.0), "motor_tau": (0.005, 0.2), "sensor_noise": (0.0, 10.0),
+           "delay": (0.0, float(sensing.MAX_DELAY)), "gust_sigma": (0.0, 5.0), "gust_tau": (0.05, 10.0),
+           "wind_x": (-5.0, 5.0)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,7 +191,7 @@ def varied_fields(params: Params, spec: SweepSpec, mjx_model, options=None) -> l
     probes = []
     ends = {k: (min(v), max(v)) for k, v in spec.table.items()} if spec.table else spec.ranges
     # Any value off the default changes the model, even if every sample has it.
-    varied = [k for k in (*MASS_PARAMS, "mu") if k in ends
+    varied = [k for k in (*MASS_PARAMS, "mu", "motor_tau") if k in ends
               and (ends[k][0] != PARAMS[k][0] or ends[k][1] != PARAMS[k][0])]
     for pick in (0, 1):
         kw = {k: ends[k][pick] for k in varied}
@@ -207,14 +219,22 @@ def batch_models(base: model_mod.Built, params: Params, variants, fields, option
     mx = base.mjx_model
     if not fields:
         return mx, model_axes(mx, fields)
-    only_friction = set(fields) == {"pair_friction"}
+    # friction and the rotor lag have no derived constants: no compile needed
+    no_compile = set(fields) <= {"pair_friction", "actuator_dynprm"}
     wall = [mujoco.mj_name2id(base.mj_model, mujoco.mjtObj.mjOBJ_PAIR, n) for n in model_mod.WALL_PAIRS]
+    rotors = list(base.idx.act_rotor)
     cols = {f: [] for f in fields}
     for v in variants:
-        if only_friction:  # friction has no derived constants: no compile needed
-            pf = np.array(base.mj_model.pair_friction)
-            pf[wall, 0:2] = v.mu
-            cols["pair_friction"].append(pf)
+        if no_compile:
+            if "pair_friction" in cols:
+                pf = np.array(base.mj_model.pair_friction)
+                pf[wall, 0] = v.mu
+                pf[wall, 1] = v.mu if v.mu_z < 0 else max(v.mu_z, model_mod.MU_MIN)
+                cols["pair_friction"].append(pf)
+            if "actuator_dynprm" in cols:
+                dp = np.array(base.mj_model.actuator_dynprm)
+                dp[rotors, 0] = v.motor_tau if v.motor_tau >= 0 else params.motor_tau
+                cols["actuator_dynprm"].append(dp)
             continue
         m = model_mod.build_spec(params, v, **(options or {})).compile()
         for f, a in _model_fields(m, fields).items():
@@ -313,7 +333,8 @@ class StaleChunks(ValueError):
 
 
 #: The source files whose code decides a chunk's results (with the MJCF).
-_ROLLOUT_SOURCES = ("params.py", "model.py", "sim.py", "implicit.py", "sweeps.py", "_mjx.py",
+_ROLLOUT_SOURCES = ("params.py", "model.py", "sim.py", "implicit.py", "sweeps.py", "_mjx.py", "sensing.py",
+                    "gusts.py", "energy.py", "control/observer.py",
                     "tasks/task1.py", "control/__init__.py", "control/allocation.py", "control/arm.py",
                     "control/attitude.py", "control/cascade.py", "control/impedance.py",
                     "control/self_displacement.py", "control/types.py")
@@ -367,7 +388,12 @@ class Sweep:
                  devices=None, sample_hz: float = 10.0, iterations: int | None = None,
                  ls_iterations: int | None = None, floor_contacts: bool = False,
                  remat: bool = False, solver_grad: str = "unrolled", frozen_s: float = 0.0,
-                 tolerance: float | None = None, unroll: int = 1):
+                 tolerance: float | None = None, unroll: int = 1, ideal: bool = False):
+        if ideal:
+            params = params.ideal()
+            if "motor_tau" in spec.ranges or "motor_tau" in spec.table:
+                raise ValueError("motor_tau cannot be swept on the ideal vehicle (its rotors have no lag)")
+        self.ideal = bool(ideal)
         self.spec, self.params = spec, params
         # model options (None: the MJCF's solver settings), for speed studies
         self.options = {"iterations": iterations, "ls_iterations": ls_iterations,
@@ -389,6 +415,8 @@ class Sweep:
         self.chunk_asked = self.chunk
         self.chunk = min(_round_up(self.chunk, nd), _round_up(spec.n, nd))  # every device gets a whole share
         self.samples = spec.draw()
+        if ideal and not ("sensor_noise" in spec.ranges or "sensor_noise" in spec.table):
+            self.samples["sensor_noise"] = np.zeros(spec.n)  # the ideal vehicle measures exactly
         self.fields = varied_fields(params, spec, self.base.mjx_model, self.options)
         cfg = task1.Task1Config().replace(t_return=0.0)
         self.cfg = cfg
@@ -404,13 +432,13 @@ class Sweep:
                                    frozen_samples=frozen_samples, unroll=unroll)
         self.rollout = rollout  # (mx, params, pp, d0, state0) -> (trace, final); tuning reuses it
 
-        def one(mx, pp, d0):
-            trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero())
+        def one(mx, pp, d0, env):
+            trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero(), env)
             return task1.metrics_jax(trace, params)
 
         self.mx_axes = model_axes(self.base.mjx_model, self.fields)
         self._d0 = task1.initial_data(self.base, self.cfg, params)
-        self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0)))
+        self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0, 0)))
         self.mesh = Mesh(np.array(self.devices), ("batch",))
         self.compile_s = None
 
@@ -420,7 +448,25 @@ class Sweep:
         return [model_mod.Variant(mu=float(s["mu"][i]), com_offset_x=float(s["com_offset_x"][i]),
                                   com_offset_y=float(s["com_offset_y"][i]),
                                   plate_mass_error=float(s["plate_mass_error"][i]),
-                                  extra_mass=float(s["extra_mass"][i])) for i in idx]
+                                  extra_mass=float(s["extra_mass"][i]),
+                                  motor_tau=-1.0 if self.params.is_ideal else float(s["motor_tau"][i]))
+                for i in idx]
+
+    def envs(self, idx):
+        """The batched ``sim.Env`` of the samples ``idx``: each sample's key is folded from the
+        sweep's seed and its index, so its noise and gusts do not depend on the chunking."""
+        s = self.samples
+        f = lambda a: jp.asarray(np.asarray(a), dtype=float)  # noqa: E731
+        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(self.spec.seed), i))(
+            jp.asarray(np.asarray(idx), dtype=jp.uint32))
+        n = len(idx)
+        mean = np.zeros((n, 3))
+        mean[:, 0] = s["wind_x"][idx]
+        gust = gusts.Gust(sigma=f(s["gust_sigma"][idx]), tau=f(s["gust_tau"][idx]), mean=f(mean))
+        noise = jax.tree.map(lambda x: jp.full((n,), x, dtype=float), sensing.SensorNoise())
+        return sim.Env(noise_scale=f(s["sensor_noise"][idx]),
+                       delay=jp.asarray(np.rint(s["delay"][idx]), dtype=jp.int32), gust=gust, key=keys,
+                       noise=noise)
 
     def inputs(self, idx):
         s = self.samples
@@ -429,7 +475,7 @@ class Sweep:
         # JAX's default float: float32, or float64 under jax_enable_x64 (gradient checks)
         f32 = lambda a: jp.asarray(np.asarray(a), dtype=float)  # noqa: E731
         bcast = lambda tree: jax.tree.map(lambda x: jp.broadcast_to(x, (n,) + jp.shape(x)), tree)  # noqa: E731
-        g = bcast(Gains())
+        g = bcast(Gains().with_gate(load_cell=self.params.is_ideal))
         K = g.impedance.K.at[:, 0].set(f32(s["K_x"][idx]))
         D = g.impedance.D.at[:, 0].set(f32(s["D_x"][idx]))
         g = dataclasses.replace(g, impedance=dataclasses.replace(g.impedance, K=K, D=D),
@@ -442,7 +488,8 @@ class Sweep:
         qpos = np.repeat(task1.initial_qpos(self.base, self.cfg, self.params)[None], n, axis=0)
         qpos[:, self.base.idx.qpos_root:self.base.idx.qpos_root + 3] = p0
         d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=self._d0.qpos.dtype))
-        return self._shard(mx, self.mx_axes), self._shard((g, cfg, arm), 0), self._shard(d0, 0)
+        return (self._shard(mx, self.mx_axes), self._shard((g, cfg, arm), 0), self._shard(d0, 0),
+                self._shard(self.envs(idx), 0))
 
     def _shard(self, tree, axes):
         batched = NamedSharding(self.mesh, PartitionSpec("batch"))
@@ -463,7 +510,7 @@ class Sweep:
         full = np.concatenate([idx, np.repeat(idx[-1:], pad)]) if pad > 0 else idx
         args = self.inputs(full)
         if pp_map is not None:
-            args = (args[0], pp_map(args[1]), args[2])
+            args = (args[0], pp_map(args[1]), *args[2:])
         if self.compile_s is None:
             t0 = time.perf_counter()
             self._compiled = self._fn.lower(*args).compile()
@@ -485,7 +532,7 @@ class Sweep:
             "spec": self.spec.fingerprint(),
             "params": h(dataclasses.asdict(self.params)),
             "options": h({**self.options, "remat": self._remat, "solver_grad": self._solver_grad,
-                          "frozen_s": self._frozen_s, "unroll": self._unroll}),
+                          "frozen_s": self._frozen_s, "unroll": self._unroll, "ideal": self.ideal}),
             "sampling": h({"ticks_per_sample": self.ticks, "n_trace": self.n_trace}),
             "chunk": str(self.chunk),
             "platform": self.devices[0].platform,

@@ -166,7 +166,8 @@ class Tuner:
     """
 
     def __init__(self, spec: sweeps.SweepSpec, params: Params = Params(), weights: Weights = Weights(),
-                 mode: str = "fwd", sample_hz: float = 20.0, solver_grad: str = "implicit"):
+                 mode: str = "fwd", sample_hz: float = 20.0, solver_grad: str = "implicit",
+                 ideal: bool = False):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         self.spec, self.params, self.weights, self.mode = spec, params, weights, mode
@@ -177,7 +178,9 @@ class Tuner:
         self.iterations = 1 if rev and solver_grad == "unrolled" else None
         self.sweep = sweeps.Sweep(spec, params, chunk=spec.n, sample_hz=sample_hz,
                                   iterations=self.iterations, remat=rev, solver_grad=solver_grad,
-                                  frozen_s=task1.Task1Config().t_sd_earliest)
+                                  frozen_s=task1.Task1Config().t_sd_earliest, ideal=ideal)
+        self.ideal = bool(ideal)
+        params = self.sweep.params  # the ideal vehicle's, with ideal=True
         self.args = self.sweep.inputs(np.arange(spec.n))
         sw, tip = self.sweep, self.sweep.base.idx.tip_pair
         # The objective alone runs the plain MJX step: the same values as the
@@ -185,14 +188,14 @@ class Tuner:
         plain = sim.make_rollout(sw.base, sw.policy, sw.n_trace, sw.ticks, fields=task1.METRIC_FIELDS)
 
         def make_batch(rollout):
-            def per_sample(mx, pp, d0):
-                trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero())
+            def per_sample(mx, pp, d0, env):
+                trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero(), env)
                 terms = objective_terms(trace, params, mx.pair_friction[tip, 0], weights)
                 return terms, task1.metrics_jax(trace, params), trace
 
-            def batch(theta, mx, pp, d0):
-                terms, metrics, trace = jax.vmap(per_sample, in_axes=(sw.mx_axes, 0, 0))(
-                    mx, _with_gains(pp, theta), d0)
+            def batch(theta, mx, pp, d0, env):
+                terms, metrics, trace = jax.vmap(per_sample, in_axes=(sw.mx_axes, 0, 0, 0))(
+                    mx, _with_gains(pp, theta), d0, env)
                 failed = metrics["flipped"] | metrics["nonfinite"]
                 # where(), not a product: a failed sample's NaN must not reach the mean or its tangent
                 total = jp.where(failed, self.penalty, terms["total"])
@@ -225,7 +228,7 @@ class Tuner:
     def _batch_like(self, spec: sweeps.SweepSpec) -> sweeps.Sweep:
         """A sweep of ``spec`` whose chunks the training batch's compiled programs can run."""
         sw = sweeps.Sweep(spec, self.params, chunk=self.spec.n, sample_hz=self.sample_hz,
-                          devices=self.sweep.devices)
+                          devices=self.sweep.devices, ideal=self.ideal)
         if sw.n_trace != self.sweep.n_trace or sw.ticks != self.sweep.ticks:
             raise ValueError("the spec must run as long as the training spec")
         if not set(sw.fields) <= set(self.sweep.fields):
@@ -362,13 +365,13 @@ def time_gradient(tuner: Tuner, theta, repeats: int = 3, warm: bool = True) -> d
 
 
 def evaluate(spec: sweeps.SweepSpec, params: Params, gains_list, chunk: int | None = None,
-             iterations: int | None = None, sample_hz: float = 20.0) -> list:
+             iterations: int | None = None, sample_hz: float = 20.0, ideal: bool = False) -> list:
     """Task 1 metrics of every sample of ``spec`` at each gain set ({k_alpha, k_alpha_i}).
 
     One compiled sweep serves every gain set; returns one dict of (n,) arrays per set.
     ``iterations`` overrides the solver's (``physics_change`` uses 1).
     """
-    sw = sweeps.Sweep(spec, params, chunk=chunk, iterations=iterations, sample_hz=sample_hz)
+    sw = sweeps.Sweep(spec, params, chunk=chunk, iterations=iterations, sample_hz=sample_hz, ideal=ideal)
     chunks = [np.arange(i, min(i + sw.chunk, spec.n)) for i in range(0, spec.n, sw.chunk)]
     out = []
     for g in gains_list:
@@ -378,15 +381,15 @@ def evaluate(spec: sweeps.SweepSpec, params: Params, gains_list, chunk: int | No
     return out
 
 
-def physics_change(spec: sweeps.SweepSpec, params: Params, gains: dict) -> dict:
+def physics_change(spec: sweeps.SweepSpec, params: Params, gains: dict, ideal: bool = False) -> dict:
     """How much one solver iteration (reverse mode's physics) changes Task 1 at ``gains``.
 
     Largest absolute differences over the samples of ``spec`` between the MJCF's
     solver iterations and one, for l*, the rise and settle times, alpha in Zone 2 and the
     largest over-displacement; and how many samples change a flag.
     """
-    full, = evaluate(spec, params, [gains])
-    one, = evaluate(spec, params, [gains], iterations=1)
+    full, = evaluate(spec, params, [gains], ideal=ideal)
+    one, = evaluate(spec, params, [gains], iterations=1, ideal=ideal)
     out = {}
     for k in ("l_star_m", "rise_time_s", "settle_time_s", "alpha_zone2_deg", "max_over_displacement_m"):
         d = np.abs(np.asarray(full[k]) - np.asarray(one[k]))

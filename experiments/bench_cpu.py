@@ -54,14 +54,20 @@ def _pool_run(ctx, seconds, procs, runs_per_proc):
     return sum(s for s, _ in res) / wall
 
 
-def mjx_throughput(B, seconds, chunk):
+#: "Everything on": the realistic vehicle (rotor lag, servo and plate limits, the observer's
+#: gate) with sensor noise at its level, a 2-tick delay and 0.5 N gusts.
+REALISTIC = {"sensor_noise": (1.0, 1.0), "delay": (2.0, 2.0), "gust_sigma": (0.5, 0.5)}
+
+
+def mjx_throughput(B, seconds, chunk, realistic=False):
     import jax
 
     from aerobull_jax import sweeps
 
-    spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=B, duration=seconds)
+    ranges = {"mu": (0.3, 0.9), **(REALISTIC if realistic else {})}
+    spec = sweeps.SweepSpec(ranges=ranges, samples=B, duration=seconds)
     n_dev = len(sweeps.auto_devices(B, jax.devices()))  # as the sweep picks them
-    sw = sweeps.Sweep(spec, chunk=min(chunk * n_dev, B))
+    sw = sweeps.Sweep(spec, chunk=min(chunk * n_dev, B), ideal=not realistic)
     r = sw.run()
     return r.summary["env_steps_per_s"], sw.compile_s, sw.chunk, len(sw.devices)
 
@@ -85,11 +91,19 @@ def main():
           f"{n_dev} JAX CPU devices; a sweep shards over those that get >= 32 samples each")
     print(f"MuJoCo C + NumPy, {procs} processes: {c_med:,.0f} steps/s "
           f"(runs: {', '.join(f'{x:,.0f}' for x in c)})")
-    print(f"{'B':>6}{'devices':>8}{'chunk':>7}{'MJX env-steps/s':>17}{'ratio to C':>12}{'compile s':>11}")
+    print("MJX ideal: the idealized vehicle, the peer's closed loop. MJX realistic: everything on (rotor "
+          "lag, actuator limits, the observer's gate, sensor noise, a 2-tick delay, 0.5 N gusts); the two "
+          "alternate, median of each")
+    print(f"{'B':>6}{'devices':>8}{'chunk':>7}{'MJX ideal':>12}{'ratio to C':>12}{'MJX realistic':>15}"
+          f"{'realistic/ideal':>17}{'compile s':>11}")
     for B in (int(x) for x in a.batches.split(",")):
-        runs = [mjx_throughput(B, a.seconds, a.chunk) for _ in range(a.repeats)]
-        tput = statistics.median(r[0] for r in runs)
-        print(f"{B:>6}{runs[0][3]:>8}{runs[0][2]:>7}{tput:>17,.0f}{tput / c_med:>12.2f}{runs[0][1]:>11.1f}", flush=True)
+        ideal, real = [], []
+        for _ in range(a.repeats):  # alternate, so that a slow spell of the machine hits both
+            ideal.append(mjx_throughput(B, a.seconds, a.chunk))
+            real.append(mjx_throughput(B, a.seconds, a.chunk, realistic=True))
+        ti, tr = (statistics.median(r[0] for r in runs) for runs in (ideal, real))
+        print(f"{B:>6}{ideal[0][3]:>8}{ideal[0][2]:>7}{ti:>12,.0f}{ti / c_med:>12.2f}{tr:>15,.0f}{tr / ti:>17.2f}"
+              f"{real[0][1]:>11.1f}", flush=True)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory of the MJX process: {peak:,.0f} MiB")
 

@@ -41,6 +41,7 @@ VARIANTS = {
     "it4": {"iterations": 4},
     "tol6": {"tolerance": 1e-6},
     "unroll5": {"unroll": 5},
+    "ideal": {"ideal": True},  # the idealized vehicle: no rotor lag, exact sensing, the load cell
 }
 
 
@@ -59,11 +60,11 @@ def _bare(sw, unroll):
 
     n = sw.steps_per_env
 
-    def one(mx, pp, d0):
+    def one(mx, pp, d0, env):
         d, _ = jax.lax.scan(lambda d, _: (mjx.step(mx, d), None), d0, None, length=n, unroll=unroll)
         return {"flipped": d.qpos[2] < 0.0}
 
-    return jax.jit(jax.vmap(one, in_axes=(sw.mx_axes, 0, 0)))
+    return jax.jit(jax.vmap(one, in_axes=(sw.mx_axes, 0, 0, 0)))
 
 
 def _peak_bytes():

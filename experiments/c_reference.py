@@ -21,6 +21,7 @@ import numpy as np
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim
 from aerobull_jax.control.cascade import CascadeState, Gains
+from aerobull_jax.control.observer import ObserverState
 from aerobull_jax.control.self_displacement import SelfDisplacementState
 from aerobull_jax.params import G, Params
 from aerobull_jax.tasks import task1
@@ -174,7 +175,12 @@ def _quat_to_mat(q):
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-def run(mu: float = 0.5, seconds: float = 2.0, params: Params = Params()) -> dict:
+#: The peer models the first round's idealized vehicle: no rotor lag, exact sensing, a tip
+#: load cell for the contact gate (the momentum observer and the noise are JAX-only).
+IDEAL = Params().ideal()
+
+
+def run(mu: float = 0.5, seconds: float = 2.0, params: Params = IDEAL) -> dict:
     """One Task 1 run on the C engine with the NumPy controllers; returns steps/s and the end state."""
     built = model_mod.build(params, model_mod.Variant(mu=mu))
     m = built.mj_model
@@ -182,7 +188,8 @@ def run(mu: float = 0.5, seconds: float = 2.0, params: Params = Params()) -> dic
     cfg = task1.Task1Config()
     d.qpos[:] = task1.initial_qpos(built, cfg, params)
     mujoco.mj_forward(m, d)
-    pol = NumpyTask1(params, Gains(), cfg, task1.arm_model(params, model_mod.Variant(mu=mu)), built.idx, m.nu)
+    pol = NumpyTask1(params, Gains().with_gate(load_cell=True), cfg,
+                     task1.arm_model(params, model_mod.Variant(mu=mu)), built.idx, m.nu)
     pairs = [{m.geom(a).id, m.geom(b).id} for a, b in sim.WALL_CONTACTS]
     st = pol.zero()
     ticks = int(round(seconds * params.control_hz))
@@ -198,7 +205,7 @@ def run(mu: float = 0.5, seconds: float = 2.0, params: Params = Params()) -> dic
     return {"steps": steps, "seconds": el, "steps_per_s": steps / el, "qpos": d.qpos.copy(), "state": st}
 
 
-def check_against_jax(n: int = 200, seed: int = 0, params: Params = Params()) -> float:
+def check_against_jax(n: int = 200, seed: int = 0, params: Params = IDEAL) -> float:
     """Largest |ctrl difference| between this port and the JAX policy over random states."""
     import jax
     import jax.numpy as jp
@@ -206,7 +213,7 @@ def check_against_jax(n: int = 200, seed: int = 0, params: Params = Params()) ->
     built = model_mod.build(params)
     m = built.mj_model
     cfg = task1.Task1Config()
-    gains = Gains()
+    gains = Gains().with_gate(load_cell=True)
     arm = task1.arm_model(params, model_mod.Variant())
     pol_np = NumpyTask1(params, gains, cfg, arm, built.idx, m.nu)
     pol_jx = jax.jit(task1.make_policy(built.idx, m.nu))
@@ -233,7 +240,8 @@ def check_against_jax(n: int = 200, seed: int = 0, params: Params = Params()) ->
                 z_int=jp.asarray(0.0), e_int=jp.zeros(3), alpha_ref=jp.asarray(st_np["alpha_ref"]),
                 sd=SelfDisplacementState(e_int=jp.asarray(st_np["sd_e_int"]),
                                                t_contact=jp.asarray(st_np["sd_t_contact"]),
-                                               l_ref=jp.asarray(st_np["l_ref"]))))
+                                               l_ref=jp.asarray(st_np["l_ref"])),
+                obs=ObserverState.zero(), thrust_prev=jp.zeros(8)))
         meas = sim.measure(built.idx, jp.asarray(qpos), jp.asarray(qvel), jp.asarray(f_tip), jp.zeros(3))
         ctrl_jx, _, _ = pol_jx((gains, cfg, arm), params, jp.asarray(t), meas, st_jx)
         worst = max(worst, float(np.max(np.abs(ctrl_np - np.asarray(ctrl_jx)))))

@@ -18,7 +18,7 @@ b="python3 experiments/bench_gpu.py --seconds 4 --repeats 1"
 sweep="python3 -m aerobull_jax.cli sweep --mu 0.1:1.0 --com-offset-x -0.01:0.01 --samples 65536 --chunk 16384"
 case $stage in
 main)
-    timeout ${TABLE_T:-220} $b --runs default@1024,default@16384,default@65536,bare@65536 \
+    timeout ${TABLE_T:-220} $b --runs default@1024,default@16384,default@65536,ideal@65536,bare@65536 \
         --json "$out/gpu_table.json" 2>&1 | tee "$out/gpu_table.log"
     # the sweep writes to /tmp (OUT takes few files); its summary and log come back
     { /usr/bin/time -f "sweep wall %e s" timeout ${SWEEP_T:-230} $sweep --out /tmp/gpu_sweep

@@ -11,6 +11,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import re
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -47,13 +48,29 @@ def main(dirs):
         sw = os.path.join(d, "gpu_sweep_summary.json")
         if os.path.exists(sw):
             s = _rows(sw)
-            log = open(os.path.join(d, "gpu_sweep.log")).read()
-            walls = [line for line in log.splitlines() if line.startswith(("sweep wall", "resume wall"))]
+            walls, stopped = [], False
+            for path in sorted(glob.glob(os.path.join(d, "gpu_sweep*.log"))):  # in the order they ran
+                for line in open(path).read().replace("\r", "\n").splitlines():
+                    if "non-zero status 124" in line:
+                        stopped = True
+                    elif line.split(" wall ")[0] in ("sweep", "resume", "resume1", "resume2"):
+                        walls.append(line + (" (stopped by its time limit)" if stopped else ""))
+                        stopped = False
+            if s.get("env_steps_per_s") is None:  # the summary of a resume that ran nothing: the CLI's
+                # own line of the run that ran chunks ("compile X s, run Y s, write Z s, N env-steps/s")
+                m = [re.match(r"compile ([\d.]+) s, run ([\d.]+) s, write ([\d.]+) s, ([\d,]+) env-steps/s", ln)
+                     for path in sorted(glob.glob(os.path.join(d, "gpu_sweep*.log")))
+                     for ln in open(path).read().replace("\r", "\n").splitlines()]
+                m = [x for x in m if x][-1]
+                s = dict(s, compile_s=float(m[1]), run_s=float(m[2]), write_s=float(m[3]),
+                         env_steps_per_s=float(m[4].replace(",", "")))
             parts.append(f"**65,536-sample sweep** (`aerobull sweep --mu 0.1:1.0 --com-offset-x -0.01:0.01 "
                          f"--samples 65536 --chunk 16384`): compile {s['compile_s']:.0f} s, run {s['run_s']:.0f} s, "
                          f"write {s['write_s']:.0f} s ({s['env_steps_per_s']:,.0f} env-steps/s, {s['chunks']} chunks on "
                          f"{s['devices']} {s['platform']} device); {'; '.join(walls)}; flip probability "
-                         f"{s['flip_probability']:.3f}, slip probability {s['slip_probability']:.3f}.")
+                         f"{s['flip_probability']:.3f}, slip probability {s['slip_probability']:.3f}. The compile, "
+                         f"run and write times are the run that finished the sweep (it resumed the chunks that "
+                         f"the stopped run had kept).")
         gr = os.path.join(d, "gpu_grad.json")
         if os.path.exists(gr):
             g = _rows(gr)
@@ -68,7 +85,7 @@ def main(dirs):
             parts.append(f"**Tuning over {t['train']['samples']} samples**: {len(t['history']['loss']) - 1} adam steps "
                          f"in {t['tune_s']:.0f} s ({t['tune_s'] / max(len(t['history']['loss']), 1):.1f} s a step, each "
                          f"one gradient); compile {t['compile_s']:.0f} s.")
-    out = os.path.join(ROOT, "experiments", "results", f"{card}.md")
+    out = os.path.join(ROOT, "experiments", "results", f"gpu_{card}.md")
     with open(out, "w") as f:
         f.write("\n\n".join(parts) + "\n")
     print(f"wrote {out}")

@@ -36,12 +36,12 @@ def mask_check(tuner, theta, grad):
     """Sample 1 blows up (a NaN in its initial state): it must score the failure penalty,
     with a finite gradient, which must then be half of sample 0's alone."""
     clean = tuner.evaluate(theta)
-    mx, pp, d0 = tuner.args
-    tuner.args = (mx, pp, d0.replace(qpos=d0.qpos.at[1, 0].set(jp.nan)))
+    mx, pp, d0, env = tuner.args
+    tuner.args = (mx, pp, d0.replace(qpos=d0.qpos.at[1, 0].set(jp.nan)), env)
     try:
         loss, g, aux = tuner.value_and_grad(theta)
     finally:
-        tuner.args = (mx, pp, d0)
+        tuner.args = (mx, pp, d0, env)
     return {"failed": aux["failed"].tolist(), "loss": loss, "grad": g.tolist(), "penalty": tuner.penalty,
             "clean_total_0": float(clean["terms"]["total"][0]), "clean_grad": list(map(float, grad))}
 

@@ -189,6 +189,77 @@ def gpu():
     return "\n\n".join(_load(os.path.relpath(p, ROOT)).strip() for p in found)
 
 
+def energy():
+    s = _load("figures/energy/summary.json")
+    out = [f"Hover takes {s['hover_power_W']:.0f} W (the power model above). Pushing {s['push_force_N']:g} N:", "",
+           "| wall mu | power at l = 0 [W] | at l* [W] | l* [m] | W per N of push, l* against l = 0 | "
+           "weight on tip friction at l* | least power [W], at l [m] |", "|---|---|---|---|---|---|---|"]
+    for mu, r in s["per_mu"].items():
+        out.append(f"| {mu} | {r['power_at_l0_W']:.0f} | {r['power_at_l_star_W']:.0f} | {r['l_star_m']:.2f} | "
+                   f"{r['watts_per_newton_at_l_star']:+.1f} | {100 * r['friction_share_of_weight']:.1f}% | "
+                   f"{r['min_power_W']:.0f}, {r['l_at_min_power_m']:.2f} |")
+    return "\n".join(out)
+
+
+def robust():
+    s = _load("figures/robust/summary.json")
+    out = [f"{s['count']} samples ({', '.join(f'{k} {v[0]:g}..{v[1]:g}' for k, v in s['study_ranges'].items())}): "
+           f"flip probability {s['flip_probability']:.3f}, slip probability {s['slip_probability']:.3f}; "
+           f"{s['env_steps_per_s']:,.0f} env-steps/s, run {s['run_s']:.0f} s. The factor that matters most: "
+           f"**{s['most_important']}**.", "",
+           "| factor | share of Var(l*) | share of Var(flip) | share of Var(slide) | median l*, lowest / highest "
+           "quarter [m] | flips, lowest / highest quarter |", "|---|---|---|---|---|---|"]
+    for k, e in s["factor_effects"].items():
+        sp = s["spread_by_factor"][k]
+        out.append(f"| {k} | {100 * e['l_star']:.1f}% | {100 * e['flipped']:.1f}% | {100 * e['slide']:.1f}% | "
+                   f"{sp['l_star_low_quarter_m']:.3f} / {sp['l_star_high_quarter_m']:.3f} | "
+                   f"{sp['flip_low_quarter']:.3f} / {sp['flip_high_quarter']:.3f} |")
+    return "\n".join(out)
+
+
+def tune_robust():
+    s = _load("figures/tune_robust/summary.json")
+    return (f"Over the robustness distribution ({s['train']['samples']} training samples, "
+            f"{len(s['history']['loss']) - 1} adam steps in {s['tune_s']:.0f} s): gains "
+            f"({s['initial_gains']['k_alpha']:.3f}, {s['initial_gains']['k_alpha_i']:.3f}) -> "
+            f"({s['tuned_gains']['k_alpha']:.3f}, {s['tuned_gains']['k_alpha_i']:.3f}), objective "
+            f"{s['initial_loss']:.3f} -> {s['final_loss']:.3f}. On {s['eval_samples']} held-out samples: flips "
+            f"{s['flip_count_eval_before']} -> {s['flip_count_eval']}, median slide {f(s['slide_mm_before'], '.2f')} -> "
+            f"{f(s['slide_mm_after'], '.2f')} mm, median settle time {f(s['settle_time_before_s'], '.2f')} -> "
+            f"{f(s['settle_time_after_s'], '.2f')} s, median max d - L {f(1e3 * s['over_displacement_before_m'], '.1f')} "
+            f"-> {f(1e3 * s['over_displacement_after_m'], '.1f')} mm. The gradient against central differences "
+            f"(h = {s['grad_fd']['h']:g}): relative error {s['grad_fd_rel_err']:.3g}. Over this distribution some "
+            f"training samples flip, and a flip is a jump of the objective by the failure penalty, which finite "
+            f"differences see and a pathwise gradient (zero on a failed sample) does not: the gradient is that "
+            f"of the samples that hold, and the held-out flips are the check.")
+
+
+def gate():
+    s = _load("figures/gate/summary.json")
+    out = ["| sensor noise S | gate | median decision time [s] | samples with a false trigger | false-trigger time, "
+           "mean [s] | flips |", "|---|---|---|---|---|---|"]
+    for r in s["rows"]:
+        out.append(f"| {r['sensor_noise']:g} | {r['gate']} | {f(r['gate_delay_s_median'], '.2f')} | "
+                   f"{r['false_trigger_samples']} of {r['samples']} | {r['false_gate_s_mean']:.3f} | {r['flips']} |")
+    return "\n".join(out)
+
+
+def attribution():
+    rows = _load("experiments/results/realism_attribution.json")
+    base = rows["ideal"]
+    cols = (("l_at_alpha89_m", "Task 1: l at 89 deg [m]", 1e3, "mm"), ("l_star_m", "Task 1: l* [m]", 1e3, "mm"),
+            ("tau_peak_b_Nm", "Task 2 (b): peak torque [N m]", 1.0, "N m"),
+            ("tau_peak_a_Nm", "Task 2 (a): peak torque [N m]", 1.0, "N m"))
+    out = ["| vehicle | " + " | ".join(c[1] for c in cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    for name, r in rows.items():
+        cells = []
+        for k, _, scale, unit in cols:
+            d = scale * (r[k] - base[k])
+            cells.append(f"{r[k]:.4f}" if name == "ideal" else f"{r[k]:.4f} ({d:+.{1 if unit == 'mm' else 3}f} {unit})")
+        out.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n\nFrom `python experiments/realism_attribution.py`: one part of the realism at a time."
+
+
 def gradcheck_rev():
     c = _load("experiments/results/gradcheck_x64_rev.json")["checks"][0]
     return (f"Reverse mode end to end (`python experiments/gradcheck_x64.py rev`, float64, h = {c['h']:g}, at "
@@ -198,8 +269,8 @@ def gradcheck_rev():
             f"transpose of the forward one, at the full solver iterations).")
 
 
-BLOCKS = {"report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
-          "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev,
+BLOCKS = {"energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
+          "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
           "bench_cli": results("bench_cli_cpu2.txt")}
 

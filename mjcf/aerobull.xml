@@ -152,17 +152,19 @@
   </contact>
 
   <actuator>
-    <!-- thrust in N; gear[5] = -sigma k_tau, sigma = +1 for a CCW rotor -->
-    <general name="rotor1" site="rotor1" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
-    <general name="rotor2" site="rotor2" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
-    <general name="rotor3" site="rotor3" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
-    <general name="rotor4" site="rotor4" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
-    <general name="rotor5" site="rotor5" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
-    <general name="rotor6" site="rotor6" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
-    <general name="rotor7" site="rotor7" gear="0 0 1 0 0 -0.016" ctrlrange="0 10"/>
-    <general name="rotor8" site="rotor8" gear="0 0 1 0 0 0.016" ctrlrange="0 10"/>
-    <position name="tilt" joint="tilt" kp="2" kv="0.08" ctrlrange="-1.5707963268 1.5707963268"/>
-    <position name="plate" joint="plate" kp="4000" kv="120" ctrlrange="0 0.316"/>
+    <!-- thrust in N; gear[5] = -sigma k_tau, sigma = +1 for a CCW rotor; the thrust follows
+         ctrl through a first-order lag of 30 ms (filterexact), the tilt servo is limited to
+         2 N m and the plate drive to 40 N (Params.motor_tau, servo_tau_max, plate_f_max) -->
+    <general name="rotor1" site="rotor1" gear="0 0 1 0 0 -0.016" ctrlrange="0 10" dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor2" site="rotor2" gear="0 0 1 0 0 0.016" ctrlrange="0 10" dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor3" site="rotor3" gear="0 0 1 0 0 -0.016" ctrlrange="0 10" dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor4" site="rotor4" gear="0 0 1 0 0 0.016" ctrlrange="0 10" dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor5" site="rotor5" gear="0 0 1 0 0 -0.016" ctrlrange="0 10" dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor6" site="rotor6" gear="0 0 1 0 0 0.016" ctrlrange="0 10" dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor7" site="rotor7" gear="0 0 1 0 0 -0.016" ctrlrange="0 10" dyntype="filterexact" dynprm="0.03"/>
+    <general name="rotor8" site="rotor8" gear="0 0 1 0 0 0.016" ctrlrange="0 10" dyntype="filterexact" dynprm="0.03"/>
+    <position name="tilt" joint="tilt" kp="2" kv="0.08" ctrlrange="-1.5707963268 1.5707963268" forcerange="-2 2"/>
+    <position name="plate" joint="plate" kp="4000" kv="120" ctrlrange="0 0.316" forcerange="-40 40"/>
     <!-- arm joint torques in N m, limited like small servos -->
     <motor name="arm_q1" joint="arm_q1" ctrlrange="-1.5 1.5"/>
     <motor name="arm_q2" joint="arm_q2" ctrlrange="-1.5 1.5"/>

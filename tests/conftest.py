@@ -85,12 +85,15 @@ def task1_default(params, built, task1_setup):
     import jax
     import numpy as np
 
+    from aerobull_jax import sim
     from aerobull_jax.tasks import task1
 
     s = task1_setup
     d0 = task1.initial_data(built, s["cfg"])
     pp = task1.policy_params(params, cfg=s["cfg"])
-    trace, _ = s["fn"](built.mjx_model, params, pp, d0, task1.Task1State.zero())
+    # exact sensing in still air, passed as an argument: the noisy runs of tests/test_realism.py
+    # then call the same compiled program with another Env
+    trace, _ = s["fn"](built.mjx_model, params, pp, d0, task1.Task1State.zero(), sim.Env.quiet())
     return jax.tree.map(np.asarray, trace)
 
 

@@ -71,6 +71,20 @@ BAD = [
     (["tune", "--l-rate", "0"], "--l-rate must be > 0"),
     (["tune", "--com-offset-x", "-0.2:0.01"], "com_offset_x"),
     (["reproduce", "--bogus"], "unrecognized arguments"),
+    (["task1", "--sensor-noise", "-1"], "--sensor-noise must be within [0, 10]"),
+    (["task1", "--delay", "9"], "--delay must be a whole number of control ticks"),
+    (["task1", "--gust", "9"], "--gust sigma must be within [0, 5] N"),
+    (["task1", "--gust", "1:0.01"], "--gust tau must be within"),
+    (["task2", "--wind-x", "10"], "--wind-x must be within +-5 N"),
+    (["task2", "--seed", "-3"], "--seed must be an integer >= 0"),
+    (["sweep", "--motor-tau", "0:0.05"], "motor_tau"),
+    (["sweep", "--delay", "0:9"], "delay"),
+    (["tune", "--sensor-noise", "0:20"], "sensor_noise"),
+    (["energy", "--push-force", "1"], "contact gate"),
+    (["energy", "--sensor-noise", "11"], "--sensor-noise must be within [0, 10]"),
+    (["gate", "--samples", "0"], "--samples must be an integer >= 1"),
+    (["robust", "--samples", "0"], "--samples must be an integer >= 1"),
+    (["robust", "--seed", "-1"], "--seed must be an integer >= 0"),
 ]
 
 
@@ -103,7 +117,8 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(argv, words, capsys, tm
     assert not out.exists() or not any(out.iterdir())
 
 
-@pytest.mark.parametrize("cmd", ["statics", "task1", "task2", "sweep", "tune", "reproduce"])
+@pytest.mark.parametrize("cmd", ["statics", "task1", "task2", "sweep", "tune", "energy", "gate", "robust",
+                                 "reproduce"])
 def test_an_unwritable_out_is_one_line(cmd, capsys, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")

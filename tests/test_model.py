@@ -18,6 +18,13 @@ def _ctrl(idx, nu, thrust, alpha, l):
     return ctrl
 
 
+def _settle_rotors(m, d):
+    """With the rotors' lag, their force is their state (act): a steady state has act = ctrl."""
+    for a in range(m.nu):
+        if m.actuator_actadr[a] >= 0:
+            d.act[m.actuator_actadr[a]] = d.ctrl[a]
+
+
 def test_xml_matches_params_defaults(params):
     # The packaged XML and the builder agree: the defaults of Params are in the file.
     raw = mujoco.MjModel.from_xml_path(model.mjcf_path())
@@ -25,7 +32,8 @@ def test_xml_matches_params_defaults(params):
     assert m.opt.disableflags == raw.opt.disableflags
     for name in ("body_mass", "body_ipos", "body_inertia", "body_pos", "site_pos", "geom_pos",
                  "geom_size", "jnt_range", "actuator_gear", "actuator_ctrlrange",
-                 "actuator_gainprm", "actuator_biasprm", "pair_friction", "dof_armature"):
+                 "actuator_gainprm", "actuator_biasprm", "actuator_dyntype", "actuator_dynprm",
+                 "actuator_forcerange", "actuator_forcelimited", "pair_friction", "dof_armature"):
         np.testing.assert_allclose(getattr(m, name), getattr(raw, name), atol=1e-9, err_msg=name)
 
 
@@ -54,6 +62,7 @@ def _hover_qacc_c(built, params):
     d.qpos[:] = model.stowed_qpos(built, params)
     a = allocate(params, jp.array([0.0, params.m * G, 0, 0, 0]), 0.0)
     d.ctrl[:] = _ctrl(built.idx, m.nu, np.asarray(a.thrust), 0.0, 0.0)
+    _settle_rotors(m, d)
     mujoco.mj_forward(m, d)
     # the arm servos hold the stowed arm against gravity
     arm = slice(built.idx.qvel_arm, built.idx.qvel_arm + 2)
@@ -72,7 +81,7 @@ def test_hover_thrust_balances_weight_in_c(built, params):
 def test_hover_thrust_balances_weight_in_mjx(built, params):
     thrust, d_c = _hover_qacc_c(built, params)
     dx = mjx.make_data(built.mjx_model)
-    dx = dx.replace(ctrl=jp.asarray(d_c.ctrl, dtype=jp.float32),
+    dx = dx.replace(ctrl=jp.asarray(d_c.ctrl, dtype=jp.float32), act=jp.asarray(d_c.act, dtype=jp.float32),
                     qpos=jp.asarray(d_c.qpos, dtype=jp.float32))
     dx = _forward(built.mjx_model, dx)
     np.testing.assert_allclose(np.asarray(dx.qacc)[:6], 0.0, atol=5e-3)
@@ -86,6 +95,7 @@ def test_tilt_90_turns_back_thrust_into_plus_x(built, params):
     thrust = np.zeros(8)
     thrust[[2, 3, 4, 7]] = 3.0  # rotors 3, 4, 5, 8
     d.ctrl[:] = _ctrl(built.idx, m.nu, thrust, np.pi / 2, 0.0)
+    _settle_rotors(m, d)
     mujoco.mj_forward(m, d)
     f = d.qfrc_actuator[:3]  # world force on the free base (vehicle is level)
     np.testing.assert_allclose(f, [12.0, 0.0, 0.0], atol=1e-6)

@@ -66,7 +66,8 @@ def test_over_displacement_flips_and_slides_without_friction_and_holds_with_it(t
     threshold_mm = 1e3 * sim.Health().slip_slide
 
     grippy = model.build(params, model.Variant(mu=0.8))
-    tr, _ = s["fn"](grippy.mjx_model, params, pp, task1.initial_data(grippy, cfg), task1.Task1State.zero())
+    tr, _ = s["fn"](grippy.mjx_model, params, pp, task1.initial_data(grippy, cfg), task1.Task1State.zero(),
+                    sim.Env.quiet())
     held = task1.metrics(jax.tree.map(np.asarray, tr), params)
     assert not held["flipped"] and held["max_over_displacement_m"] > 0.01
     assert held["slide_mm"] < threshold_mm and not held["slipped"]

@@ -111,8 +111,9 @@ def test_task2_moment_budget_is_measured_and_closes(task2_run):
     for k in task2.SCENARIOS:
         m = task2_run.metrics[k]
         bud = m["moment_budget_Nm"]
-        # the arm's moment is the EE force times its height above the frame contact (~l_C)
-        assert bud["arm"] == pytest.approx(m["ee_force_N"] * task2.Params().l_C, rel=0.1), k
+        # the arm's moment is the EE force times its height above the frame contact: l_C, to
+        # where the EE first stuck on the wall (the rotors' lag changes the approach: 6 mm)
+        assert bud["arm"] / m["ee_force_N"] == pytest.approx(task2.Params().l_C, abs=0.01), k
         # the paths are each computed from the engine's forces; at rest they sum to the arm's
         carried = bud["back_thrust"] + bud["gravity"] + bud["tip_friction"] + bud["other"]
         assert carried == pytest.approx(bud["arm"], rel=0.02), k
@@ -155,13 +156,19 @@ def test_fig8_case_follows_eq_7_at_the_thrust_cap(statics_study):
 
 
 def test_task2_steady_torques_match_the_static_arm(task2_run):
-    # In the steady push the arm is static: tau = J^T F + g(q) with the measured force.
+    # In the steady push the arm is static: tau = J^T F + g(q), F the arm's force on the wall
+    # (the EE's normal force and the friction that holds it), averaged over the last 2 s: the
+    # controller reads noisy encoders, so one sample is off by their noise (0.03 N m)
     tr = task2_run.trace["b"]
-    i = -1
-    q = jp.asarray(tr["q_arm"][i])
     a = arm(0.2)
-    _, _, J = fk(a, q)
-    pitch = tr["rpy"][i][1]
-    g_xz = jp.array([G * np.sin(pitch), -G * np.cos(pitch)])
-    expect = J.T @ jp.array([tr["f_ee"][i], 0.0]) + gravity_torque(a, q, g_xz)
-    np.testing.assert_allclose(tr["tau_arm"][i], np.asarray(expect), atol=0.02)
+    err = []
+    for i in range(-int(2.0 * 20), 0):  # task2_run samples at 20 Hz
+        q = jp.asarray(tr["q_arm"][i])
+        _, _, J = fk(a, q)
+        pitch = tr["rpy"][i][1]
+        g_xz = jp.array([G * np.sin(pitch), -G * np.cos(pitch)])
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, np.asarray(tr["qpos"][i][3:7], dtype=np.float64))
+        F = -(R.reshape(3, 3).T @ np.asarray(tr["f_ee_w"][i]))  # the arm on the wall, body frame
+        err.append(np.asarray(tr["tau_arm"][i]) - np.asarray(J.T @ jp.array([F[0], F[2]]) + gravity_torque(a, q, g_xz)))
+    np.testing.assert_allclose(np.mean(err, axis=0), 0.0, atol=0.02)

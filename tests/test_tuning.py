@@ -132,14 +132,14 @@ def test_a_nonfinite_sample_scores_the_penalty_with_a_finite_gradient(tuner, fd_
     # at its last finite state; its loss must be the penalty, and no NaN may reach the gradient
     theta = tuning.theta_of(*POINTS[0])
     clean = tuner.evaluate(theta)
-    mx, pp, d0 = tuner.args
+    mx, pp, d0, env = tuner.args
     g0, cfg, arm = pp
     bad = dataclasses.replace(cfg, f_push=cfg.f_push.at[1].set(jp.nan))
-    tuner.args = (mx, (g0, bad, arm), d0)
+    tuner.args = (mx, (g0, bad, arm), d0, env)
     try:
         loss, g, aux = tuner.value_and_grad(theta)
     finally:
-        tuner.args = (mx, pp, d0)
+        tuner.args = (mx, pp, d0, env)
     assert aux["metrics"]["nonfinite"].tolist() == [False, True]
     assert aux["failed"].tolist() == [False, True]
     assert np.all(np.isfinite(g)) and np.isfinite(loss)
@@ -155,8 +155,8 @@ def test_gains_that_flip_a_sample_score_worse_than_gains_that_flip_none(tuner):
     assert a["failed"].tolist() == [True, False] and b["failed"].tolist() == [False, False]
     assert float(a["loss"]) > float(b["loss"])
     assert float(a["loss"]) == pytest.approx(0.5 * (flip_tuner.penalty + a["terms"]["total"][1]), rel=1e-6)
-    # the rule it replaces (failed samples left out of the mean) preferred the flipping gains
-    assert float(a["terms"]["total"][1]) < float(b["terms"]["total"].mean())
+    # the flip costs more than any term can: no gains that flip a sample can win
+    assert float(a["loss"]) - float(b["loss"]) > 0.4 * flip_tuner.penalty
     loss, g, _ = flip_tuner.value_and_grad(flip)
     assert np.isfinite(loss) and np.all(np.isfinite(g))
 
@@ -199,7 +199,8 @@ def test_tune_job_writes_its_summary_and_figures(tmp_path, tuner):
     # its first loss is the objective of its own draw, not of the tuner's training samples
     theta = tuning.theta_of(*cfg.init)
     own = tuner.on(sweeps.SweepSpec(ranges={"mu": (0.2, 0.8)}, samples=2, duration=13.0))
-    assert s["initial_loss"] == pytest.approx(own.loss(theta), rel=1e-6)
+    # (the gradient's program against the objective's: the same physics, other float rounding)
+    assert s["initial_loss"] == pytest.approx(own.loss(theta), rel=1e-4)
     assert s["initial_loss"] != pytest.approx(tuner.loss(theta), rel=1e-3)
     assert (out / "tune_loss.png").stat().st_size > 0 and (out / "tune_before_after.png").stat().st_size > 0
     with pytest.raises(ValueError, match="another mode"):

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import sys
 
-from aerobull_jax.cli import reproduce, statics, sweep, task1, task2, tune
+from aerobull_jax.cli import energy, gate, reproduce, robust, statics, sweep, task1, task2, tune
 from aerobull_jax.cli.common import EXIT_USAGE, RANGE_UNITS, Parser, UserError
 
-COMMANDS = (statics, task1, task2, sweep, tune, reproduce)
+COMMANDS = (statics, task1, task2, sweep, tune, energy, gate, robust, reproduce)
 
 
 def build_parser() -> Parser:
@@ -34,7 +34,8 @@ def _join_negative_values(argv):
                                                               "--chunk", "--mu", "--duration", "--force",
                                                               "--push-force", "--G0", "--T2", "--l-star",
                                                               "--k-alpha", "--k-alpha-i", "--sample-hz",
-                                                              "--steps", "--eval-samples", "--lr", "--l-rate"}
+                                                              "--steps", "--eval-samples", "--lr", "--l-rate",
+                                                              "--wind-x", "--delay", "--sensor-noise"}
     out, i = [], 0
     while i < len(argv):
         if argv[i] in opts and i + 1 < len(argv) and argv[i + 1].startswith("-") \

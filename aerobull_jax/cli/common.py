@@ -57,8 +57,31 @@ def note(msg):
 
 #: The sweep parameters with a --name LO:HI option, and their units.
 RANGE_UNITS = {"mu": "-", "com_offset_x": "m", "com_offset_y": "m", "plate_mass_error": "kg",
-               "extra_mass": "kg", "y0": "m", "z0": "m"}
+               "extra_mass": "kg", "y0": "m", "z0": "m", "motor_tau": "s", "sensor_noise": "- (1: realistic)",
+               "delay": "control ticks", "gust_sigma": "N", "gust_tau": "s", "wind_x": "N"}
 MASS_RANGES = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
+#: The ranges a training distribution of ``aerobull tune`` may have besides friction.
+TRAIN_RANGES = MASS_RANGES + ("motor_tau", "sensor_noise", "delay", "gust_sigma", "gust_tau", "wind_x")
+
+
+def add_vehicle_options(p):
+    """--ideal and the sensing and wind of one run (Task 1, Task 2)."""
+    p.add_argument("--ideal", action="store_true",
+                   help="the idealized vehicle: no rotor lag, no servo or plate force limits, exact "
+                        "measurements, and an ideal tip load cell for the contact gate")
+    p.add_argument("--sensor-noise", type=finite_float, default=1.0, metavar="S",
+                   help="scale on the documented sensor noise (1, the default: realistic; 0: none)")
+    p.add_argument("--delay", type=integer, default=0, help="measurement delay in control ticks (default 0)")
+    p.add_argument("--gust", type=value_range, default=(0.0, 1.0), metavar="SIGMA[:TAU]",
+                   help="gusts: N of each force component's std, and their correlation time in s (default 0:1)")
+    p.add_argument("--wind-x", type=finite_float, default=0.0, help="mean wind force toward the wall, N")
+    p.add_argument("--seed", type=integer, default=0, help="seed of the noise and the gusts (default 0)")
+
+
+def env_opts(args) -> dict:
+    sigma, tau = args.gust
+    return {"seed": args.seed, "sensor_noise": args.sensor_noise, "delay": args.delay, "gust_sigma": sigma,
+            "gust_tau": tau, "wind_x": args.wind_x}
 
 
 def add_range_options(p, names, help_fmt):

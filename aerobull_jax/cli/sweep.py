@@ -30,6 +30,8 @@ def add(sub):
     p.add_argument("--resume", action="store_true",
                    help="keep the chunks of this same sweep already in OUT/chunks (refused if they "
                         "come from another spec, Params, options or code)")
+    p.add_argument("--ideal", action="store_true",
+                   help="the idealized vehicle (no rotor lag or actuator limits, exact sensing, a load cell)")
     p.add_argument("--out", default="figures/sweep", help="output folder (default: figures/sweep)")
     p.set_defaults(func=main)
 
@@ -85,7 +87,7 @@ def main(args) -> int:
 
     try:
         s = checked(job.run, args.out, spec, params, args.chunk, args.resume,
-                    progress=common.progress_bar("chunks"), on_start=started)
+                    progress=common.progress_bar("chunks"), on_start=started, ideal=args.ideal)
     except KeyboardInterrupt:
         sw = getattr(started, "sweep", None)
         kept = 0 if sw is None else sw.kept_chunks

@@ -1,6 +1,6 @@
 """``aerobull task1``: parse, check, call ``jobs.task1.run``, print."""
 
-from aerobull_jax.cli.common import checked, finite_float
+from aerobull_jax.cli.common import add_vehicle_options, checked, env_opts, finite_float
 
 
 def add(sub):
@@ -22,21 +22,26 @@ def add(sub):
     p.add_argument("--sample-hz", type=finite_float, default=50.0,
                    help="trace sample rate in Hz (default 50; the controller runs at 100)")
     p.add_argument("--video", action="store_true", help="also write task1.gif (needs offscreen GL)")
+    add_vehicle_options(p)
     p.add_argument("--out", default="figures/task1", help="output folder (default: figures/task1)")
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
-    from aerobull_jax.jobs import common
+    from aerobull_jax.jobs import checks, common
     from aerobull_jax.jobs import task1 as job
     from aerobull_jax.params import Params
 
     params = Params()
     checked(job.check, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
             args.engine, args.sample_hz)
+    opts = env_opts(args)
+    checked(checks.seed, opts.pop("seed"))
+    checked(checks.env, **opts)
     checked(common.prepare_out, args.out)
     s = job.run(args.out, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
-                args.engine, args.sample_hz, args.video, progress=common.progress_bar("simulating"))
+                args.engine, args.sample_hz, args.video, progress=common.progress_bar("simulating"),
+                ideal=args.ideal, env_opts=env_opts(args))
     rows = [("l at alpha = 89 deg [m]", "l_at_alpha90_m", "0.25"), ("l* (mean l in Zone 2) [m]", "l_star_m", "0.281"),
             ("alpha in Zone 2 [deg]", "alpha_zone2_deg", "about 90"),
             ("push force in Zone 2 [N]", "push_force_zone2_N", "-"),

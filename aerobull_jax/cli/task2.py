@@ -1,6 +1,6 @@
 """``aerobull task2``: parse, check, call ``jobs.task2.run``, print."""
 
-from aerobull_jax.cli.common import checked, finite_float
+from aerobull_jax.cli.common import add_vehicle_options, checked, env_opts, finite_float
 
 
 def add(sub):
@@ -16,19 +16,24 @@ def add(sub):
     p.add_argument("--mu", type=finite_float, default=0.5, help="wall friction (seed: 0.5)")
     p.add_argument("--sample-hz", type=finite_float, default=50.0, help="trace sample rate in Hz")
     p.add_argument("--video", action="store_true", help="also write task2_a.gif and task2_b.gif")
+    add_vehicle_options(p)
     p.add_argument("--out", default="figures/task2", help="output folder (default: figures/task2)")
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
-    from aerobull_jax.jobs import common
+    from aerobull_jax.jobs import checks, common
     from aerobull_jax.jobs import task2 as job
     from aerobull_jax.params import Params
 
     params = Params()
     checked(job.check, params, args.l_star, args.force, args.mu, args.sample_hz)
+    opts = env_opts(args)
+    checked(checks.seed, opts.pop("seed"))
+    checked(checks.env, **opts)
     checked(common.prepare_out, args.out)
-    s = checked(job.run, args.out, params, args.l_star, args.force, args.mu, args.sample_hz, args.video)
+    s = checked(job.run, args.out, params, args.l_star, args.force, args.mu, args.sample_hz, args.video,
+                args.ideal, env_opts(args))
     print_summary(s)
     print(f"compile {s['compile_s']:.1f} s, run {s['run_s']:.2f} s; wrote {', '.join(s['files'])}, "
           f"summary.json to {args.out}")

@@ -2,7 +2,7 @@
 
 import argparse
 
-from aerobull_jax.cli.common import MASS_RANGES, add_range_options, checked, finite_float, integer
+from aerobull_jax.cli.common import TRAIN_RANGES, add_range_options, checked, finite_float, integer
 
 
 def _dist(text):
@@ -38,7 +38,7 @@ def add(sub):
                                    "summary.json.")
     p.add_argument("--mu-dist", type=_dist, default=(0.2, 0.8), metavar="uniform:LO:HI",
                    help="training distribution of the wall friction (default uniform:0.2:0.8)")
-    add_range_options(p, MASS_RANGES, "uniform range of {k} in {unit} (default: none)")
+    add_range_options(p, TRAIN_RANGES, "uniform range of {k} in {unit} (default: none)")
     p.add_argument("--samples", type=integer, default=16, help="training samples (default 16)")
     p.add_argument("--eval-samples", type=integer, default=64, help="held-out samples (default 64)")
     p.add_argument("--steps", type=integer, default=50, help="adam steps (default 50)")
@@ -58,6 +58,7 @@ def add(sub):
     p.add_argument("--l-rate", type=finite_float, default=None,
                    help="plate speed limit in m/s (default 0.04; it sets the fastest possible settle)")
     p.add_argument("--x64", action="store_true", help="run in float64 (slower; for gradient checks)")
+    p.add_argument("--ideal", action="store_true", help="tune the idealized vehicle (exact sensing, load cell)")
     p.add_argument("--out", default="figures/tune", help="output folder (default: figures/tune)")
     p.set_defaults(func=main)
 
@@ -67,12 +68,13 @@ def main(args) -> int:
     from aerobull_jax.jobs import tune as job
 
     ranges = {"mu": args.mu_dist}
-    for k in MASS_RANGES:
+    for k in TRAIN_RANGES:
         if getattr(args, k) is not None:
             ranges[k] = getattr(args, k)
     cfg = job.TuneConfig(ranges=ranges, samples=args.samples, eval_samples=args.eval_samples, steps=args.steps,
                          lr=args.lr, clip=args.clip, mode=args.mode, solver_grad=args.solver_grad, init=args.init,
-                         seed=args.seed, duration=args.duration, fd_h=args.fd_h, l_rate=args.l_rate, x64=args.x64)
+                         seed=args.seed, duration=args.duration, fd_h=args.fd_h, l_rate=args.l_rate, x64=args.x64,
+                         ideal=args.ideal)
     checked(cfg.check)
     checked(common.prepare_out, args.out)
     if args.x64:  # before any array exists

@@ -13,6 +13,7 @@ from aerobull_jax.control.allocation import allocate
 from aerobull_jax.control.arm import ArmGains
 from aerobull_jax.control.attitude import AttitudeGains, attitude
 from aerobull_jax.control.impedance import ImpedanceGains, impedance
+from aerobull_jax.control.observer import ObserverGains, ObserverState, observe
 from aerobull_jax.control.self_displacement import (SelfDisplacementGains, SelfDisplacementState,
                                                     self_displacement)
 from aerobull_jax.control.types import Measurement, Reference, rate_limit
@@ -28,6 +29,13 @@ class Gains:
     attitude: AttitudeGains = dataclasses.field(default_factory=AttitudeGains)
     sd: SelfDisplacementGains = dataclasses.field(default_factory=SelfDisplacementGains)
     arm: ArmGains = dataclasses.field(default_factory=ArmGains)  # the arm's own, decentralized loop
+    observer: ObserverGains = dataclasses.field(default_factory=ObserverGains)
+    # the contact gate reads an ideal tip load cell (True) or the momentum observer (False, the
+    # seed's vehicle, which has no force sensor)
+    load_cell: jax.Array = dataclasses.field(default_factory=lambda: jp.asarray(False))
+
+    def with_gate(self, load_cell: bool) -> "Gains":
+        return dataclasses.replace(self, load_cell=jp.asarray(bool(load_cell)))
 
     def with_sd(self, k_alpha=None, k_alpha_i=None) -> "Gains":
         sd = self.sd
@@ -45,11 +53,13 @@ class CascadeState:
     e_int: jax.Array  # (3,) rad s, attitude integral
     alpha_ref: jax.Array  # rad, rate-limited servo command
     sd: SelfDisplacementState
+    obs: ObserverState  # the momentum observer of the external force
+    thrust_prev: jax.Array  # (8,) N, the last tick's rotor commands (the observer's input)
 
     @staticmethod
     def zero():
         return CascadeState(z_int=jp.zeros(()), e_int=jp.zeros(3), alpha_ref=jp.zeros(()),
-                            sd=SelfDisplacementState.zero())
+                            sd=SelfDisplacementState.zero(), obs=ObserverState.zero(), thrust_prev=jp.zeros(8))
 
 
 @jax.tree_util.register_dataclass
@@ -58,6 +68,17 @@ class Command:
     thrust: jax.Array  # (8,) N, rotors 1..8
     alpha: jax.Array  # () rad, servo set-point
     l: jax.Array  # () m, plate set-point
+
+
+def contact_gate(gains: Gains, p: Params, meas: Measurement, state: CascadeState):
+    """The measurement the contact gate reads, and the observer's new state.
+
+    With ``gains.load_cell`` the tip's normal force is the load cell's; otherwise it is
+    the momentum observer's estimate (``control.observer``), from what the vehicle knows.
+    """
+    f_obs, obs = observe(gains.observer, p, meas, state.thrust_prev, state.obs)
+    f_n = jp.where(gains.load_cell, meas.f_n, f_obs)
+    return dataclasses.replace(meas, f_n=f_n), dataclasses.replace(state, obs=obs)
 
 
 def cascade(gains: Gains, p: Params, meas: Measurement, ref: Reference, state: CascadeState):
@@ -70,4 +91,5 @@ def cascade(gains: Gains, p: Params, meas: Measurement, ref: Reference, state: C
     alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, p.control_dt)
     l_ref, sd = self_displacement(gains.sd, p, meas, ref, state.sd)
     cmd = Command(thrust=alloc.thrust, alpha=alpha_ref, l=l_ref)
-    return cmd, CascadeState(z_int=z_int, e_int=e_int, alpha_ref=alpha_ref, sd=sd)
+    return cmd, CascadeState(z_int=z_int, e_int=e_int, alpha_ref=alpha_ref, sd=sd, obs=state.obs,
+                             thrust_prev=alloc.thrust)

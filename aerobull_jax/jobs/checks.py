@@ -110,3 +110,36 @@ def statics(G0: float, T2: float):
     if T2 > G0:
         raise ValueError(f"--T2 must not exceed --G0: the r_l where f_c = 0 is T2/G0 = {T2 / G0:.3g}, "
                          f"outside the rotor span r_l in [0, 1]")
+
+
+def env(sensor_noise: float = 1.0, delay: int = 0, gust_sigma: float = 0.0, gust_tau: float = 1.0,
+        wind_x: float = 0.0):
+    """The sensing and wind options of a task (``sim.Env``)."""
+    from aerobull_jax import sensing
+
+    finite("--sensor-noise", sensor_noise)
+    if not 0 <= sensor_noise <= 10:
+        raise ValueError(f"--sensor-noise must be within [0, 10] (1: the documented realistic level), got {sensor_noise:g}")
+    if not isinstance(delay, int) or not 0 <= delay <= sensing.MAX_DELAY:
+        raise ValueError(f"--delay must be a whole number of control ticks in [0, {sensing.MAX_DELAY}], got {delay}")
+    finite("--gust", gust_sigma)
+    if not 0 <= gust_sigma <= 5:
+        raise ValueError(f"--gust sigma must be within [0, 5] N, got {gust_sigma:g}")
+    if not 0.05 <= gust_tau <= 10:
+        raise ValueError(f"--gust tau must be within [0.05, 10] s, got {gust_tau:g}")
+    finite("--wind-x", wind_x)
+    if abs(wind_x) > 5:
+        raise ValueError(f"--wind-x must be within +-5 N, got {wind_x:g}")
+
+
+def make_env(seed: int = 0, sensor_noise: float = 1.0, delay: int = 0, gust_sigma: float = 0.0,
+             gust_tau: float = 1.0, wind_x: float = 0.0, ideal: bool = False):
+    """A checked ``sim.Env``; the ideal vehicle measures exactly."""
+    import jax.numpy as jp
+
+    from aerobull_jax import gusts, sim
+
+    env(sensor_noise, delay, gust_sigma, gust_tau, wind_x)
+    gust = gusts.Gust(sigma=jp.asarray(gust_sigma, dtype=float), tau=jp.asarray(gust_tau, dtype=float),
+                      mean=jp.asarray([wind_x, 0.0, 0.0], dtype=float))
+    return sim.Env.make(seed, noise_scale=0.0 if ideal else sensor_noise, delay=delay, gust=gust)

@@ -22,8 +22,9 @@ PARITY_HZ = 50.0
 def task1_parity(out1: str, params: Params) -> dict:
     """Task 1 on the MuJoCo C engine (float64) against the MJX run in ``out1`` (float32).
 
-    Both run the same jitted controller; the largest differences over the whole
-    run of the plate position l and the base position p.
+    Both run the same jitted controller, sensing and noise (the same keys); the
+    largest differences over the whole run of the plate position l and the base
+    position p.
     """
     import numpy as np
 
@@ -60,6 +61,19 @@ def statics_sim(out: str, params: Params) -> dict:
     common.prepare_out(os.path.join(out, "statics_sim"))
     common.write_summary(os.path.join(out, "statics_sim"), summary)
     return summary
+
+
+def ideal_rows(params: Params):
+    """Task 1 and Task 2 on the idealized vehicle (``Params.ideal()``, exact sensing, a load
+    cell): the summaries REPORT compares the realistic rows with."""
+    from aerobull_jax import model, sim
+    from aerobull_jax.control.cascade import Gains
+    from aerobull_jax.tasks import task1, task2
+
+    ideal, gains, env = params.ideal(), Gains().with_gate(load_cell=True), sim.Env.quiet()
+    r1 = task1.run(ideal, model.Variant(), gains=gains, env=env)
+    r2 = task2.run(ideal, l_star=r1.metrics["l_end_zone2_m"], gains=gains, env=env)
+    return common.jsonable(r1.metrics), common.jsonable(r2.metrics)
 
 
 def reproduce(out: str = "figures", params: Params = Params()) -> dict:
@@ -104,6 +118,7 @@ def reproduce(out: str = "figures", params: Params = Params()) -> dict:
 
     stage("task2", task2)
     stage("statics_sim", lambda: statics_sim(out, params))
+    stage("ideal", lambda: ideal_rows(params))
     frame = os.path.join(out2, "task2_frame.png")
     if os.path.exists(frame) and results.get("task2") and "task2_frame.png" in results["task2"]["files"]:
         shutil.copy(frame, os.path.join(out, "task2_frame.png"))
@@ -111,14 +126,17 @@ def reproduce(out: str = "figures", params: Params = Params()) -> dict:
         os.remove(os.path.join(out, "task2_frame.png"))  # an old image must not pass for this run's
     rows = report.rows(results["statics"], results["task1"], results["task2"], results["parity"],
                        results["statics_sim"], params)
+    moved = report.moved(rows, report.rows(results["statics"], *(results["ideal"] or (None, None)),
+                                           results["parity"], results["statics_sim"], params))
     images = {k: v for k, v in IMAGES.items() if os.path.exists(os.path.join(out, k))
               and _written_now(os.path.join(out, k), t_start)}
     total_s = time.perf_counter() - t_start
-    report.write(os.path.join(out, "REPORT.md"), rows, total_s, images, errors)
+    report.write(os.path.join(out, "REPORT.md"), rows, total_s, images, errors, moved)
     summary = {"statics": results["statics"], "task1": results["task1"], "task2": results["task2"],
                "task1_parity": results["parity"],
                "statics_sim": {k: v for k, v in (results["statics_sim"] or {}).items() if k != "rows"},
                "report": [r._asdict() for r in rows], "all_pass": all(r.passed for r in rows),
+               "moved_from_ideal": moved,
                "errors": errors, "stage_s": times, "wall_s": total_s, "images": images}
     summary = common.jsonable(summary)
     common.write_summary(out, summary)

@@ -25,7 +25,7 @@ def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: i
 
 
 def run(out: str, spec, params: Params = Params(), chunk: int | None = None, resume: bool = False,
-        progress=None, on_start=None) -> dict:
+        progress=None, on_start=None, ideal: bool = False) -> dict:
     """Run a sweep and write sweep.npz, sweep.csv, three figures and summary.json to ``out``.
 
     Every finished chunk is kept in ``out/chunks`` (atomically); ``resume=True``
@@ -36,10 +36,11 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
     """
     from aerobull_jax import plots, sweeps
 
+    params = params.ideal() if ideal else params
     if chunk is not None:
         checks.count("--chunk", chunk)
     common.prepare_out(out)
-    sw = sweeps.Sweep(spec, params, chunk=chunk)
+    sw = sweeps.Sweep(spec, params, chunk=chunk, ideal=ideal)
     if resume:
         sw.check_resume(out)  # StaleChunks before anything is compiled or printed
     if on_start is not None:
@@ -53,6 +54,6 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
              os.path.basename(plots.sweep_lstar_hist(out, res.table, params.l_ideal))]
     write_s = time.perf_counter() - t0
     summary = dict(res.summary, ranges={k: list(v) for k, v in spec.ranges.items()}, grid=spec.grid,
-                   files=files, write_s=write_s, chunk_asked=sw.chunk_asked)
+                   files=files, write_s=write_s, chunk_asked=sw.chunk_asked, ideal=ideal)
     common.write_summary(out, summary)
     return common.jsonable(summary)

@@ -26,7 +26,8 @@ def check(params: Params, mu=0.5, k_alpha=0.05, k_alpha_i=0.085, push_force=10.0
 
 def run(out: str = "figures/task1", params: Params = Params(), mu: float = 0.5, k_alpha: float = 0.05,
         k_alpha_i: float = 0.085, push_force: float = 10.0, duration: float | None = None,
-        engine: str = "mjx", sample_hz: float = 50.0, video: bool = False, progress=None) -> dict:
+        engine: str = "mjx", sample_hz: float = 50.0, video: bool = False, progress=None,
+        ideal: bool = False, env_opts: dict | None = None) -> dict:
     """Run Task 1 once and write task1_alpha_l.png (seed Fig. 9), task1_trace.npz and summary.json.
 
     ``engine`` is "mjx" (jitted ``lax.scan``) or "c" (the MuJoCo C engine, float64,
@@ -40,17 +41,20 @@ def run(out: str = "figures/task1", params: Params = Params(), mu: float = 0.5, 
     from aerobull_jax.tasks import task1
 
     check(params, mu, k_alpha, k_alpha_i, push_force, duration, engine, sample_hz)
+    env_opts = dict(env_opts or {})
+    env = checks.make_env(ideal=ideal, **env_opts)
+    params = params.ideal() if ideal else params
     common.prepare_out(out)
     cfg = task1.Task1Config().replace(f_push=push_force)
     duration = cfg.duration if duration is None else duration
     variant = model.Variant(mu=mu)
-    gains = Gains().with_sd(k_alpha, k_alpha_i)
+    gains = Gains().with_sd(k_alpha, k_alpha_i).with_gate(load_cell=ideal)
     common.log(f"task 1 on {engine}: mu = {mu:g}, k_alpha = {k_alpha:g} m/rad, k_alpha_i = {k_alpha_i:g} "
                f"m/(rad s), {duration:g} s simulated")
     if engine == "mjx":
         common.log("compiling the MJX rollout (about 10 s on a CPU)...")
     res = task1.run(params, variant, gains, cfg, duration=duration, engine=engine, sample_hz=sample_hz,
-                    progress=progress)
+                    progress=progress, env=env)
     trace = res.trace
     np.savez_compressed(os.path.join(out, "task1_trace.npz"), **trace)
     fig = plots.task1_alpha_l(out, trace, task1.zones(trace), res.metrics,
@@ -61,6 +65,7 @@ def run(out: str = "figures/task1", params: Params = Params(), mu: float = 0.5, 
         if v:
             files.append(v)
     summary = dict(res.metrics, mu=mu, k_alpha=k_alpha, k_alpha_i=k_alpha_i, push_force_N=push_force,
+                   ideal=ideal, env=env_opts, motor_tau_s=params.motor_tau,
                    duration_s=duration, engine=engine, compile_s=res.compile_s, run_s=res.run_s,
                    L_m=params.L, l_ideal_m=params.l_ideal, stroke_m=params.stroke, files=files)
     summary = common.jsonable(summary)

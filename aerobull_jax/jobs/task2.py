@@ -24,7 +24,7 @@ def check(params: Params, l_star=None, force=5.0, mu=0.5, sample_hz=50.0):
                              f"scenario (a) reach the wall only from there; got {l_star:g}")
 
 
-def identify_l_star(params: Params = Params(), mu: float = 0.5) -> float:
+def identify_l_star(params: Params = Params(), mu: float = 0.5, env=None, gains=None) -> float:
     """m, where Task 1's self-displacement settles (the seed's calibration step for Task 2).
 
     ``ValueError`` if Task 1 does not reach alpha = 90 deg or flips.
@@ -32,7 +32,7 @@ def identify_l_star(params: Params = Params(), mu: float = 0.5) -> float:
     from aerobull_jax import model
     from aerobull_jax.tasks import task1
 
-    run = task1.run(params, model.Variant(mu=mu))
+    run = task1.run(params, model.Variant(mu=mu), gains=gains, env=env)
     m = run.metrics
     if not m["zone2_reached"] or m["flipped"]:
         raise ValueError("Task 1 did not settle at alpha = 90 deg with these settings; give --l-star")
@@ -40,7 +40,8 @@ def identify_l_star(params: Params = Params(), mu: float = 0.5) -> float:
 
 
 def run(out: str = "figures/task2", params: Params = Params(), l_star: float | None = None,
-        force: float = 5.0, mu: float = 0.5, sample_hz: float = 50.0, video: bool = False) -> dict:
+        force: float = 5.0, mu: float = 0.5, sample_hz: float = 50.0, video: bool = False,
+        ideal: bool = False, env_opts: dict | None = None) -> dict:
     """Run both scenarios of Task 2 in one vmapped rollout and write their files.
 
     Without ``l_star``, Task 1's self-displacement identifies it first. Writes
@@ -56,15 +57,21 @@ def run(out: str = "figures/task2", params: Params = Params(), l_star: float | N
     from aerobull_jax.tasks import task2
 
     check(params, l_star, force, mu, sample_hz)
+    from aerobull_jax.control.cascade import Gains
+
+    env_opts = dict(env_opts or {})
+    env = checks.make_env(ideal=ideal, **env_opts)
+    params = params.ideal() if ideal else params
+    gains = Gains().with_gate(load_cell=ideal)
     common.prepare_out(out)
     if l_star is None:
         common.log("no --l-star: running Task 1's self-displacement to identify it...")
-        l_star = identify_l_star(params, mu)
+        l_star = identify_l_star(params, mu, env=env, gains=gains)
         check(params, l_star, force, mu, sample_hz)
         common.log(f"Task 1: the plate settled at l* = {l_star:.4f} m")
     common.log(f"task 2: both scenarios in one vmapped MJX rollout, l* = {l_star:.4f} m, arm force "
                f"{force:g} N; compiling (about 15 s on a CPU)...")
-    res = task2.run(params, l_star=l_star, f_arm=force, mu=mu, sample_hz=sample_hz)
+    res = task2.run(params, l_star=l_star, f_arm=force, mu=mu, sample_hz=sample_hz, env=env, gains=gains)
     np.savez_compressed(os.path.join(out, "task2_trace.npz"),
                         **{f"{k}_{f}": v for k, tr in res.trace.items() for f, v in tr.items()})
     files = [os.path.basename(plots.task2_joint_torques(out, res.trace, task2.PUSH, res.metrics)),
@@ -79,7 +86,8 @@ def run(out: str = "figures/task2", params: Params = Params(), l_star: float | N
             v = common.video(out, f"task2_{k}.gif", model.build(params, sc[k][0]), res.trace[k])
             if v:
                 files.append(v)
-    summary = dict(res.metrics, l_star_m=l_star, force_N=force, mu=mu, compile_s=res.compile_s,
+    summary = dict(res.metrics, l_star_m=l_star, force_N=force, mu=mu, ideal=ideal, env=env_opts,
+                   compile_s=res.compile_s,
                    run_s=res.run_s, files=files)
     summary = common.jsonable(summary)
     common.write_summary(out, summary)

@@ -31,6 +31,7 @@ class TuneConfig:
     fd_h: float = 1e-2  # finite-difference step in log-gain
     l_rate: float | None = None  # m/s, plate speed limit (default Params.l_rate)
     x64: bool = False  # the dtype actually used is the process's (jax_enable_x64)
+    ideal: bool = False  # the idealized vehicle (Params.ideal(), exact sensing, a load cell)
 
     def check(self):
         checks.count("--samples", self.samples)
@@ -56,6 +57,8 @@ class TuneConfig:
         from aerobull_jax import sweeps
 
         sweeps.SweepSpec(ranges=dict(self.ranges), samples=self.samples, seed=self.seed, duration=self.duration)
+        if self.ideal and "motor_tau" in self.ranges:
+            raise ValueError("--motor-tau cannot be trained on the ideal vehicle (its rotors have no lag)")
 
     def params(self) -> Params:
         return Params() if self.l_rate is None else Params(l_rate=self.l_rate)
@@ -72,8 +75,8 @@ def run(out: str = "figures/tune", cfg: TuneConfig = TuneConfig(), progress=None
     forward rollout, and the implicit derivative's validity counts.
 
     ``tuner``, if given, is a ``tuning.Tuner`` already compiled for the same shapes (as
-    many training samples, as long, the same varied model fields, mode, solver derivative
-    and Params): its programs run this config's samples (``Tuner.on``), with no compile.
+    many training samples, as long, the same varied model fields, mode, solver derivative,
+    Params and vehicle): its programs run this config's samples (``Tuner.on``), with no compile.
     """
     import numpy as np
 
@@ -84,15 +87,16 @@ def run(out: str = "figures/tune", cfg: TuneConfig = TuneConfig(), progress=None
     train = sweeps.SweepSpec(ranges=dict(cfg.ranges), samples=cfg.samples, seed=cfg.seed, duration=cfg.duration)
     held_out = sweeps.SweepSpec(ranges=dict(cfg.ranges), samples=cfg.eval_samples,
                                 seed=cfg.seed + 1_000_003, duration=cfg.duration)
-    if tuner is not None and (tuner.mode, tuner.solver_grad, tuner.params) != (cfg.mode, cfg.solver_grad, params):
-        raise ValueError("the tuner was built for another mode, solver derivative or Params")
+    if tuner is not None and ((tuner.mode, tuner.solver_grad, tuner.params, tuner.ideal)
+                              != (cfg.mode, cfg.solver_grad, params, cfg.ideal)):
+        raise ValueError("the tuner was built for another mode, solver derivative, Params or vehicle")
     common.prepare_out(out)
     theta0 = tuning.theta_of(*cfg.init)
     common.log(f"tune ({cfg.mode}, {cfg.solver_grad} solver derivative): {cfg.samples} training samples "
                f"over {', '.join(cfg.ranges)}, {cfg.steps} adam steps; compiling the objective and "
                f"its gradient...")
     if tuner is None:
-        tuner = tuning.Tuner(train, params, mode=cfg.mode, solver_grad=cfg.solver_grad)
+        tuner = tuning.Tuner(train, params, mode=cfg.mode, solver_grad=cfg.solver_grad, ideal=cfg.ideal)
     else:
         tuner = tuner.on(train)
     t0 = time.perf_counter()
@@ -110,7 +114,7 @@ def run(out: str = "figures/tune", cfg: TuneConfig = TuneConfig(), progress=None
     # the held-out samples and the figure's runs reuse the objective's compiled program
     (before, _), (after, _) = (tuner.run_spec(held_out, g) for g in (initial, tuned))
     # Only the one-iteration physics differs from the sweeps' (the implicit step's is mjx.step's).
-    change = tuning.physics_change(train, params, initial) if tuner.iterations == 1 else None
+    change = tuning.physics_change(train, params, initial, ideal=cfg.ideal) if tuner.iterations == 1 else None
     lo, hi = cfg.ranges.get("mu", (0.5, 0.5))
     mus = (lo, 0.5 * (lo + hi), hi)
     figure = sweeps.SweepSpec(table={"mu": list(mus)}, duration=cfg.duration)
@@ -120,7 +124,7 @@ def run(out: str = "figures/tune", cfg: TuneConfig = TuneConfig(), progress=None
              os.path.basename(plots.tune_before_after(out, fig_traces, initial, tuned))]
     med = lambda x: float(np.nanmedian(x)) if np.isfinite(x).any() else None  # noqa: E731
     summary = {
-        "mode": cfg.mode, "solver_grad": cfg.solver_grad,
+        "mode": cfg.mode, "solver_grad": cfg.solver_grad, "ideal": cfg.ideal,
         "solver_iterations": int(tuner.sweep.base.mj_model.opt.iterations),
         "dtype": str(tuner.args[2].qpos.dtype),
         "initial_gains": initial, "tuned_gains": tuned,

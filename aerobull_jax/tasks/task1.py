@@ -23,7 +23,7 @@ from aerobull_jax._mjx import mjx
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim
 from aerobull_jax.control.arm import ArmModel, ArmReference, arm_control
-from aerobull_jax.control.cascade import CascadeState, Gains, cascade
+from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_gate
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
 
@@ -159,10 +159,12 @@ def make_policy(idx: model_mod.Index, nu: int):
 
     def policy(pp, p: Params, t, meas: Measurement, st: Task1State):
         gains, cfg, arm = pp
-        ref, st = reference(cfg, gains, p, t, meas, st)
+        meas, cst = contact_gate(gains, p, meas, st.cascade)  # f_n: load cell or observer
+        ref, st = reference(cfg, gains, p, t, meas, dataclasses.replace(st, cascade=cst))
         cmd, cst = cascade(gains, p, meas, ref, st.cascade)
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, stow_reference(p))
         info = dict(phase=st.phase, expect_contact=st.phase >= SELF_DISPLACE, scored=st.phase == SELF_DISPLACE,
+                    f_gate=meas.f_n,
                     alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
         return ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
@@ -203,8 +205,15 @@ def zones(trace) -> dict:
 
 
 #: Trace fields that ``metrics_jax`` reads; a sweep records only these.
-METRIC_FIELDS = ("t", "alpha", "l", "phase", "f_n", "flipped", "slipped", "contact_lost", "nonfinite", "slide", "travel",
-                 "solver_unconverged", "solver_active_changes")
+METRIC_FIELDS = ("t", "alpha", "l", "phase", "f_n", "f_gate", "flipped", "slipped", "contact_lost", "nonfinite",
+                 "slide", "travel", "solver_unconverged", "solver_active_changes", "energy", "phase_time")
+GATE_N = 2.0  # N, the contact gate's force (SelfDisplacementGains.f_contact's default)
+NO_CONTACT_N = 0.5  # N, below it the tip does not touch (sim.Health.f_contact)
+#: s: a gate reading counts as a false trigger only with no contact this close before or
+#: after it. At first contact the tip bounces (a 27 N spike, then 0.3 N) while the observer,
+#: which integrated the impact, reads the push; and a sampled trace can miss an impact the
+#: observer saw between two samples. Neither is a trigger in free air.
+QUIET_S = 0.2
 SETTLED_DEG = 88.0  # deg: alpha within 2 deg of 90 counts as reached (rise) and settled
 SETTLE_BAND = 0.02  # -: l within 2 % of its travel of the final l counts as settled
 SETTLE_BAND_MIN = 0.001  # m: the band of a plate that hardly moved
@@ -273,6 +282,26 @@ def metrics_jax(trace, p: Params) -> dict:
     out["travel_mm"] = 1e3 * trace["travel"][-1][SELF_DISPLACE]
     for k in ("solver_unconverged", "solver_active_changes"):  # counted with the implicit derivative
         out[k] = trace[k][-1] if k in trace else jp.zeros((), jp.int32)
+    # the contact gate (a load cell or the momentum observer): how long after the tip's true
+    # force first passes the gate's 2 N self-displacement starts, and how long the gate read
+    # more than 2 N with no contact within QUIET_S of it (a false trigger)
+    if "f_gate" in trace:
+        dt = t[1] - t[0] if n > 1 else 0.0
+        true_on = trace["f_n"] > GATE_N
+        t_true = jp.where(true_on.any(), t[jp.argmax(true_on)], nan)
+        out["gate_delay_s"] = jp.where(sd.any() & true_on.any(), t_sd0 - t_true, nan)
+        # the last contact at or before each sample, and the next one at or after it
+        touch = trace["f_n"] >= NO_CONTACT_N
+        last = jax.lax.cummax(jp.where(touch, t, -jp.inf))
+        nxt = -jax.lax.cummax(jp.where(touch, -t, -jp.inf), reverse=True)
+        near = (t - last <= QUIET_S) | (nxt - t <= QUIET_S)
+        out["false_gate_s"] = dt * jp.sum((trace["f_gate"] > GATE_N) & ~near)
+    if "energy" in trace:
+        e, T = trace["energy"][-1], trace["phase_time"][-1]
+        out["power_press_W"] = jp.where(T[PRESS] > 0, e[PRESS] / jp.maximum(T[PRESS], 1e-9), nan)
+        out["power_sd_W"] = jp.where(T[SELF_DISPLACE] > 0, e[SELF_DISPLACE] / jp.maximum(T[SELF_DISPLACE], 1e-9), nan)
+        out["energy_sd_J"] = e[SELF_DISPLACE]
+        out["energy_J"] = jp.sum(e)
     out["d_star_m"] = p.m_S / p.m * out["l_star_m"]
     return out
 
@@ -295,11 +324,15 @@ class Task1Run:
 
 def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Variant(),
         gains: Gains | None = None, cfg: Task1Config | None = None, duration: float | None = None,
-        engine: str = "mjx", sample_hz: float = 50.0, progress=None) -> Task1Run:
+        engine: str = "mjx", sample_hz: float = 50.0, progress=None, env: sim.Env | None = None) -> Task1Run:
     """Run Task 1 once, on MJX (jitted scan) or on the MuJoCo C engine.
 
-    ``progress(done, total)``, if given, is called as trace samples complete.
+    The defaults are the realistic vehicle: ``Params()`` (rotor lag, servo and plate
+    limits), ``sim.Env.make()`` (sensor noise at its documented level, seed 0) and
+    ``Gains()`` (the contact gate reads the momentum observer). ``progress(done,
+    total)``, if given, is called as trace samples complete.
     """
+    env = sim.Env.make() if env is None else env
     gains = Gains() if gains is None else gains
     cfg = Task1Config() if cfg is None else cfg
     duration = cfg.duration if duration is None else float(duration)
@@ -311,7 +344,7 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
         t0 = time.perf_counter()
         trace = sim.rollout_c(built, policy, params, pp, initial_qpos(built, cfg, params),
                               np.zeros(built.mj_model.nv), Task1State.zero(), n_samples,
-                              ticks_per_sample, progress=progress)
+                              ticks_per_sample, progress=progress, env=env)
         run_s = time.perf_counter() - t0
         return Task1Run(trace, metrics(trace, params), 0.0, run_s, "c")
     if engine != "mjx":
@@ -320,5 +353,5 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
     rollout = jax.jit(sim.make_rollout(built, policy, n_samples, ticks_per_sample, progress=hook))
     d0 = initial_data(built, cfg, params)
     (trace, _), compile_s, run_s = sim.compile_and_run(rollout, built.mjx_model, params, pp, d0,
-                                                       Task1State.zero())
+                                                       Task1State.zero(), env)
     return Task1Run(trace, metrics(trace, params), compile_s, run_s, "mjx")

@@ -26,7 +26,7 @@ import numpy as np
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim, statics
 from aerobull_jax.control.arm import ArmModel, ArmReference, arm_control, ik
-from aerobull_jax.control.cascade import CascadeState, Gains, cascade
+from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_gate
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
 from aerobull_jax.tasks import task1
@@ -140,11 +140,12 @@ def make_policy(idx: model_mod.Index, nu: int):
 
     def policy(pp, p: Params, t, meas: Measurement, st: Task2State):
         gains, cfg, arm = pp
-        ref, st = reference(cfg, gains, p, t, meas, st)
+        meas, cst = contact_gate(gains, p, meas, st.cascade)  # f_n: load cell or observer
+        ref, st = reference(cfg, gains, p, t, meas, dataclasses.replace(st, cascade=cst))
         cmd, cst = cascade(gains, p, meas, ref, st.cascade)  # the arm is a disturbance to it
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R,
                           arm_reference(cfg, p, arm, t, meas, st))
-        info = dict(phase=st.phase, expect_contact=st.phase >= DISPLACE, scored=st.phase == PUSH,
+        info = dict(phase=st.phase, expect_contact=st.phase >= DISPLACE, scored=st.phase == PUSH, f_gate=meas.f_n,
                     alpha_ref=cmd.alpha,
                     l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
         return task1.ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
@@ -327,8 +328,9 @@ def scenarios(params: Params, l_star: float, mu: float = 0.5):
 
 
 def run(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu: float = 0.5,
-        gains: Gains | None = None, sample_hz: float = 50.0) -> Task2Run:
-    """Both scenarios in one vmapped MJX rollout."""
+        gains: Gains | None = None, sample_hz: float = 50.0, env: sim.Env | None = None) -> Task2Run:
+    """Both scenarios in one vmapped MJX rollout (``env``: as in ``task1.run``; both share it)."""
+    env = sim.Env.make() if env is None else env
     gains = Gains() if gains is None else gains
     sc = scenarios(params, l_star, mu)
     builts = {k: model_mod.build(params, v) for k, (v, _) in sc.items()}
@@ -337,12 +339,12 @@ def run(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu
     ticks, n = sim.sampling(params, cfgs["a"].duration, sample_hz)
     policy = make_policy(b0.idx, b0.mj_model.nu)
     rollout = sim.make_rollout(b0, policy, n, ticks)
-    batched = jax.jit(jax.vmap(rollout, in_axes=(0, None, 0, 0, None)))
+    batched = jax.jit(jax.vmap(rollout, in_axes=(0, None, 0, 0, None, None)))
     stack = lambda xs: jax.tree.map(lambda *a: jp.stack(a), *xs)  # noqa: E731
     mx = model_mod.stack_models([builts[k].mjx_model for k in SCENARIOS])
     pp = stack([(gains, cfgs[k], task1.arm_model(params, sc[k][0])) for k in SCENARIOS])
     d0 = stack([task1.initial_data(builts[k], cfgs[k].flight, params) for k in SCENARIOS])
-    (trace, _), compile_s, run_s = sim.compile_and_run(batched, mx, params, pp, d0, Task2State.zero())
+    (trace, _), compile_s, run_s = sim.compile_and_run(batched, mx, params, pp, d0, Task2State.zero(), env)
     traces = {k: jax.tree.map(lambda x: x[i], trace) for i, k in enumerate(SCENARIOS)}
     mets = {k: metrics(traces[k], params, builts[k], float(cfgs[k].l_C)) for k in SCENARIOS}
     return Task2Run(traces, mets, compile_s, run_s, l_star)
@@ -466,11 +468,12 @@ def statics_study(params: Params = Params(), f_C1s=FIG8_F_C1, l_Cs=FIG8_L_C, T2:
     cases.append(({"kind": "check", "l_C_m": 0.05, "f_C1_set_N": 5.0, "T2_cap_N": None}, cfg))
     ticks, n = sim.sampling(params, cases[0][1].duration, sample_hz)
     rollout = sim.make_rollout(built, make_policy(built.idx, built.mj_model.nu), n, ticks)
-    batched = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, None, None)))
+    batched = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, None, None, None)))
     pp = jax.tree.map(lambda *a: jp.stack(a), *[(gains, c, arm) for _, c in cases])
     d0 = task1.initial_data(built, base.flight, params)
+    # a statics check: the realistic actuators, but exact sensing in still air
     (trace, _), compile_s, run_s = sim.compile_and_run(batched, built.mjx_model, params, pp, d0,
-                                                       Task2State.zero())
+                                                       Task2State.zero(), sim.Env.quiet())
     rows = []
     for i, (info, _) in enumerate(cases):
         tr = jax.tree.map(lambda x: x[i], trace)
