@@ -166,7 +166,8 @@ def _rotor_pos(p: Params, i: int):
 
 def build_spec(params: Params = Params(), variant: Variant = Variant(),
                iterations: int | None = None, ls_iterations: int | None = None,
-               floor_contacts: bool = False, tolerance: float | None = None) -> mujoco.MjSpec:
+               floor_contacts: bool = False, tolerance: float | None = None,
+               wall_contacts: bool = True) -> mujoco.MjSpec:
     """The vehicle and world for ``params``, with ``variant``'s errors applied.
 
     ``floor_contacts`` keeps the four foot/floor pairs of the MJCF. Every task
@@ -179,6 +180,11 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     spec = mujoco.MjSpec.from_string(_xml_text())
     if not floor_contacts:
         for name in FLOOR_PAIRS:
+            spec.delete(spec.pair(name))
+    # a free-flight model (``wall_contacts=False``, the probe's replay): nothing can touch the
+    # wall, so its two pairs would only be collision work on every step
+    if not wall_contacts:
+        for name in WALL_PAIRS:
             spec.delete(spec.pair(name))
     spec.option.timestep = p.dt
     if iterations is not None:
@@ -269,13 +275,13 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     # friction[1] is the vertical one. A pyramidal cone with one coefficient at 0 is
     # degenerate; MuJoCo's floor for it is mjMINMU = 1e-5, a force of 1e-4 N per 10 N.
     mu_z = v.mu if v.mu_z < 0 else max(v.mu_z, MU_MIN)
-    for name in WALL_PAIRS:
+    for name in WALL_PAIRS if wall_contacts else ():
         spec.pair(name).friction = [v.mu, mu_z, 0.005, 0.0001, 0.0001]
     # mu = 0 is a frictionless contact, condim 1. A pyramidal cone with mu = 0 is
     # degenerate: MJX then loses the contact, and the C engine silently floors mu.
     # A condim-1 model has fewer constraint rows, so it cannot be stacked in
     # one batch with models that have friction.
-    if v.mu == 0:
+    if v.mu == 0 and wall_contacts:
         for name in WALL_PAIRS:
             spec.pair(name).condim = 1
     return spec
@@ -346,9 +352,9 @@ class Built:
 
 def build(params: Params = Params(), variant: Variant = Variant(), *,
           iterations: int | None = None, ls_iterations: int | None = None,
-          floor_contacts: bool = False, tolerance: float | None = None) -> Built:
+          floor_contacts: bool = False, tolerance: float | None = None, wall_contacts: bool = True) -> Built:
     """Compile a variant with MuJoCo and put it on the JAX device (see ``build_spec``)."""
-    spec = build_spec(params, variant, iterations, ls_iterations, floor_contacts, tolerance)
+    spec = build_spec(params, variant, iterations, ls_iterations, floor_contacts, tolerance, wall_contacts)
     mj_model = spec.compile()
     return Built(mj_model, mjx.put_model(mj_model), index(mj_model))
 

@@ -331,3 +331,81 @@ def gate_noise(out_dir, rows):
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
     return _save(fig, os.path.join(out_dir, "gate.png"))
+
+
+def probe_trace(out_dir, trace):
+    """The probe: altitude, plate, pitch and roll, and the front/back thrust difference."""
+    t = trace["t"]
+    th = trace["thrust"]
+    fig, ax = plt.subplots(4, 1, figsize=(6.0, 6.4), sharex=True)
+    ax[0].plot(t, trace["meas_p"][:, 2], lw=0.6, color="0.6", label="measured")
+    ax[0].plot(t, trace["p"][:, 2], label="true")
+    ax[0].set_ylabel("z [m]")
+    ax[0].legend(fontsize=8)
+    ax[1].plot(t, trace["l"], label="l")
+    ax[1].plot(t, trace["l_ref"], ls="--", label="command")
+    ax[1].set_ylabel("plate l [m]")
+    ax[1].legend(fontsize=8)
+    ax[2].plot(t, np.degrees(trace["meas_rpy"][:, 1]), lw=0.6, color="0.6")
+    ax[2].plot(t, np.degrees(trace["rpy"][:, 1]), label="pitch")
+    ax[2].plot(t, np.degrees(trace["rpy"][:, 0]), label="roll")
+    ax[2].set_ylabel("angle [deg]")
+    ax[2].legend(fontsize=8)
+    front, back = th[:, [0, 1, 5, 6]].sum(axis=1), th[:, [2, 3, 4, 7]].sum(axis=1)
+    ax[3].plot(t, front - back, label="front - back")
+    ax[3].plot(t, th.sum(axis=1) - th.sum(axis=1).mean(), label="total - mean")
+    ax[3].set_ylabel("thrust cmd [N]")
+    ax[3].set_xlabel("t [s]")
+    ax[3].legend(fontsize=8)
+    for a in ax:
+        a.grid(alpha=0.3)
+    ax[0].set_title("probe: free flight, plate out and home")
+    return _save(fig, os.path.join(out_dir, "probe.png"))
+
+
+def identify_fit(out_dir, ident):
+    """The measured channels and the closed loop re-run at the estimate, overlaid."""
+    from aerobull_jax import identify as idm
+
+    names = idm.CHANNEL_NAMES
+    t, meas, fit = ident.t, ident.meas, ident.fitted
+    col = {n: i for i, n in enumerate(names)}
+    th = slice(col["thrust[0]"], col["thrust[0]"] + 8)
+    front, back = [col[f"thrust[{i}]"] for i in (0, 1, 5, 6)], [col[f"thrust[{i}]"] for i in (2, 3, 4, 7)]
+    panels = [("z [m]", meas[:, col["meas_p[2]"]], fit[:, col["meas_p[2]"]]),
+              ("pitch [deg]", np.degrees(meas[:, col["meas_rpy[1]"]]), np.degrees(fit[:, col["meas_rpy[1]"]])),
+              ("roll [deg]", np.degrees(meas[:, col["meas_rpy[0]"]]), np.degrees(fit[:, col["meas_rpy[0]"]])),
+              ("front - back thrust [N]", meas[:, front].sum(1) - meas[:, back].sum(1),
+               fit[:, front].sum(1) - fit[:, back].sum(1)),
+              ("total thrust [N]", meas[:, th].sum(1), fit[:, th].sum(1))]
+    fig, ax = plt.subplots(len(panels), 1, figsize=(6.0, 7.6), sharex=True)
+    for a, (label, m, f) in zip(ax, panels):
+        a.plot(t, m, lw=0.7, color="0.55", label="measured")
+        a.plot(t, f, lw=1.2, color="C3", label="re-run at the estimate")
+        a.set_ylabel(label, fontsize=8)
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=8)
+    ax[-1].set_xlabel("t [s]")
+    est = ", ".join(f"{k} {v:.4g}" for k, v in ident.estimates.items() if v is not None)
+    ax[0].set_title("identify: " + est, fontsize=8)
+    return _save(fig, os.path.join(out_dir, "identify_fit.png"))
+
+
+def sweep_sensitivities(out_dir, table):
+    """The forward-mode sensitivities of l*, l at 89 deg and the over-displacement against mu."""
+    from aerobull_jax import sweeps
+    from aerobull_jax.tasks import task1
+
+    mu = np.asarray(table["mu"])
+    units = {"mu": "-", "com_offset_x": "m", "com_offset_y": "m"}
+    fig, ax = plt.subplots(len(task1.SENS_METRICS), len(sweeps.SENS_PARAMS), figsize=(9.0, 7.0), sharex=True)
+    for a, m in enumerate(task1.SENS_METRICS):
+        for b, q in enumerate(sweeps.SENS_PARAMS):
+            y = np.asarray(table[f"d_{m}_d_{q}"])
+            ax[a, b].scatter(mu, y, s=8)
+            ax[a, b].axhline(0, color="0.6", lw=0.8)
+            ax[a, b].set_title(f"d {m} / d {q} [m/{units[q]}]", fontsize=8)
+            ax[a, b].grid(alpha=0.3)
+    for b in range(len(sweeps.SENS_PARAMS)):
+        ax[-1, b].set_xlabel(r"wall friction $\mu$")
+    return _save(fig, os.path.join(out_dir, "sweep_sensitivities.png"))

@@ -108,7 +108,10 @@ WALL_CONTACTS = (("tip", "wall"), ("ee", "wall"))
 
 
 def contact_slots(built: Built) -> tuple:
-    """Indices of the tip/wall and ee/wall contacts among mjx.Data's (fixed) contacts."""
+    """Indices of the tip/wall and ee/wall contacts among mjx.Data's (fixed) contacts; (None,
+    None) for a free-flight model without wall pairs (``model.build(wall_contacts=False)``)."""
+    if built.idx.tip_pair < 0:
+        return None, None
     d = jax.jit(mjx.forward)(built.mjx_model, mjx.make_data(built.mjx_model))
     m = built.mj_model
     geoms = [set(g.tolist()) for g in np.asarray(d._impl.contact.geom)]
@@ -132,8 +135,11 @@ def wall_force_mjx(d: mjx.Data, slot: int, dim: int = 3):
     """Wall force on the geom of contact ``slot`` (world axes, N).
 
     ``dim`` is the contact's condim (static): 3 is a pyramidal cone of 4 rows,
-    decoded into normal and friction forces; 1 is a frictionless contact of one row.
+    decoded into normal and friction forces; 1 is a frictionless contact of one row. A slot
+    of None (no wall pairs) has no force.
     """
+    if slot is None:
+        return jp.zeros(3, d.qpos.dtype)
     c = d._impl.contact
     addr = jp.maximum(c.efc_address[slot], 0)
     if dim == 1:
@@ -149,7 +155,7 @@ def wall_force_mjx(d: mjx.Data, slot: int, dim: int = 3):
 def contact_dims(built: Built) -> tuple:
     """condim of the tip/wall and ee/wall pairs (static): 3, or 1 for a frictionless wall."""
     m = built.mj_model
-    return tuple(int(m.pair_dim[p]) for p in (built.idx.tip_pair, built.idx.ee_pair))
+    return tuple(int(m.pair_dim[p]) if p >= 0 else 0 for p in (built.idx.tip_pair, built.idx.ee_pair))
 
 
 def wall_forces_c(m: mujoco.MjModel, d: mujoco.MjData, pairs) -> tuple:
@@ -265,8 +271,12 @@ def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Meas
 
 
 # ----------------------------------------------------------------------------- the trace
+#: What the flight computer logged: its sensors' readings (noisy, before any delay), the
+#: channels an identification fits (``identify``). The other fields are the true state.
+MEASURED_FIELDS = ("meas_p", "meas_rpy", "meas_v", "meas_omega", "meas_alpha", "meas_l")
 TRACE_FIELDS = ("t", "p", "rpy", "v", "alpha", "alpha_ref", "l", "l_ref", "d", "f_n", "f_t",
                 "f_ee", "f_gate", "f_tip_w", "f_ee_w", "act_force", "q_arm", "tau_arm", "thrust", "phase", "qpos",
+                "ctrl", *MEASURED_FIELDS,
                 "flipped", "slipped", "contact_lost", "nonfinite", "slide", "slide_scored", "travel",
                 "solver_unconverged", "solver_active_changes", "energy", "phase_time")
 
@@ -280,13 +290,17 @@ def rpy(R):
 
 
 def sample(p: Params, t, meas: Measurement, tip_force, ee_force, act_force, info, flags: Flags,
-           qpos) -> dict:
-    """One trace record. ``f_t`` is the tip friction along the wall (y, z), in N;
+           qpos, seen: Measurement, ctrl) -> dict:
+    """One trace record. ``meas`` is the true state; ``seen`` what the sensors read (the
+    ``meas_*`` fields), and ``ctrl`` the actuator controls sent this tick (MuJoCo's ``ctrl``:
+    an open-loop replay needs them). ``f_t`` is the tip friction along the wall (y, z), in N;
     ``f_tip_w`` and ``f_ee_w`` are the wall's whole forces on the tip and the end
     effector (world axes, N), and ``act_force`` the engine's actuator forces (N or
     N m, MuJoCo's ``actuator_force``), for force and moment budgets; ``qpos`` is
     kept so that a run can be replayed (rendered) afterwards."""
-    return dict(qpos=qpos, f_tip_w=tip_force, f_ee_w=ee_force, act_force=act_force,
+    return dict(qpos=qpos, f_tip_w=tip_force, f_ee_w=ee_force, act_force=act_force, ctrl=ctrl,
+        meas_p=seen.p, meas_rpy=jax.lax.stop_gradient(rpy(seen.R)), meas_v=seen.v, meas_omega=seen.omega,
+        meas_alpha=seen.alpha, meas_l=seen.l,
         t=t, p=meas.p, rpy=jax.lax.stop_gradient(rpy(meas.R)), v=meas.v, alpha=meas.alpha,
         alpha_ref=info["alpha_ref"], l=meas.l, l_ref=info["l_ref"], d=p.m_S / p.m * meas.l,
         f_n=meas.f_n, f_t=tip_force[1:], f_ee=meas.f_ee, q_arm=meas.q_arm,
@@ -311,19 +325,19 @@ def sampling(p: Params, duration: float, sample_hz: float) -> tuple:
 Policy = Callable
 
 
-def _sense(env: Env, line, key, true: Measurement):
-    """What the controller reads this tick: the true measurement with noise, ``delay`` ticks old."""
-    seen = sensing.corrupt(true, env.noise, env.noise_scale, key)
-    return sensing.delayed(line, seen, env.delay)
-
-
-def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate, env, line, key):
-    """One controller tick: (true measurement, ctrl, policy state, info, delay line, gust key)."""
+def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate, env, line, key, exact=False):
+    """One controller tick: (true measurement, the sensors' reading, ctrl, policy state, info,
+    delay line, gust key). The controller reads the sensors ``delay`` ticks late; ``exact``
+    (static) leaves out the sensing code: the controller reads the true state at once."""
     k_noise, k_gust = jax.random.split(key)
     meas = measure(idx, qpos, qvel, tip_force, ee_force)
-    seen, line = _sense(env, line, k_noise, meas)
-    ctrl, pstate, info = policy(pp, p, t, seen, pstate)
-    return meas, ctrl, pstate, info, line, k_gust
+    if exact:
+        seen = late = meas
+    else:
+        seen = sensing.corrupt(meas, env.noise, env.noise_scale, k_noise)
+        late, line = sensing.delayed(line, seen, env.delay)
+    ctrl, pstate, info = policy(pp, p, t, late, pstate)
+    return meas, seen, ctrl, pstate, info, line, k_gust
 
 
 def _rotor_thrust(idx, act_force):
@@ -338,7 +352,7 @@ SOLVER_GRADS = ("unrolled", "implicit")
 def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample: int,
                  health: Health = Health(), progress: Callable | None = None,
                  fields: tuple | None = None, remat: bool = False, solver_grad: str = "unrolled",
-                 frozen_samples: int = 0, unroll: int = 1):
+                 frozen_samples: int = 0, unroll: int = 1, still: bool = False):
     """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0, env=None) -> (trace, final)``.
 
     Pure and jittable; wrap it in ``jax.jit`` and ``jax.vmap`` as needed. The
@@ -362,7 +376,9 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     derivatives are the same, and that stretch carries no tangents.
     ``unroll`` unrolls the scan over a tick's physics steps (``lax.scan``'s
     ``unroll``); the values are the same. ``env`` (``Env``) is the sensing and the
-    wind; None is ``Env.quiet()``, exact measurements in still air.
+    wind; None is ``Env.quiet()``, exact measurements in still air. ``still=True`` leaves the
+    sensing and gust code out of the program altogether (``env`` is then ignored): the same
+    values as ``Env.quiet()``, a smaller program to compile and differentiate.
     """
     if not 0 <= frozen_samples <= n_samples:
         raise ValueError(f"frozen_samples must be in [0, {n_samples}], got {frozen_samples}")
@@ -386,7 +402,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     def rollout(mx: mjx.Model, p: Params, pp, data0: mjx.Data, pstate0, env: Env | None = None):
         env = Env.quiet() if env is None else env
         substeps = p.substeps
-        mu = mx.pair_friction[tip_pair, 0]
+        mu = mx.pair_friction[tip_pair, 0] if tip_pair >= 0 else jp.zeros(())
 
         def physics(carry, _):
             d, n_unc, n_chg = carry
@@ -399,9 +415,10 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             f_tip = wall_force_mjx(d, tip_slot, tip_dim)
             f_ee = wall_force_mjx(d, ee_slot, ee_dim)
             key, k_tick = jax.random.split(key)
-            meas, ctrl, pstate_new, info, line_new, k_gust = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
-                                                                   f_tip, f_ee, pstate, env, line, k_tick)
-            wind_new = gusts.step(env.gust, wind, k_gust, p.control_dt)
+            meas, seen, ctrl, pstate_new, info, line_new, k_gust = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
+                                                                         f_tip, f_ee, pstate, env, line, k_tick,
+                                                                         exact=still)
+            wind_new = wind if still else gusts.step(env.gust, wind, k_gust, p.control_dt)
             d_in = d.replace(ctrl=ctrl, xfrc_applied=d.xfrc_applied.at[base, :3].set(wind))
             zero = jp.zeros((), jp.int32)
             (d_new, n_unc, n_chg), _ = jax.lax.scan(physics, (d_in, zero, zero), None,
@@ -414,7 +431,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             keep = flags_new.done
             d_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), d, d_new)
             pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
-            rec = sample(p, t, meas, f_tip, f_ee, d.actuator_force, info, flags_new, d.qpos)
+            rec = sample(p, t, meas, f_tip, f_ee, d.actuator_force, info, flags_new, d.qpos, seen, ctrl)
             return (d_new, pstate_new, flags_new, k + 1, key, wind_new, line_new), {f: rec[f] for f in record}
 
         tick_fn = jax.checkpoint(tick) if remat else tick
@@ -481,20 +498,20 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
     mujoco.mj_forward(m, d)
     idx = built.idx
     pairs = [{m.geom(a).id, m.geom(b).id} for a, b in WALL_CONTACTS]
-    mu = float(m.pair_friction[idx.tip_pair, 0])
+    mu = float(m.pair_friction[idx.tip_pair, 0]) if idx.tip_pair >= 0 else 0.0
 
     @jax.jit
     def step_ctrl(pp, t, qpos, qvel, f_tip, f_ee, pstate, line, key, wind):
         key, k_tick = jax.random.split(key)
-        meas, ctrl, pstate, info, line, k_gust = _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, f_ee,
-                                                       pstate, env, line, k_tick)
-        return meas, ctrl, pstate, info, line, key, gusts.step(env.gust, wind, k_gust, p.control_dt)
+        meas, seen, ctrl, pstate, info, line, k_gust = _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, f_ee,
+                                                             pstate, env, line, k_tick)
+        return meas, seen, ctrl, pstate, info, line, key, gusts.step(env.gust, wind, k_gust, p.control_dt)
 
     @jax.jit
-    def post(flags, meas, qpos, qvel, f_tip, f_ee, act_force, t, info, qpos_tick):
+    def post(flags, meas, qpos, qvel, f_tip, f_ee, act_force, t, info, qpos_tick, seen, ctrl):
         flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, info,
                              _rotor_thrust(idx, act_force))
-        return flags, sample(p, t, meas, f_tip, f_ee, act_force, info, flags, qpos_tick)
+        return flags, sample(p, t, meas, f_tip, f_ee, act_force, info, flags, qpos_tick, seen, ctrl)
 
     @jax.jit
     def start(qpos, qvel, f_tip, f_ee):
@@ -512,7 +529,7 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
             f_tip, f_ee = wall_forces_c(m, d, pairs)
             t = k * p.control_dt
             k += 1
-            meas, ctrl, pstate_new, info, line_new, key, wind_new = step_ctrl(
+            meas, seen, ctrl, pstate_new, info, line_new, key, wind_new = step_ctrl(
                 pp, np.float32(t), d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, pstate, line, key, wind)
             qpos_tick, act_tick = d.qpos.copy(), d.actuator_force.copy()
             if not bool(flags.done):
@@ -522,7 +539,7 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
                 for _ in range(p.substeps):
                     mujoco.mj_step(m, d)
             flags_new, rec = post(flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, act_tick,
-                                  t, info, qpos_tick)
+                                  t, info, qpos_tick, seen, ctrl)
             if bool(flags_new.done) and not bool(flags.done):
                 d.qpos[:], d.qvel[:], d.act[:] = qpos_prev, qvel_prev, act_prev
                 mujoco.mj_forward(m, d)

@@ -61,6 +61,8 @@ PARAMS = {
     "gust_sigma": (0.0, "N, standard deviation of each gust force component"),
     "gust_tau": (1.0, "s, gust correlation time"),
     "wind_x": (0.0, "N, mean wind force along world x (toward the wall)"),
+    "l_limit": (-1.0, "m, eq. (5)'s plate limit, e.g. a safe limit from identify (< 0: the stroke's)"),
+    "l_fixed": (-1.0, "m, drive the plate to this l instead of eq. (5) (< 0: eq. (5))"),
 }
 MASS_PARAMS = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
 #: Parameters of the run's environment (sim.Env), batched like the gains: no model compile.
@@ -74,7 +76,7 @@ _BOUNDS = {"mu": (1e-3, 2.0), "com_offset_x": (-0.05, 0.05), "com_offset_y": (-0
            "k_alpha_i": (1e-4, 1.0), "K_x": (1.0, 200.0), "D_x": (0.0, 200.0), "y0": (-1.0, 1.0),
            "z0": (0.3, 3.0), "motor_tau": (0.005, 0.2), "sensor_noise": (0.0, 10.0),
            "delay": (0.0, float(sensing.MAX_DELAY)), "gust_sigma": (0.0, 5.0), "gust_tau": (0.05, 10.0),
-           "wind_x": (-5.0, 5.0)}
+           "wind_x": (-5.0, 5.0), "l_limit": (-1.0, 1.0), "l_fixed": (-1.0, 1.0)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,6 +252,17 @@ def batch_models(base: model_mod.Built, params: Params, variants, fields, option
     return mx_b, model_axes(mx, fields)
 
 
+def shift_model(mx, tangents, z):
+    """``mx`` with each field ``f`` of ``tangents`` moved by ``z @ tangents[f]`` (a tangent map)."""
+    top, stat = {}, {}
+    for f, t in tangents.items():
+        ref = getattr(mx.stat, f[5:]) if f.startswith("stat.") else getattr(mx, f)
+        val = ref + jp.tensordot(z.astype(t.dtype), t, axes=1).astype(ref.dtype)
+        (stat if f.startswith("stat.") else top)[f[5:] if f.startswith("stat.") else f] = val
+    out = mx.replace(**top)
+    return out.replace(stat=mx.stat.replace(**stat)) if stat else out
+
+
 def model_axes(mx, fields):
     """vmap in_axes of a model batched by ``batch_models``: 0 for ``fields``, None elsewhere."""
     axes = jax.tree.map(lambda _: None, mx)
@@ -388,7 +401,8 @@ class Sweep:
                  devices=None, sample_hz: float = 10.0, iterations: int | None = None,
                  ls_iterations: int | None = None, floor_contacts: bool = False,
                  remat: bool = False, solver_grad: str = "unrolled", frozen_s: float = 0.0,
-                 tolerance: float | None = None, unroll: int = 1, ideal: bool = False):
+                 tolerance: float | None = None, unroll: int = 1, ideal: bool = False,
+                 sensitivities: bool = False):
         if ideal:
             params = params.ideal()
             if "motor_tau" in spec.ranges or "motor_tau" in spec.table:
@@ -418,6 +432,16 @@ class Sweep:
         if ideal and not ("sensor_noise" in spec.ranges or "sensor_noise" in spec.table):
             self.samples["sensor_noise"] = np.zeros(spec.n)  # the ideal vehicle measures exactly
         self.fields = varied_fields(params, spec, self.base.mjx_model, self.options)
+        self.sensitivities = bool(sensitivities)
+        #: the table's metric columns: METRICS, and the sensitivities if asked
+        self.metric_names = METRICS + ((*sens_columns(), *(f"smooth_{m}" for m in task1.SENS_METRICS))
+                                       if self.sensitivities else ())
+        if self.sensitivities:
+            # every field that friction and the CoM offsets move is batched, for its tangent
+            probe = SweepSpec(ranges={k: (-0.01, 0.01) if k != "mu" else (0.3, 0.7) for k in SENS_PARAMS},
+                              samples=1)
+            extra = varied_fields(params, probe, self.base.mjx_model, self.options)
+            self.fields = self.fields + [f for f in extra if f not in self.fields]
         cfg = task1.Task1Config().replace(t_return=0.0)
         self.cfg = cfg
         duration = cfg.duration if spec.duration is None else spec.duration
@@ -436,9 +460,26 @@ class Sweep:
             trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero(), env)
             return task1.metrics_jax(trace, params)
 
+        def one_sens(mx, pp, d0, env, tangents):
+            # forward mode: one tangent per parameter, through the compiled model's tangent fields
+            def f(z):
+                trace, _ = rollout(shift_model(mx, tangents, z), params, pp, d0, task1.Task1State.zero(), env)
+                sm = task1.sensitivity_metrics(trace, params)
+                return sm, (sm, task1.metrics_jax(trace, params))
+
+            J, (sm, m) = jax.jacfwd(f, has_aux=True)(jp.zeros(len(SENS_PARAMS)))
+            cols = {c: J[a, b] for (a, b), c in zip(itertools.product(range(J.shape[0]), range(J.shape[1])),
+                                                     sens_columns())}
+            # the differentiated (interpolated) values themselves, for checks against finite differences
+            smooth = {f"smooth_{k}": sm[a] for a, k in enumerate(task1.SENS_METRICS)}
+            return {**m, **cols, **smooth}
+
         self.mx_axes = model_axes(self.base.mjx_model, self.fields)
         self._d0 = task1.initial_data(self.base, self.cfg, params)
-        self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0, 0)))
+        if self.sensitivities:
+            self._fn = jax.jit(jax.vmap(one_sens, in_axes=(self.mx_axes, 0, 0, 0, 0)))
+        else:
+            self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0, 0)))
         self.mesh = Mesh(np.array(self.devices), ("batch",))
         self.compile_s = None
 
@@ -483,13 +524,37 @@ class Sweep:
                                                        k_alpha_i=f32(s["k_alpha_i"][idx])))
         cfg = bcast(self.cfg)
         p0 = np.stack([np.zeros(n), s["y0"][idx], s["z0"][idx]], axis=1)
-        cfg = dataclasses.replace(cfg, p0=f32(p0))
+        cfg = dataclasses.replace(cfg, p0=f32(p0), l_limit=f32(s["l_limit"][idx]), l_fixed=f32(s["l_fixed"][idx]))
         arm = bcast(task1.arm_model(self.params, model_mod.Variant()))
         qpos = np.repeat(task1.initial_qpos(self.base, self.cfg, self.params)[None], n, axis=0)
         qpos[:, self.base.idx.qpos_root:self.base.idx.qpos_root + 3] = p0
         d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=self._d0.qpos.dtype))
-        return (self._shard(mx, self.mx_axes), self._shard((g, cfg, arm), 0), self._shard(d0, 0),
+        args = (self._shard(mx, self.mx_axes), self._shard((g, cfg, arm), 0), self._shard(d0, 0),
                 self._shard(self.envs(idx), 0))
+        if self.sensitivities:
+            args = args + (self._shard(self.tangents(idx), 0),)
+        return args
+
+    def tangents(self, idx):
+        """{field: (n, len(SENS_PARAMS), *shape)}: d field / d parameter of each sample's compiled
+        model, by central differences of MuJoCo compiles (exact for the linear fields: friction,
+        the CoM position; first order for the solver's inverse weights)."""
+        base = self._variants(idx)
+        out = {f: [] for f in self.fields}
+        for v in base:
+            cols = {f: [] for f in self.fields}
+            for q in SENS_PARAMS:
+                h, x = _SENS_STEP[q], getattr(v, q)
+                # one-sided at the ends of the parameter's range, where no model exists beyond
+                x_lo, x_hi = max(x - h, _BOUNDS[q][0]), min(x + h, _BOUNDS[q][1])
+                lo, hi = dataclasses.replace(v, **{q: x_lo}), dataclasses.replace(v, **{q: x_hi})
+                a = _model_fields(model_mod.build_spec(self.params, lo, **self.options).compile(), self.fields)
+                b = _model_fields(model_mod.build_spec(self.params, hi, **self.options).compile(), self.fields)
+                for f in self.fields:
+                    cols[f].append((b[f].astype(np.float64) - a[f].astype(np.float64)) / (x_hi - x_lo))
+            for f in self.fields:
+                out[f].append(np.stack(cols[f]))
+        return {f: jp.asarray(np.stack(a), dtype=float) for f, a in out.items()}
 
     def _shard(self, tree, axes):
         batched = NamedSharding(self.mesh, PartitionSpec("batch"))
@@ -532,7 +597,8 @@ class Sweep:
             "spec": self.spec.fingerprint(),
             "params": h(dataclasses.asdict(self.params)),
             "options": h({**self.options, "remat": self._remat, "solver_grad": self._solver_grad,
-                          "frozen_s": self._frozen_s, "unroll": self._unroll, "ideal": self.ideal}),
+                          "frozen_s": self._frozen_s, "unroll": self._unroll, "ideal": self.ideal,
+                          **({"sensitivities": True} if self.sensitivities else {})}),
             "sampling": h({"ticks_per_sample": self.ticks, "n_trace": self.n_trace}),
             "chunk": str(self.chunk),
             "platform": self.devices[0].platform,
@@ -596,7 +662,7 @@ class Sweep:
                         os.remove(os.path.join(cdir, f))
             for c, path in kept.items():
                 with np.load(path) as z:
-                    results[c] = {k: z[k] for k in METRICS}
+                    results[c] = {k: z[k] for k in self.metric_names}
             mpath = os.path.join(cdir, "manifest.json")
             tmp = f"{mpath}.tmp"
             with open(tmp, "w") as f:
@@ -620,7 +686,7 @@ class Sweep:
             if progress is not None:
                 progress(done0 + j + 1, len(chunks))
         table = dict(self.samples)
-        for k in METRICS:
+        for k in self.metric_names:
             table[k] = np.concatenate([r[k] for r in results])
         ran = sum(len(chunks[c]) for c in todo)
         out = SweepResult(table=table, summary=self._summary(table, ran, run_s))
@@ -650,6 +716,16 @@ class Sweep:
 
 
 FLAGS = ("flipped", "slipped", "contact_lost", "nonfinite")
+
+#: The parameters ``sensitivities=True`` differentiates the metrics by (forward mode).
+SENS_PARAMS = ("mu", "com_offset_x", "com_offset_y")
+#: finite-difference steps of the compiled model tangents (linear fields: exact at any step)
+_SENS_STEP = {"mu": 1e-2, "com_offset_x": 1e-3, "com_offset_y": 1e-3}
+
+
+def sens_columns() -> tuple:
+    """The sensitivity columns: d_<metric>_d_<param> (metric unit per parameter unit)."""
+    return tuple(f"d_{m}_d_{q}" for m in task1.SENS_METRICS for q in SENS_PARAMS)
 
 
 def assert_same_results(a: dict, b: dict, rtol=2e-4, atol=2e-5):

@@ -179,6 +179,14 @@ def results(name):
     return render
 
 
+def results_md(name):
+    """A committed results table (markdown), without its title line."""
+    def render():
+        lines = _load(f"experiments/results/{name}").strip().splitlines()
+        return "\n".join(lines[1:] if lines and lines[0].startswith("# ") else lines).strip()
+    return render
+
+
 def gpu():
     import glob
 
@@ -269,10 +277,39 @@ def gradcheck_rev():
             f"transpose of the forward one, at the full solver iterations).")
 
 
-BLOCKS = {"energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
+def identify():
+    v = _load("experiments/results/identify_validation.json")
+    s = _load("figures/identify/summary.json")
+    t = v["table"]
+    out = [f"Validation (`python experiments/identify_validation.py`): {v['vehicles']} vehicles with hidden "
+           f"parameters drawn from seed {v['seed']}, each flying the probe on the MuJoCo C engine with the "
+           "documented sensor noise in the loop and in the log, each identified on MJX without the truth:", "",
+           "| parameter | identifiable | median \\|error\\| | largest \\|error\\| | 95% interval holds the truth | "
+           "plain Gauss-Newton interval holds it |", "|---|---|---|---|---|---|"]
+    for k, r in t.items():
+        unit = s["units"].get(k, "")
+        g = lambda x: "-" if x is None else f"{x:.3g} {unit}"  # noqa: E731
+        pct = lambda x: "-" if x is None else f"{100 * x:.0f}%"  # noqa: E731
+        out.append(f"| {k} | {r['identifiable']} of {r['of']} | {g(r['median_abs_error'])} | "
+                   f"{g(r['max_abs_error'])} | {pct(r['coverage_95'])} | {pct(r['coverage_95_laplace'])} |")
+    out += ["", f"Pooled over the identifiable parameters, the 95% interval holds the truth "
+            f"{100 * v['coverage_95_pooled']:.1f}% of the time; the median CoM-offset error is "
+            f"{1e3 * v['com_offset_median_abs_error_m']:.3f} mm (the acceptance asks for 2 mm and 90%). "
+            "Friction is reported not identifiable on every probe: nothing touches the wall.", "",
+            f"The figure's run (`aerobull identify figures/probe/probe_trace.npz`, alone on this project's 2-core "
+            f"CPU): compile {s['compile_s']:.0f} s, fit {s['run_s']:.0f} s "
+            f"({' + '.join(str(k) for k in s['lm_steps'])} Levenberg-Marquardt steps), Newey-West window "
+            f"{s['hac_bandwidth_samples']} samples. Compile and fit alone take {s['compile_s'] + s['run_s']:.0f} s, "
+            "over the 2 minutes the issue asks for the whole command (the forward-mode Jacobian's trace and "
+            "compile take most of it)."]
+    return "\n".join(out)
+
+
+BLOCKS = {"identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
-          "bench_cli": results("bench_cli_cpu2.txt")}
+          "bench_cli": results("bench_cli_cpu2.txt"), "identify_peer": results_md("identify_peer.md"),
+          "safe_limit": results_md("safe_limit.md")}
 
 
 def render(text: str) -> str:

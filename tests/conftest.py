@@ -37,7 +37,7 @@ SHARED_GROUPS = {"test_cli": "sweep_1x6s", "test_resume": "sweep_1x6s", "test_re
 #: the longest groups first (about 135, 70, 45, 45, 35 and 30 s on one core of a 2-core
 #: machine): xdist hands groups out in this order, one to each worker as it frees up, so
 #: the short files fill in at the end (longest-first packing)
-LONGEST_FIRST = ("test_tuning", "sweep_1x6s", "test_sweeps", "test_task2", "test_implicit", "test_task1")
+LONGEST_FIRST = ("test_sensitivities", "test_tuning", "test_identify", "sweep_1x6s", "test_sweeps", "test_task2", "test_implicit", "test_task1")
 
 
 def _group(item):

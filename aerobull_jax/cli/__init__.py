@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import sys
 
-from aerobull_jax.cli import energy, gate, reproduce, robust, statics, sweep, task1, task2, tune
+from aerobull_jax.cli import energy, gate, identify, probe, reproduce, robust, statics, sweep, task1, task2, tune
 from aerobull_jax.cli.common import EXIT_USAGE, RANGE_UNITS, Parser, UserError
 
-COMMANDS = (statics, task1, task2, sweep, tune, energy, gate, robust, reproduce)
+COMMANDS = (statics, task1, task2, sweep, tune, energy, gate, robust, probe, identify, reproduce)
 
 
 def build_parser() -> Parser:
@@ -35,7 +35,8 @@ def _join_negative_values(argv):
                                                               "--push-force", "--G0", "--T2", "--l-star",
                                                               "--k-alpha", "--k-alpha-i", "--sample-hz",
                                                               "--steps", "--eval-samples", "--lr", "--l-rate",
-                                                              "--wind-x", "--delay", "--sensor-noise"}
+                                                              "--wind-x", "--delay", "--sensor-noise",
+                                                              "--plate-mass-error", "--extra-mass"}
     out, i = [], 0
     while i < len(argv):
         if argv[i] in opts and i + 1 < len(argv) and argv[i + 1].startswith("-") \

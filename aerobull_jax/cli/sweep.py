@@ -32,6 +32,9 @@ def add(sub):
                         "come from another spec, Params, options or code)")
     p.add_argument("--ideal", action="store_true",
                    help="the idealized vehicle (no rotor lag or actuator limits, exact sensing, a load cell)")
+    p.add_argument("--sensitivities", action="store_true",
+                   help="add forward-mode derivatives of l*, l at 89 deg and the over-displacement by mu and "
+                        "the CoM offsets to every sample (d_<metric>_d_<param> columns), and their figure")
     p.add_argument("--out", default="figures/sweep", help="output folder (default: figures/sweep)")
     p.set_defaults(func=main)
 
@@ -87,7 +90,8 @@ def main(args) -> int:
 
     try:
         s = checked(job.run, args.out, spec, params, args.chunk, args.resume,
-                    progress=common.progress_bar("chunks"), on_start=started, ideal=args.ideal)
+                    progress=common.progress_bar("chunks"), on_start=started, ideal=args.ideal,
+                    sensitivities=args.sensitivities)
     except KeyboardInterrupt:
         sw = getattr(started, "sweep", None)
         kept = 0 if sw is None else sw.kept_chunks

@@ -25,12 +25,14 @@ import dataclasses
 
 import jax
 import jax.numpy as jp
+import numpy as np
 
 from aerobull_jax.control.types import Measurement
 from aerobull_jax.params import G, Params
 
 #: Rotor numbers 1..8 that tilt (the back group), as a mask over the thrust vector.
-_BACK = jp.array([False, False, True, True, True, False, False, True])
+# NumPy, not JAX: a module-level JAX array would run (and compile) an op at import
+_BACK = np.array([False, False, True, True, True, False, False, True])
 
 
 @jax.tree_util.register_dataclass

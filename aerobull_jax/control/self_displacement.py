@@ -70,14 +70,16 @@ def self_displacement(gains: SelfDisplacementGains, p: Params, meas: Measurement
     active = ref.sd_enable & stable & ~ref.plate_home
     e = p.alpha_max - meas.alpha
     l_raw = gains.k_alpha * e + gains.k_alpha_i * state.e_int
-    # Conditional integration: no winding up against the stroke (or below 0).
-    winding = ((l_raw >= p.l_max) & (e > 0)) | ((l_raw <= 0.0) & (e < 0))
+    # the plate's upper limit: the stroke's, or a safe limit the task sets (ref.l_limit)
+    l_hi = jp.minimum(p.l_max, ref.l_limit)
+    # Conditional integration: no winding up against the limit (or below 0).
+    winding = ((l_raw >= l_hi) & (e > 0)) | ((l_raw <= 0.0) & (e < 0))
     e_int = jp.where(active & ~winding, state.e_int + e * dt, state.e_int)
     e_int = jp.where(ref.plate_home, 0.0, e_int)
     # A fixed target (a known l* from an earlier calibration run) replaces the
     # PI law, with the same contact gate and rate limit.
     l_raw = jp.where(ref.l_fixed >= 0, ref.l_fixed, l_raw)
     # short of the end stop: a servo pushed onto its stop chatters in and out of contact
-    l_cmd = jp.where(active, jp.clip(l_raw, 0.0, p.l_max), 0.0)
+    l_cmd = jp.where(active, jp.clip(l_raw, 0.0, l_hi), 0.0)
     l_ref = rate_limit(state.l_ref, l_cmd, p.l_rate, dt)
     return l_ref, SelfDisplacementState(e_int=e_int, t_contact=t_c, l_ref=l_ref)

@@ -37,6 +37,8 @@ class Reference:
     plate_home: jax.Array  # () bool, drive the plate back to l = 0
     l_fixed: jax.Array  # () m, plate target instead of the PI law; < 0: use the PI law
     T_back_max: jax.Array  # () N, cap on the back group's total thrust (NO_CAP: the rotors' own limit)
+    # () m, a plate limit for eq. (5) below the stroke's (an identified safe limit); 1e6: none
+    l_limit: jax.Array = dataclasses.field(default_factory=lambda: jp.asarray(1e6))
 
 
 #: N, a back-thrust cap that never binds (the rotors' ``u_max`` limits them first).

@@ -25,8 +25,12 @@ def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: i
 
 
 def run(out: str, spec, params: Params = Params(), chunk: int | None = None, resume: bool = False,
-        progress=None, on_start=None, ideal: bool = False) -> dict:
+        progress=None, on_start=None, ideal: bool = False, sensitivities: bool = False) -> dict:
     """Run a sweep and write sweep.npz, sweep.csv, three figures and summary.json to ``out``.
+
+    ``sensitivities`` adds the forward-mode derivatives of l*, l at 89 deg and the
+    over-displacement by friction and the CoM offsets to every sample
+    (``sweeps.sens_columns``), and a fourth figure of them against mu.
 
     Every finished chunk is kept in ``out/chunks`` (atomically); ``resume=True``
     keeps those of this very sweep and refuses chunks of another
@@ -40,7 +44,7 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
     if chunk is not None:
         checks.count("--chunk", chunk)
     common.prepare_out(out)
-    sw = sweeps.Sweep(spec, params, chunk=chunk, ideal=ideal)
+    sw = sweeps.Sweep(spec, params, chunk=chunk, ideal=ideal, sensitivities=sensitivities)
     if resume:
         sw.check_resume(out)  # StaleChunks before anything is compiled or printed
     if on_start is not None:
@@ -52,8 +56,11 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
              os.path.basename(plots.sweep_lstar_vs_mu(out, res.table, params.l_ideal)),
              os.path.basename(plots.sweep_flip_map(out, res.table)),
              os.path.basename(plots.sweep_lstar_hist(out, res.table, params.l_ideal))]
+    if sensitivities:
+        files.append(os.path.basename(plots.sweep_sensitivities(out, res.table)))
     write_s = time.perf_counter() - t0
     summary = dict(res.summary, ranges={k: list(v) for k, v in spec.ranges.items()}, grid=spec.grid,
-                   files=files, write_s=write_s, chunk_asked=sw.chunk_asked, ideal=ideal)
+                   files=files, write_s=write_s, chunk_asked=sw.chunk_asked, ideal=ideal,
+                   sensitivities=sweeps.sens_columns() if sensitivities else [])
     common.write_summary(out, summary)
     return common.jsonable(summary)

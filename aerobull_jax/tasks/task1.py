@@ -51,6 +51,7 @@ class Task1Config:
     t_return: jax.Array = _f(7.0)  # s, Zone 3
     yaw: jax.Array = _f(0.0)  # rad
     l_fixed: jax.Array = _f(-1.0)  # m, drive the plate to this l instead of eq. (5); < 0: eq. (5)
+    l_limit: jax.Array = _f(-1.0)  # m, eq. (5)'s plate limit (a safe limit from identify); < 0: the stroke's
 
     def replace(self, **kw) -> "Task1Config":
         return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
@@ -121,7 +122,8 @@ def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, s
     phase = st.phase + to_press.astype(jp.int32) + to_sd.astype(jp.int32) + to_return.astype(jp.int32)
     t_sd_start = jp.where(to_sd, t, st.t_sd_start)
     ref = Reference(p=p_ref, v=v_ref, yaw=cfg.yaw, sd_enable=phase == SELF_DISPLACE,
-                    plate_home=phase == RETURN, l_fixed=cfg.l_fixed, T_back_max=jp.asarray(NO_CAP))
+                    plate_home=phase == RETURN, l_fixed=cfg.l_fixed, T_back_max=jp.asarray(NO_CAP),
+                    l_limit=jp.where(cfg.l_limit >= 0, cfg.l_limit, NO_CAP))
     return ref, dataclasses.replace(st, phase=phase, t_sd_start=t_sd_start, t_contact=t_contact)
 
 
@@ -304,6 +306,41 @@ def metrics_jax(trace, p: Params) -> dict:
         out["energy_J"] = jp.sum(e)
     out["d_star_m"] = p.m_S / p.m * out["l_star_m"]
     return out
+
+
+#: The metrics whose derivatives ``sweep --sensitivities`` reports, and the parameters.
+SENS_METRICS = ("l_star_m", "l_at_alpha90_m", "max_over_displacement_m")
+
+
+def sensitivity_metrics(trace, p: Params):
+    """(3,) the ``SENS_METRICS`` in a form that is differentiable in the vehicle's parameters.
+
+    The sampled metrics step when the crossing of 89 deg moves from one trace sample to the
+    next, so their derivative would miss how the crossing time moves. Here the crossing is
+    interpolated between the two samples around it (l at 89 deg), and Zone 2's mean of l
+    starts at that fractional sample (each sample stands for the half-samples either side
+    of it). Both equal the sampled metrics to within a sample's motion of the plate.
+    ``max_over_displacement_m`` is the largest d - L as in ``metrics_jax``.
+    """
+    phase, l = trace["phase"], trace["l"]
+    a = jp.degrees(trace["alpha"])
+    n = l.shape[0]
+    i = jp.arange(n)
+    sd = phase == SELF_DISPLACE
+    reached = sd & (a >= ALPHA_REACHED_DEG)
+    first = jp.argmax(reached)
+    prev = jp.maximum(first - 1, 0)
+    a0, a1 = a[prev], a[first]
+    ok = sd[prev] & (first > 0) & (a1 > a0)
+    frac = jp.where(ok, jp.clip((ALPHA_REACHED_DEG - a0) / jp.where(ok, a1 - a0, 1.0), 0.0, 1.0), 1.0)
+    l90 = l[prev] + frac * (l[first] - l[prev])
+    k_star = prev + frac  # the fractional sample index of the crossing
+    w = jp.where(sd, jp.clip(i + 0.5 - k_star, 0.0, 1.0), 0.0) * (i >= prev)
+    l_star = jp.sum(w * l) / jp.maximum(jp.sum(w), 1e-9)
+    nan = jp.nan
+    any2 = reached.any()
+    over = jp.max(p.m_S / p.m * l) - p.L
+    return jp.stack([jp.where(any2, l_star, nan), jp.where(any2, l90, nan), over])
 
 
 def metrics(trace, p: Params) -> dict:

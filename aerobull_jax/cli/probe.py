@@ -1,0 +1,38 @@
+"""``aerobull probe``: parse, check, call ``jobs.probe.run``, print."""
+
+from aerobull_jax.cli.common import checked, finite_float, integer
+
+
+def add(sub):
+    p = sub.add_parser("probe", help="fly the free-flight probe and write a trace for identify",
+                       description="Fly a short free-flight manoeuvre far from the wall (hover, a small climb, "
+                                   "the plate out and home) on a vehicle whose hidden parameters you give, "
+                                   "and log what its sensors read and what it commanded. Writes "
+                                   "probe_trace.npz (read by 'aerobull identify'), probe.png and summary.json "
+                                   "(which holds the hidden truth).")
+    for k, unit in (("com_offset_x", "m"), ("com_offset_y", "m"), ("plate_mass_error", "kg"),
+                    ("extra_mass", "kg"), ("mu", "-"), ("motor_tau", "s")):
+        p.add_argument("--" + k.replace("_", "-"), dest=k, type=finite_float, default=None,
+                       help=f"the vehicle's hidden {k} in {unit} (default: nominal)")
+    p.add_argument("--engine", choices=("mjx", "c"), default="mjx",
+                   help="physics: MJX (default) or the MuJoCo C engine")
+    p.add_argument("--sensor-noise", type=finite_float, default=1.0, metavar="S",
+                   help="scale on the documented sensor noise (1, the default: realistic; 0: none)")
+    p.add_argument("--seed", type=integer, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--ideal", action="store_true", help="the idealized vehicle (no rotor lag, exact sensing)")
+    p.add_argument("--out", default="figures/probe", help="output folder (default: figures/probe)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from aerobull_jax.jobs import common
+    from aerobull_jax.jobs import probe as job
+
+    truth = {k: getattr(args, k) for k in job.TRUTH if getattr(args, k) is not None}
+    checked(job.check, truth, args.engine, args.sensor_noise, args.seed)
+    checked(common.prepare_out, args.out)
+    s = job.run(args.out, truth, args.engine, args.sensor_noise, args.seed, args.ideal)
+    print(f"probe: {s['duration_s']:g} s, {s['samples']} samples on {s['engine']}; largest tip force "
+          f"{s['max_tip_force_N']:.2f} N (free flight)")
+    print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
+    return 0

@@ -1,0 +1,69 @@
+"""``aerobull probe``: fly the free-flight probe manoeuvre and write a trace ``identify`` reads."""
+
+from __future__ import annotations
+
+import os
+
+from aerobull_jax.jobs import checks, common
+from aerobull_jax.params import Params
+
+ENGINES = ("mjx", "c")
+#: The hidden truth a probe may be flown with (``model.Variant``'s fields), and their bounds.
+TRUTH = {"com_offset_x": (-0.05, 0.05), "com_offset_y": (-0.05, 0.05), "plate_mass_error": (-0.5, 0.5),
+         "extra_mass": (0.0, 1.0), "mu": (0.0, checks.MU_MAX), "motor_tau": (0.005, 0.2)}
+
+
+def check(truth: dict, engine: str = "mjx", sensor_noise: float = 1.0, seed: int = 0):
+    for k, v in truth.items():
+        if k not in TRUTH:
+            raise ValueError(f"unknown vehicle parameter {k!r} (known: {', '.join(TRUTH)})")
+        lo, hi = TRUTH[k]
+        checks.finite("--" + k.replace("_", "-"), v)
+        if not lo <= v <= hi:
+            raise ValueError(f"--{k.replace('_', '-')} must be within [{lo:g}, {hi:g}], got {v:g}")
+    if engine not in ENGINES:
+        raise ValueError(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    checks.seed(seed)
+    checks.env(sensor_noise=sensor_noise)
+
+
+def meta(cfg, sample_hz: float, ideal: bool, engine: str, sensor_noise: float, seed: int) -> dict:
+    """The trace's record of how it was flown (not the vehicle's truth: identify must not see it)."""
+    import numpy as np
+
+    names = ("p0", "t_hover", "l_probe", "t_hold", "dz", "t_climb")
+    return {"task": "probe", "config": {k: np.asarray(getattr(cfg, k)).tolist() for k in names},
+            "sample_hz": sample_hz, "ideal": ideal, "engine": engine, "sensor_noise": sensor_noise, "seed": seed}
+
+
+def run(out: str = "figures/probe", truth: dict | None = None, engine: str = "mjx", sensor_noise: float = 1.0,
+        seed: int = 0, ideal: bool = False, params: Params = Params()) -> dict:
+    """Fly the probe on a vehicle with the hidden ``truth`` (``model.Variant`` fields); write
+    probe_trace.npz (the trace and its meta), probe.png and summary.json (which holds the truth)."""
+    from aerobull_jax import identify, model, plots
+    from aerobull_jax.tasks import probe
+
+    truth = dict(truth or {})
+    check(truth, engine, sensor_noise, seed)
+    common.prepare_out(out)
+    params = params.ideal() if ideal else params
+    env = checks.make_env(seed=seed, sensor_noise=sensor_noise, ideal=ideal)
+    if ideal:
+        truth.pop("motor_tau", None)
+    cfg = probe.ProbeConfig()
+    common.log(f"probe on {engine}: {cfg.duration(params):g} s of free flight, sensor noise x{sensor_noise:g}")
+    res = probe.run(params, model.Variant(**truth), cfg, engine=engine, env=env)
+    if bool(res.trace["flipped"][-1]) or bool(res.trace["nonfinite"][-1]):
+        raise RuntimeError("the vehicle was lost during the probe: its hidden parameters are outside what "
+                           "the controller holds")
+    path = identify.save_trace(os.path.join(out, "probe_trace.npz"), res.trace,
+                               meta(cfg, 100.0, ideal, engine, sensor_noise if not ideal else 0.0, seed))
+    fig = plots.probe_trace(out, res.trace)
+    summary = {"truth": {k: truth.get(k, identify.UNKNOWNS[k].nominal) for k in identify.UNKNOWNS
+                         if not (ideal and k == "motor_tau")},
+               "engine": engine, "sensor_noise": sensor_noise, "seed": seed, "ideal": ideal,
+               "duration_s": cfg.duration(params), "samples": int(len(res.trace["t"])),
+               "max_tip_force_N": float(res.trace["f_n"].max()), "compile_s": res.compile_s, "run_s": res.run_s,
+               "files": [os.path.basename(path), os.path.basename(fig)]}
+    common.write_summary(out, summary)
+    return common.jsonable(summary)

@@ -1,0 +1,51 @@
+"""identify: a probe trace flown on the MuJoCo C engine (float64, sensor noise in the loop and
+the log) is fitted on MJX; the CoM offsets come back within 2 mm, and friction, which a
+free flight cannot show, is reported as not identifiable rather than given a number."""
+
+import numpy as np
+import pytest
+
+from aerobull_jax import identify, model, sim
+from aerobull_jax.jobs import probe as probe_job
+from aerobull_jax.tasks import probe
+
+TRUTH = {"com_offset_x": 0.009, "com_offset_y": -0.006, "plate_mass_error": 0.04, "extra_mass": 0.12}
+
+
+@pytest.fixture(scope="module")
+def fit(params, tmp_path_factory):
+    cfg = probe.ProbeConfig()
+    run = probe.run(params, model.Variant(**TRUTH), cfg, engine="c", env=sim.Env.make(seed=7))
+    path = str(tmp_path_factory.mktemp("probe") / "probe_trace.npz")
+    identify.save_trace(path, run.trace, probe_job.meta(cfg, 100.0, False, "c", 1.0, 7))
+    trace, meta = identify.load_trace(path)
+    names = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass", "mu")
+    return identify.Identifier(meta, names).identify(trace), run.trace
+
+
+def test_probe_recovers_the_com_offsets_within_2_mm(fit):
+    res, trace = fit
+    assert float(np.max(trace["f_n"])) == 0.0  # nothing touched: free flight
+    for k in ("com_offset_x", "com_offset_y"):
+        assert res.identifiable[k], res.why[k]
+        assert abs(res.estimates[k] - TRUTH[k]) < 0.002, (k, res.estimates[k])
+    # the fit explains the log down to its noise: the position residual is the sensor's 2 mm
+    assert res.residual_rms["meas_p [m]"] < 0.003
+
+
+def test_friction_is_reported_unidentifiable_where_nothing_touches(fit):
+    res, _ = fit
+    assert res.identifiable["mu"] is False
+    assert res.estimates["mu"] is None and res.std_errors["mu"] is None
+    assert "zero" in res.why["mu"]
+    # the scaled Jacobian has a null direction, and it is friction's
+    assert any(abs(d.get("mu", 0.0)) > 0.99 for d in res.weak_directions)
+
+
+def test_a_trace_without_meta_is_refused_in_one_line(tmp_path):
+    path = tmp_path / "bare.npz"
+    np.savez(path, t=np.zeros(3))
+    with pytest.raises(ValueError, match="no 'meta' record"):
+        identify.load_trace(str(path))
+    with pytest.raises(ValueError, match="unknown parameter"):
+        identify.check_names(["com_offset_z"])
