@@ -193,7 +193,6 @@ def main(argv=None) -> int:
     peer = Peer(a.window)
     ours_idf = None
     rows = []
-    t_ours0 = time.perf_counter()
     for i, (path, truth) in enumerate(zip(paths, truths)):
         trace, meta = identify.load_trace(path)
         t0 = time.perf_counter()
@@ -208,7 +207,6 @@ def main(argv=None) -> int:
                      "peer": q})
         print(f"vehicle {i + 1}/{a.vehicles}: ours {ours_s:.1f} s, peer {q['wall_s']:.1f} s", file=sys.stderr,
               flush=True)
-    del t_ours0
     table = {}
     for k in NAMES:
         e_o, c_o, e_p, c_p, n_o, n_p = [], [], [], [], 0, 0

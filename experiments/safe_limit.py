@@ -79,7 +79,7 @@ def main(argv=None) -> int:
         for r, lim in zip(rows, lims):
             src = r["estimates"] if g == "predicted" else r["truth"]
             for k in VEHICLE:
-                v = src[k] if src[k] is not None else r["truth"][k] * 0 + (0.03 if k == "motor_tau" else 0.0)
+                v = src[k] if src[k] is not None else sweeps.PARAMS[k][0]  # unidentified: nominal
                 cols[k].append(float(np.clip(v, *sweeps._BOUNDS[k])))
             fast = g.startswith("fast")
             cols["mu"].append(a.mu_wall if fast or g == "slow_no_limit" else r["truth"]["mu"])

@@ -124,20 +124,9 @@ def policy_params(params: Params = Params(), gains: Gains | None = None, cfg: Pr
             task1.arm_model(params, model_mod.Variant()))
 
 
-def initial_qpos(built: model_mod.Built, cfg: ProbeConfig, params: Params = Params()) -> np.ndarray:
-    qpos = model_mod.stowed_qpos(built, params)
-    r = built.idx.qpos_root
-    qpos[r:r + 3] = np.asarray(cfg.p0)
-    qpos[r + 3:r + 7] = [1.0, 0.0, 0.0, 0.0]
-    return qpos
-
-
-def initial_data(built: model_mod.Built, cfg: ProbeConfig, params: Params = Params(), mx=None):
-    from aerobull_jax._mjx import mjx
-
-    mx = built.mjx_model if mx is None else mx
-    d = mjx.make_data(mx)
-    return d.replace(qpos=jp.asarray(initial_qpos(built, cfg, params), dtype=d.qpos.dtype))
+# the start is Task 1's: hover at cfg.p0, level, arm stowed (both configs carry p0)
+initial_qpos = task1.initial_qpos
+initial_data = task1.initial_data
 
 
 @dataclasses.dataclass
