@@ -88,6 +88,11 @@ CHANNELS = (
 )
 CHANNEL_NAMES = tuple(f"{m}[{j}]" if n > 1 else m for m, _, n, _, _ in CHANNELS for j in range(n))
 Z95 = 1.959963984540054
+#: LM steps of the first pass, and of the second (re-weighted, re-centred on the first's
+#: estimate: its GN steps are then a small correction)
+MAX_STEPS = (30, 10)
+#: the LM's tolerances, in scaled parameters (``UNKNOWNS``' scales) and in the weighted residual
+RTOL = ATOL = 1e-2
 
 
 # ----------------------------------------------------------------------------- traces
@@ -112,9 +117,16 @@ def load_trace(path: str) -> tuple[dict, dict]:
     except (OSError, ValueError) as e:
         raise ValueError(f"{path} is not a trace file (*.npz): {e}") from None
     if meta is None:
-        raise ValueError(f"{path} has no 'meta' record: write it with 'aerobull probe'")
+        raise ValueError(f"{path} has no 'meta' record: write it with 'aerobull probe' or 'aerobull task1'")
     if meta.get("task") not in REPLAYS:
         raise ValueError(f"{path}: identify replays tasks {', '.join(REPLAYS)}, not {meta.get('task')!r}")
+    lacks = [k for k in META_KEYS[meta["task"]] if k not in meta]
+    if lacks:
+        raise ValueError(f"{path}: its meta lacks {', '.join(lacks)} (a trace from an older version?)")
+    fields = {f.name for f in dataclasses.fields(_config_class(meta["task"]))}
+    bad = sorted(set(meta["config"]) - fields) if isinstance(meta["config"], dict) else ["(not a map)"]
+    if bad:
+        raise ValueError(f"{path}: its meta's config has unknown fields {', '.join(bad)}")
     need = {"t", *(m for m, *_ in CHANNELS)}
     missing = sorted(need - set(trace))
     if missing:
@@ -164,9 +176,34 @@ def _replay_probe(params: Params, meta: dict) -> Replay:
                   probe.ProbeState.zero(), probe.initial_data(built, cfg, params), n, ticks)
 
 
-#: The tasks whose traces ``identify`` can re-run.
-#: (A Task 1 trace would need the contact solver's derivative in the fit; not built yet.)
-REPLAYS = {"probe": _replay_probe}
+def _replay_task1(params: Params, meta: dict) -> Replay:
+    from aerobull_jax.control.cascade import Gains
+    from aerobull_jax.tasks import task1
+
+    # the wall is in the model: friction acts through the tip's contact, whose solver the
+    # Jacobian passes by its implicit derivative (``implicit.solve``)
+    built = model_mod.build(params)
+    cfg = task1.Task1Config().replace(**meta["config"])
+    g = meta["gains"]
+    gains = Gains().with_sd(g["k_alpha"], g["k_alpha_i"]).with_gate(load_cell=bool(meta.get("ideal")))
+    ticks, n = sim.sampling(params, meta["duration"], meta["sample_hz"])
+    return Replay(built, task1.make_policy(built.idx, built.mj_model.nu),
+                  task1.policy_params(params, model_mod.Variant(), gains, cfg), task1.Task1State.zero(),
+                  task1.initial_data(built, cfg, params), n, ticks)
+
+
+#: The tasks whose traces ``identify`` can re-run (``meta["task"]``).
+REPLAYS = {"probe": _replay_probe, "task1": _replay_task1}
+
+
+def _config_class(task: str):
+    from aerobull_jax.tasks import probe, task1
+
+    return {"probe": probe.ProbeConfig, "task1": task1.Task1Config}[task]
+
+
+#: What each replay reads from a trace's meta.
+META_KEYS = {"probe": ("config", "sample_hz"), "task1": ("config", "gains", "duration", "sample_hz")}
 
 
 def params_of(meta: dict) -> Params:
@@ -249,20 +286,33 @@ def _is_float(x) -> bool:
 # ----------------------------------------------------------------------------- the solve
 @dataclasses.dataclass
 class Fitter:
-    """A compiled fit of one task's traces (one shape): reusable across traces and passes."""
+    """A compiled fit of one task's traces (one shape): reusable across traces and passes.
+
+    Two programs. The heavy one is the residual with its exact forward-mode Jacobian
+    (``jax.jacfwd`` of the closed loop: one tangent per parameter), compiled once. The
+    light one is ``optimistix.LevenbergMarquardt``'s own step (damping, acceptance,
+    termination), stepped from Python as optimistix documents for interactive solves,
+    on the affine model ``r + J (y - y_eval)`` of the heavy program's output at the
+    step's evaluation point: the model is exact there, so each step sees the true
+    residual and Jacobian, one heavy evaluation per step, as a jitted
+    ``optx.least_squares`` would; but the rollout is not traced a second and third time
+    inside the solver's loop (which had doubled the compile).
+    """
 
     replay: Replay
     params: Params
     names: tuple
     mmap: ModelMap
-    max_steps: int = 30
 
     def __post_init__(self):
+        import equinox as eqx
         import optimistix as optx
 
         rp, p = self.replay, self.params
+        # the tip's slide only where there is a wall (it costs the probe's program a tenth of its compile)
+        walls = rp.built.idx.tip_pair >= 0
         rollout = sim.make_rollout(rp.built, rp.policy, rp.n_samples, rp.ticks,
-                                   fields=("t",) + tuple(s for _, s, _, _, _ in CHANNELS),
+                                   fields=("t",) + (("slide",) if walls else ()) + tuple(s for _, s, _, _, _ in CHANNELS),
                                    solver_grad="implicit", still=True)
         env = sim.Env.quiet()
         mmap = self.mmap
@@ -270,47 +320,65 @@ class Fitter:
         def residual(z, args):
             base, tangents, scale, mask, meas, sigma, w = args
             mx = mmap.apply(base, tangents, z * scale * mask)
-            trace, _ = rollout(mx, p, rp.pp, rp.d0, rp.state0, env)
-            return ((meas - simulated(trace)) / sigma * w).ravel()
+            trace, _ = rollout(mx, p, rp.pp, sim.with_tangent(rp.d0, z), sim.with_tangent(rp.state0, z), env)
+            # and the re-run's own tip slide (m, summed over the phases), for friction's identifiability
+            slide = jp.sum(trace["slide"][-1]) if walls else jp.zeros(())
+            return ((meas - simulated(trace)) / sigma * w).ravel(), slide
 
-        # jitted, so that the several traces optimistix makes of fn reuse one trace of the rollout
-        residual_jit = jax.jit(residual)
-        jac_jit = jax.jit(lambda z, args: jax.jacfwd(lambda zz: (residual_jit(zz, args),) * 2, has_aux=True)(z))
+        def residual_and_jacobian(z, args):
+            J, (r, slide) = jax.jacfwd(lambda zz: (lambda o: (o[0], o))(residual(zz, args)), has_aux=True)(z)
+            return r, J, slide
 
-        @jax.custom_jvp
-        def fn(z, args):
-            return residual_jit(z, args)
+        self._rj = jax.jit(residual_and_jacobian)
+        self._compiled = None
+        self.compile_s = None
 
-        @fn.defjvp
-        def fn_jvp(primals, tangents):
-            # the exact forward-mode Jacobian, one tangent per parameter, once per evaluation:
-            # the LM's linear solves then multiply a small matrix
-            z, args = primals
-            dz, _ = tangents
-            J, r = jac_jit(z, args)
-            return r, J @ dz
+        def affine(y, lin):
+            y0, r0, J0 = lin
+            return r0 + J0 @ (y - y0), None
 
         # z is in units of each parameter's scale: a step of 1e-2 is 0.1 mm of CoM and 1 g of mass,
         # far below the noise; and a weighted residual whose RMS (about 1) moves by under 1%
-        solver = optx.LevenbergMarquardt(rtol=1e-2, atol=1e-2, norm=optx.rms_norm)
+        solver = optx.LevenbergMarquardt(rtol=RTOL, atol=ATOL, norm=optx.rms_norm)
+        tags = frozenset()
+        self._init = lambda y, lin, f_struct: solver.init(affine, y, lin, {}, f_struct, None, tags)
+        self._step = eqx.filter_jit(lambda y, state, lin: solver.step(affine, y, lin, {}, state, tags))
 
-        def solve(z0, args):
-            sol = optx.least_squares(fn, solver, z0, args, max_steps=self.max_steps, throw=False,
-                                     options={"jac": "fwd"})
-            info = sol.state.f_info
-            return sol.value, info.residual, info.jac.as_matrix(), sol.stats["num_steps"], sol.result._value
-
-        self._solve = jax.jit(solve)
-        self.compile_s = None
-
-    def run(self, z0, args):
-        if self.compile_s is None:
+    def run(self, z0, args, max_steps: int = 30):
+        """(z, residual, Jacobian at z, steps, converged, the re-run's tip slide at z in m): at most
+        ``max_steps`` LM steps from z0."""
+        z0 = jp.asarray(z0)
+        if self._compiled is None:
             t0 = time.perf_counter()
-            lowered = self._solve.lower(z0, args)
-            self.trace_s = time.perf_counter() - t0
-            self._compiled = lowered.compile()
+            self._compiled = self._rj.lower(z0, args).compile()
             self.compile_s = time.perf_counter() - t0
-        return jax.tree.map(np.asarray, self._compiled(z0, args))
+        r_struct, J_struct, _ = self._compiled.out_info
+        lin = (z0, jp.zeros(r_struct.shape, r_struct.dtype), jp.zeros(J_struct.shape, J_struct.dtype))
+        state = self._init(z0, lin, jax.ShapeDtypeStruct(r_struct.shape, r_struct.dtype))
+        y, best, steps = z0, None, 0
+        while steps < max_steps and not bool(state.terminate):
+            ye = state.y_eval
+            r, J, slide = self._compiled(ye, args)
+            accepted = int(state.num_accepted_steps)
+            y, state, _ = self._step(y, state, (ye, r, J))
+            steps += 1
+            if int(state.num_accepted_steps) > accepted:  # the step accepted ye: y is ye now
+                best = (r, J, slide)
+            # the step criterion of MINPACK's LM (optimistix checks it only on an accepted step): at
+            # the noise floor the next proposal moves y by less than the tolerance, float32 rounding
+            # of the loss rejects it, and the rejections would go on to max_steps for nothing
+            dy = np.sqrt(np.mean((np.asarray(state.y_eval) - np.asarray(y)) ** 2))
+            if dy < ATOL + RTOL * np.sqrt(np.mean(np.asarray(y) ** 2)):
+                return self._result(y, best, steps, True)
+        return self._result(y, best, steps, bool(state.terminate))
+
+    @staticmethod
+    def _result(y, best, steps, converged):
+        if best is None or not np.all(np.isfinite(best[0])):
+            raise ValueError("the closed loop's re-run is not finite at the start: the trace's task cannot be "
+                             "re-run from its record")
+        r, J, slide = best
+        return np.asarray(y), np.asarray(r), np.asarray(J), steps, converged, float(slide)
 
 
 # ----------------------------------------------------------------------------- uncertainty
@@ -367,6 +435,8 @@ class Identification:
     cov_names: list
     bandwidth: int
     steps: list  # LM steps per pass
+    converged: list  # per pass: whether the LM met its tolerance within MAX_STEPS
+    rerun_slide_m: float  # the re-run's tip slide along the wall at the estimate
     fitted: np.ndarray  # (N, C) simulated channels at the estimate
     meas: np.ndarray  # (N, C)
     t: np.ndarray
@@ -379,7 +449,8 @@ class Identification:
                 "why": self.why, "residual_rms": self.residual_rms, "singular_values": self.singular_values,
                 "weak_directions": self.weak_directions, "covariance": self.covariance,
                 "covariance_names": self.cov_names, "hac_bandwidth_samples": self.bandwidth,
-                "lm_steps": self.steps, "compile_s": self.compile_s, "run_s": self.run_s,
+                "lm_steps": self.steps, "lm_converged": self.converged, "rerun_slide_m": self.rerun_slide_m,
+                "compile_s": self.compile_s, "run_s": self.run_s,
                 "units": {k: UNKNOWNS[k].unit for k in self.names},
                 "interval_95": {k: (None if self.std_errors[k] is None else
                                     [self.estimates[k] - Z95 * self.std_errors[k],
@@ -438,11 +509,12 @@ class Identifier:
         p = len(self.names)
         mask = np.ones(p)
         center = dict(self.nominal)
-        steps = []
+        steps, converged = [], []
         for pss in range(2):
             args = self._args(center, mask, meas, sigma, w)
-            z, r, J, k, _ = self.fitter.run(jp.zeros(p), args)
+            z, r, J, k, conv, slide = self.fitter.run(jp.zeros(p), args, max_steps=MAX_STEPS[pss])
             steps.append(int(k))
+            converged.append(conv)
             theta = np.array([center[q] for q in self.names]) + np.asarray(z, np.float64) * self.scale * mask
             center = dict(zip(self.names, theta.tolist()))
             # the physical residual of each channel: its RMS is the next pass's weight
@@ -463,7 +535,11 @@ class Identifier:
                 s, ls = math.sqrt(max(cov[a, a], 0.0)), math.sqrt(max(lap[a, a], 0.0))
             else:
                 s = ls = math.inf
-            good = bool(free[j]) and Z95 * s < u.scale
+            # friction acts on a contact only at the Coulomb limit: where the re-run's tip never slides,
+            # MuJoCo's soft cone still gives its force a weak dependence on mu, which is the
+            # contact model's regularization, not friction, and is not reported
+            sticks = q == "mu" and slide < sim.Health().slip_slide
+            good = bool(free[j]) and Z95 * s < u.scale and not sticks
             ok[q] = good
             est[q] = float(theta[j]) if good else None
             se[q] = float(s) if good else None
@@ -471,6 +547,10 @@ class Identifier:
             if not info["moves"][j]:
                 why[q] = "the trace does not depend on it (its Jacobian column is zero: " + (
                     "nothing touches the wall)" if q == "mu" else "it does not act here)")
+            elif sticks:
+                why[q] = (f"the re-run's tip never slides ({1e3 * slide:.1f} mm at the estimate): a sticking "
+                          "contact's force does not depend on friction (MuJoCo's soft cone gives it a weak "
+                          "dependence, the contact model's regularization, which is fitted but not reported)")
             elif not good:
                 why[q] = (f"its 95% interval (+-{Z95 * s:.3g} {u.unit}) is wider than its scale "
                           f"({u.scale:g} {u.unit})")
@@ -492,6 +572,7 @@ class Identifier:
             names=self.names, estimates=est, std_errors=se, laplace_std_errors=lse, identifiable=ok, why=why,
             residual_rms=groups, singular_values=[float(x) for x in sv], weak_directions=weak,
             covariance=cov[np.ix_(keep, keep)].tolist(), cov_names=cov_names, bandwidth=int(K), steps=steps,
+            converged=converged, rerun_slide_m=slide,
             fitted=fitted, meas=meas, t=np.asarray(trace["t"]), compile_s=compile_s,
             run_s=time.perf_counter() - t0 - compile_s)
 

@@ -467,6 +467,16 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     return rollout
 
 
+def with_tangent(tree, z):
+    """``tree`` with ``0 * sum(z)`` added to its float leaves: the same values, but every
+    float carry of the rollout's scans now holds a tangent from the start. JAX's forward
+    mode and vmap of a scan iterate to a fixed point of which carries have tangents (are
+    batched), tracing the body each time, and nested scans multiply those traces; with
+    every carry live at entry each scan is traced once (about a third less tracing)."""
+    e = 0.0 * jp.sum(z)
+    return jax.tree.map(lambda x: x + e.astype(x.dtype) if jp.issubdtype(x.dtype, jp.floating) else x, tree)
+
+
 def compile_and_run(fn, *args):
     """Compile a jitted ``fn`` for ``args``, run it once, and return
     (output as NumPy arrays, compile seconds, run seconds): the runners' timings."""

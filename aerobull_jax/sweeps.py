@@ -463,7 +463,8 @@ class Sweep:
         def one_sens(mx, pp, d0, env, tangents):
             # forward mode: one tangent per parameter, through the compiled model's tangent fields
             def f(z):
-                trace, _ = rollout(shift_model(mx, tangents, z), params, pp, d0, task1.Task1State.zero(), env)
+                trace, _ = rollout(shift_model(mx, tangents, z), params, pp, sim.with_tangent(d0, z),
+                                   sim.with_tangent(task1.Task1State.zero(), z), env)
                 sm = task1.sensitivity_metrics(trace, params)
                 return sm, (sm, task1.metrics_jax(trace, params))
 

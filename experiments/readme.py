@@ -299,17 +299,39 @@ def identify():
             f"The figure's run (`aerobull identify figures/probe/probe_trace.npz`, alone on this project's 2-core "
             f"CPU): compile {s['compile_s']:.0f} s, fit {s['run_s']:.0f} s "
             f"({' + '.join(str(k) for k in s['lm_steps'])} Levenberg-Marquardt steps), Newey-West window "
-            f"{s['hac_bandwidth_samples']} samples. Compile and fit alone take {s['compile_s'] + s['run_s']:.0f} s, "
-            "over the 2 minutes the issue asks for the whole command (the forward-mode Jacobian's trace and "
-            "compile take most of it)."]
+            f"{s['hac_bandwidth_samples']} samples; the whole job {s['job_s']:.0f} s "
+            f"({'within' if s['job_s'] <= 120 else 'over'} the 2 minutes the issue allows; the interpreter's "
+            "start and the imports before the job add a few seconds)."]
     return "\n".join(out)
+
+
+def sensitivities():
+    import numpy as np
+
+    sys.path.insert(0, ROOT)
+    from aerobull_jax.params import Params
+
+    p = Params()
+    with np.load(os.path.join(ROOT, "figures/sweep_sensitivities/sweep.npz")) as z:
+        t = {k: z[k] for k in z.files}
+    ok = ~t["flipped"]
+    hi, lo = ok & (t["mu"] >= 0.3), ok & (t["mu"] < 0.3)
+    med = lambda k, m: float(np.median(t[k][m]))  # noqa: E731
+    return (f"On the figure's sweep ({int(ok.sum())} of {len(ok)} samples held; {int(hi.sum())} at mu >= 0.3): "
+            f"a millimetre of CoM offset forward along x moves l* back by "
+            f"{-med('d_l_star_m_d_com_offset_x', hi):.2f} mm and l at 89 deg by "
+            f"{-med('d_l_at_alpha90_m_d_com_offset_x', hi):.2f} mm (medians at mu >= 0.3; the quasi-static ratio "
+            f"(m - m_S) / m_S is {(p.m - p.m_S) / p.m_S:.2f}). Friction: d l* / d mu is "
+            f"{1e3 * med('d_l_star_m_d_mu', hi):+.1f} mm per unit of mu at mu >= 0.3 and "
+            f"{1e3 * med('d_l_star_m_d_mu', lo):+.1f} mm below (medians; measured, not explained here).")
 
 
 BLOCKS = {"identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
           "bench_cli": results("bench_cli_cpu2.txt"), "identify_peer": results_md("identify_peer.md"),
-          "safe_limit": results_md("safe_limit.md")}
+          "safe_limit": results_md("safe_limit.md"),
+          "identify_compare": results_md("identify_compare.md"), "sensitivities": sensitivities}
 
 
 def render(text: str) -> str:

@@ -61,6 +61,13 @@ def test_task1_short_run_on_the_c_engine(tmp_path):
     assert s["l_star_m"] is None  # Zone 2 is not reached in 3 s: reported as null, not NaN
     for f in ("task1_alpha_l.png", "task1_trace.npz"):
         assert (tmp_path / f).stat().st_size > 0
+    # the trace says how it was flown, for identify, and not the wall's friction (the truth)
+    from aerobull_jax import identify
+
+    trace, meta = identify.load_trace(str(tmp_path / "task1_trace.npz"))
+    assert meta["task"] == "task1" and meta["duration"] == 3.0 and meta["sample_hz"] == 10.0
+    assert meta["gains"] == {"k_alpha": 0.05, "k_alpha_i": 0.085} and "mu" not in json.dumps(meta)
+    assert len(trace["t"]) == 30
 
 
 def test_sweep_small_run_writes_its_files_and_resumes(tmp_path, capsys):

@@ -49,3 +49,13 @@ def test_a_trace_without_meta_is_refused_in_one_line(tmp_path):
         identify.load_trace(str(path))
     with pytest.raises(ValueError, match="unknown parameter"):
         identify.check_names(["com_offset_z"])
+    # a Task 1 trace whose meta lacks its gains, and one whose config names a field Task 1 lacks
+    fields = {m: np.zeros((3, n)) for m, _, n, _, _ in identify.CHANNELS}
+    meta = {"task": "task1", "config": {"t_sd": 3.0}, "duration": 3.0, "sample_hz": 1.0}
+    identify.save_trace(str(path), {"t": np.zeros(3), **fields}, meta)
+    with pytest.raises(ValueError, match="its meta lacks gains"):
+        identify.load_trace(str(path))
+    meta = dict(meta, gains={"k_alpha": 0.05, "k_alpha_i": 0.085}, config={"t_warp": 1.0})
+    identify.save_trace(str(path), {"t": np.zeros(3), **fields}, meta)
+    with pytest.raises(ValueError, match="unknown fields t_warp"):
+        identify.load_trace(str(path))

@@ -10,7 +10,8 @@ def add(sub):
                                    "Jacobians of the closed loop), with 95% intervals from a correlation-"
                                    "robust covariance and an identifiability report. Writes identify_fit.png "
                                    "and summary.json.")
-    p.add_argument("trace", help="a trace file written by 'aerobull probe' (probe_trace.npz)")
+    p.add_argument("trace", help="a trace file written by 'aerobull probe' (probe_trace.npz) or "
+                                     "'aerobull task1' (task1_trace.npz)")
     p.add_argument("--params", default=None, metavar="NAME,...",
                    help="what to estimate (default: com_offset_x,com_offset_y,plate_mass_error,extra_mass,"
                         "mu,motor_tau)")

@@ -24,6 +24,19 @@ def check(params: Params, mu=0.5, k_alpha=0.05, k_alpha_i=0.085, push_force=10.0
     checks.sample_hz(sample_hz, duration)
 
 
+def meta(cfg, gains_of: tuple, duration: float, sample_hz: float, ideal: bool, engine: str,
+         env_opts: dict | None = None) -> dict:
+    """A Task 1 trace's record of how it was flown, for ``identify`` (the friction, the
+    vehicle's truth, is not in it)."""
+    import numpy as np
+
+    names = ("p0", "gap", "t_approach", "t_press", "t_stable", "f_push", "t_sd", "t_return", "yaw",
+             "l_fixed", "l_limit")
+    return {"task": "task1", "config": {k: np.asarray(getattr(cfg, k)).tolist() for k in names},
+            "gains": {"k_alpha": float(gains_of[0]), "k_alpha_i": float(gains_of[1])}, "duration": float(duration),
+            "sample_hz": float(sample_hz), "ideal": bool(ideal), "engine": engine, "env": dict(env_opts or {})}
+
+
 def run(out: str = "figures/task1", params: Params = Params(), mu: float = 0.5, k_alpha: float = 0.05,
         k_alpha_i: float = 0.085, push_force: float = 10.0, duration: float | None = None,
         engine: str = "mjx", sample_hz: float = 50.0, video: bool = False, progress=None,
@@ -34,9 +47,7 @@ def run(out: str = "figures/task1", params: Params = Params(), mu: float = 0.5, 
     with the same jitted controller). Returns the summary: Task 1's metrics
     (``task1.metrics``) and the run's settings and timings.
     """
-    import numpy as np
-
-    from aerobull_jax import model, plots
+    from aerobull_jax import identify, model, plots
     from aerobull_jax.control.cascade import Gains
     from aerobull_jax.tasks import task1
 
@@ -56,7 +67,10 @@ def run(out: str = "figures/task1", params: Params = Params(), mu: float = 0.5, 
     res = task1.run(params, variant, gains, cfg, duration=duration, engine=engine, sample_hz=sample_hz,
                     progress=progress, env=env)
     trace = res.trace
-    np.savez_compressed(os.path.join(out, "task1_trace.npz"), **trace)
+    # with how it was flown (not the vehicle's friction): ``aerobull identify`` re-runs it
+    identify.save_trace(os.path.join(out, "task1_trace.npz"), trace,
+                        meta(cfg, gains_of=(k_alpha, k_alpha_i), duration=duration, sample_hz=sample_hz,
+                             ideal=ideal, engine=engine, env_opts=env_opts))
     fig = plots.task1_alpha_l(out, trace, task1.zones(trace), res.metrics,
                               title=f"Task 1 ({engine}), $\\mu$ = {mu:g}")
     files = [os.path.basename(fig), "task1_trace.npz"]
