@@ -112,7 +112,10 @@ def contact_slots(built: Built) -> tuple:
     None) for a free-flight model without wall pairs (``model.build(wall_contacts=False)``)."""
     if built.idx.tip_pair < 0:
         return None, None
-    d = jax.jit(mjx.forward)(built.mjx_model, mjx.make_data(built.mjx_model))
+    # MJX's contact slots are fixed by the model alone (grouped by collision function and
+    # condim), so MJX's collision pass, run eagerly on a fresh Data, lays them out as every
+    # step does; a jitted mjx.forward would cost a 30 s compile for the same geom indices
+    d = mjx.collision(built.mjx_model, mjx.make_data(built.mjx_model))
     m = built.mj_model
     geoms = [set(g.tolist()) for g in np.asarray(d._impl.contact.geom)]
     slots = []

@@ -292,12 +292,14 @@ class Tuner:
         return {"grad": g.tolist(), "grad_fd": g_fd.tolist(), "h": h,
                 "rel_err": float(np.linalg.norm(g - g_fd)) / den, "rel_err_each": each.tolist()}
 
-    def optimize(self, theta0, steps: int = 50, lr: float = 0.05, clip: float = 1.0, progress=None) -> dict:
+    def optimize(self, theta0, steps: int = 50, lr: float = 0.05, clip: float = 1.0, progress=None,
+                 first=None) -> dict:
         """Adam on theta with gradient clipping. Returns the history and the best theta.
 
         A step whose gradient is not finite is not applied; it is counted in
         ``skipped``. ``progress(step, loss, gains, grad_norm, n_failed)`` is
-        called after every step.
+        called after every step. ``first``, if given, is ``value_and_grad(theta0)``
+        already computed (the call that compiled it): the first step uses it.
         """
         opt = optax.chain(optax.clip_by_global_norm(clip), optax.adam(lr))
         theta = jp.asarray(theta0, dtype=float)
@@ -307,7 +309,7 @@ class Tuner:
         best = (math.inf, np.asarray(theta))
         skipped = 0
         for step in range(steps + 1):
-            loss, g, aux = self.value_and_grad(theta)
+            loss, g, aux = first if step == 0 and first is not None else self.value_and_grad(theta)
             gains = gains_of(theta)
             gn = float(np.linalg.norm(g))
             failed = int(aux["failed"].sum())

@@ -5,7 +5,7 @@ import jax.numpy as jp
 import pytest
 from aerobull_jax._mjx import mjx
 
-from aerobull_jax import model
+from aerobull_jax import model, sim
 from aerobull_jax.control.allocation import allocate, wrench_of
 from aerobull_jax.params import G
 
@@ -54,6 +54,11 @@ def test_loads_in_mjx(built):
     d = mjx.make_data(built.mjx_model)
     d = _forward(built.mjx_model, d)
     assert np.all(np.isfinite(np.asarray(d.qacc)))
+    # the wall contacts' slots, read off the model without a compile, are the full pass's
+    geoms = np.asarray(d._impl.contact.geom)
+    m = built.mj_model
+    for slot, (a, b) in zip(sim.contact_slots(built), sim.WALL_CONTACTS):
+        assert set(geoms[slot].tolist()) == {m.geom(a).id, m.geom(b).id}
 
 
 def _hover_qacc_c(built, params):

@@ -72,10 +72,11 @@ def test_over_displacement_flips_and_slides_without_friction_and_holds_with_it(t
     assert not held["flipped"] and held["max_over_displacement_m"] > 0.01
     assert held["slide_mm"] < threshold_mm and not held["slipped"]
 
-    slick = model.build(params, model.Variant(mu=0.0))  # condim 1: a different structure
-    fn = jax.jit(sim.make_rollout(slick, s["policy"], s["n"], s["ticks"]))
-    tr = jax.tree.map(np.asarray, fn(slick.mjx_model, params, pp, task1.initial_data(slick, cfg),
-                                      task1.Task1State.zero())[0])
+    # almost no friction, in the same compiled program (mu = 0 is a condim-1 contact, another
+    # structure and a compile of its own; its force decoding is tested below)
+    slick = model.build(params, model.Variant(mu=0.02))
+    tr = jax.tree.map(np.asarray, s["fn"](slick.mjx_model, params, pp, task1.initial_data(slick, cfg),
+                                           task1.Task1State.zero(), sim.Env.quiet())[0])
     m = task1.metrics(tr, params)
     assert tr["flipped"][-1] and m["flipped"] and not tr["nonfinite"][-1]
     assert m["slide_mm"] > threshold_mm and m["slipped"]
@@ -93,7 +94,8 @@ def test_frictionless_contact_reports_its_own_forces(params):
     assert sim.contact_dims(b) == (1, 1)
     from aerobull_jax._mjx import mjx
 
-    d = jax.jit(mjx.forward)(b.mjx_model, mjx.make_data(b.mjx_model))  # the contact frames
+    # the contact frames: kinematics and collision, not a whole (30 s to compile) forward pass
+    d = jax.jit(lambda m, d: mjx.collision(m, mjx.kinematics(m, d)))(b.mjx_model, mjx.make_data(b.mjx_model))
     tip, ee = sim.contact_slots(b)
     efc = np.zeros(d._impl.efc_force.shape)
     addr = np.asarray(d._impl.contact.efc_address)

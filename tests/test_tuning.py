@@ -92,9 +92,14 @@ def test_gains_stay_positive_by_parameterization():
 #: Two frictions, and a horizon long enough for the gains to matter: 4.5 s of approach and
 #: press, then the rate-limited ramp of the plate, then the settling they shape.
 SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)
-#: the default gains and another point, in (k_alpha, k_alpha_i). Not (0.03, 0.1): there the
-#: plate runs 11 mm past L, the tilt saturates, and the pathwise gradient is off (README).
-POINTS = ((0.05, 0.085), (0.1, 0.07))
+#: another point than the default gains (0.05, 0.085), in (k_alpha, k_alpha_i), where the FD
+#: check runs on this module's training batch (the default gains' check is the tuning job's own,
+#: on its draw). Not (0.03, 0.1): there the plate runs 11 mm past L, the tilt saturates, and the
+#: pathwise gradient is off (README).
+POINT = (0.1, 0.07)
+#: h in log-gain: at (0.1, 0.07) the difference's truncation error is 1.6% at h = 1e-2 and
+#: 0.03% at 2e-3, and float32 rounding of the objective reaches 0.1% only below 1e-3
+FD_H = 2e-3
 
 
 @pytest.fixture(scope="module")
@@ -106,31 +111,44 @@ def tuner():
 
 
 @pytest.fixture(scope="module")
-def fd_checks(tuner):
-    # h = 2e-3 in log-gain: at (0.1, 0.07) the difference's truncation error is 1.6% at h = 1e-2
-    # and 0.03% at 2e-3, and float32 rounding of the objective reaches 0.1% only below 1e-3
-    return [dict(tuner.fd_check(tuning.theta_of(*k), h=2e-3), gains=k) for k in POINTS]
+def fd_check(tuner):
+    return tuner.fd_check(tuning.theta_of(*POINT), h=FD_H)
 
 
-def test_gradient_matches_finite_differences(fd_checks):
-    for c in fd_checks:
-        assert np.all(np.isfinite(c["grad"])), c
+@pytest.fixture(scope="module")
+def tuned(tuner, tmp_path_factory):
+    """The job behind ``aerobull tune``, on this module's compiled tuner (same shapes: 2
+    samples, 13 s, friction): its own training draw, one adam step, its FD check of the
+    gradient at the default gains, the held-out runs and the figures."""
+    from aerobull_jax.jobs import tune as job
+
+    out = tmp_path_factory.mktemp("tune") / "tune"
+    steps = []
+    cfg = job.TuneConfig(samples=2, eval_samples=2, steps=1, duration=13.0, fd_h=FD_H)
+    s = job.run(str(out), cfg, progress=lambda step, *a: steps.append(step), tuner=tuner)
+    return cfg, s, steps, out
+
+
+def test_gradient_matches_finite_differences(fd_check, tuned):
+    _, s, _, _ = tuned
+    for c in (fd_check, s["grad_fd"]):
+        assert c["h"] == FD_H and np.all(np.isfinite(c["grad"])), c
         assert abs(c["grad_fd"][1]) > 1e-3, c  # the integral gain shapes the settling at every point
         assert c["rel_err"] <= 0.01, c  # the README claims 1%
 
 
-def test_a_step_against_the_gradient_descends(tuner, fd_checks):
-    theta, g = np.asarray(tuning.theta_of(*POINTS[0])), np.asarray(fd_checks[0]["grad"])
+def test_a_step_against_the_gradient_descends(tuner, fd_check):
+    theta, g = np.asarray(tuning.theta_of(*POINT)), np.asarray(fd_check["grad"])
     eta = 0.05
     drop = tuner.loss(theta) - tuner.loss(theta - eta * g / np.linalg.norm(g))
     # first order: the loss falls by eta |g|; at least half of that, and a margin over noise
     assert drop >= 0.5 * eta * np.linalg.norm(g) > 1e-3
 
 
-def test_a_nonfinite_sample_scores_the_penalty_with_a_finite_gradient(tuner, fd_checks):
+def test_a_nonfinite_sample_scores_the_penalty_with_a_finite_gradient(tuner):
     # sample 1's push set-point is NaN: its first press tick goes non-finite and the run freezes
     # at its last finite state; its loss must be the penalty, and no NaN may reach the gradient
-    theta = tuning.theta_of(*POINTS[0])
+    theta = tuning.theta_of(*POINT)
     clean = tuner.evaluate(theta)
     mx, pp, d0, env = tuner.args
     g0, cfg, arm = pp
@@ -176,15 +194,11 @@ def test_tune_cli_rejects_bad_input(argv, msg, capsys):
     assert msg in err and len(err.splitlines()) == 1
 
 
-def test_tune_job_writes_its_summary_and_figures(tmp_path, tuner):
-    # the job behind ``aerobull tune``, on this module's compiled tuner (same shapes: 2 samples,
-    # 13 s, friction): its own training draw, one adam step, the held-out runs and the figures
+def test_tune_job_writes_its_summary_and_figures(tuner, tuned):
     from aerobull_jax.jobs import tune as job
 
-    out = tmp_path / "tune"
-    steps = []
-    cfg = job.TuneConfig(samples=2, eval_samples=2, steps=1, duration=13.0)
-    s = job.run(str(out), cfg, progress=lambda step, *a: steps.append(step), tuner=tuner)
+    cfg, s, steps, out = tuned
+    tmp_path = out.parent
     assert steps == [0, 1]
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(s))
     for k in ("initial_gains", "tuned_gains", "initial_loss", "final_loss", "settle_time_before_s",

@@ -85,7 +85,7 @@ def main(args) -> int:
     def started(sw):
         note(f"sweep: {spec.n} samples over {', '.join(ranges) or 'nothing (all defaults)'}; "
              f"{-(-spec.n // sw.chunk)} chunk(s) of {sw.chunk} on {len(sw.devices)} {sw.devices[0].platform} "
-             f"device(s); {sw.steps_per_env} physics steps each; compiling (about 15 s)...")
+             f"device(s); {sw.steps_per_env} physics steps each; compiling (tens of seconds on a CPU)...")
         started.sweep = sw
 
     try:

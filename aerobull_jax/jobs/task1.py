@@ -63,7 +63,7 @@ def run(out: str = "figures/task1", params: Params = Params(), mu: float = 0.5, 
     common.log(f"task 1 on {engine}: mu = {mu:g}, k_alpha = {k_alpha:g} m/rad, k_alpha_i = {k_alpha_i:g} "
                f"m/(rad s), {duration:g} s simulated")
     if engine == "mjx":
-        common.log("compiling the MJX rollout (about 10 s on a CPU)...")
+        common.log("compiling the MJX rollout (tens of seconds on a CPU)...")
     res = task1.run(params, variant, gains, cfg, duration=duration, engine=engine, sample_hz=sample_hz,
                     progress=progress, env=env)
     trace = res.trace

@@ -70,7 +70,7 @@ def run(out: str = "figures/task2", params: Params = Params(), l_star: float | N
         check(params, l_star, force, mu, sample_hz)
         common.log(f"Task 1: the plate settled at l* = {l_star:.4f} m")
     common.log(f"task 2: both scenarios in one vmapped MJX rollout, l* = {l_star:.4f} m, arm force "
-               f"{force:g} N; compiling (about 15 s on a CPU)...")
+               f"{force:g} N; compiling (tens of seconds on a CPU)...")
     res = task2.run(params, l_star=l_star, f_arm=force, mu=mu, sample_hz=sample_hz, env=env, gains=gains)
     np.savez_compressed(os.path.join(out, "task2_trace.npz"),
                         **{f"{k}_{f}": v for k, tr in res.trace.items() for f, v in tr.items()})

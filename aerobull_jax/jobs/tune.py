@@ -100,10 +100,11 @@ def run(out: str = "figures/tune", cfg: TuneConfig = TuneConfig(), progress=None
     else:
         tuner = tuner.on(train)
     t0 = time.perf_counter()
-    _, grad0, _ = tuner.value_and_grad(theta0)  # compiles; the FD check reuses this gradient
+    first = tuner.value_and_grad(theta0)  # compiles; the first adam step and the FD check reuse it
+    grad0 = first[1]
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = tuner.optimize(theta0, steps=cfg.steps, lr=cfg.lr, clip=cfg.clip, progress=progress)
+    res = tuner.optimize(theta0, steps=cfg.steps, lr=cfg.lr, clip=cfg.clip, progress=progress, first=first)
     tune_s = time.perf_counter() - t0
     theta1 = res["theta_best"]
     common.log("checking the gradient against central finite differences...")
