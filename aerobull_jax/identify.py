@@ -40,6 +40,7 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jp
@@ -48,7 +49,9 @@ import numpy as np
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim
 from aerobull_jax._mjx import mjx
+from aerobull_jax.control.cascade import Gains
 from aerobull_jax.params import Params
+from aerobull_jax.tasks import probe, task1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,10 +123,11 @@ def load_trace(path: str) -> tuple[dict, dict]:
         raise ValueError(f"{path} has no 'meta' record: write it with 'aerobull probe' or 'aerobull task1'")
     if meta.get("task") not in REPLAYS:
         raise ValueError(f"{path}: identify replays tasks {', '.join(REPLAYS)}, not {meta.get('task')!r}")
-    lacks = [k for k in META_KEYS[meta["task"]] if k not in meta]
+    task = REPLAYS[meta["task"]]
+    lacks = [k for k in task.meta_keys if k not in meta]
     if lacks:
         raise ValueError(f"{path}: its meta lacks {', '.join(lacks)} (a trace from an older version?)")
-    fields = {f.name for f in dataclasses.fields(_config_class(meta["task"]))}
+    fields = {f.name for f in dataclasses.fields(task.config)}
     bad = sorted(set(meta["config"]) - fields) if isinstance(meta["config"], dict) else ["(not a map)"]
     if bad:
         raise ValueError(f"{path}: its meta's config has unknown fields {', '.join(bad)}")
@@ -165,8 +169,6 @@ class Replay:
 
 
 def _replay_probe(params: Params, meta: dict) -> Replay:
-    from aerobull_jax.tasks import probe
-
     # the probe flies far from the wall: its replay's model has no wall pairs (a smaller
     # program; friction then has no field to act on, and is reported as not identifiable)
     built = model_mod.build(params, wall_contacts=False)
@@ -177,9 +179,6 @@ def _replay_probe(params: Params, meta: dict) -> Replay:
 
 
 def _replay_task1(params: Params, meta: dict) -> Replay:
-    from aerobull_jax.control.cascade import Gains
-    from aerobull_jax.tasks import task1
-
     # the wall is in the model: friction acts through the tip's contact, whose solver the
     # Jacobian passes by its implicit derivative (``implicit.solve``)
     built = model_mod.build(params)
@@ -192,18 +191,25 @@ def _replay_task1(params: Params, meta: dict) -> Replay:
                   task1.initial_data(built, cfg, params), n, ticks)
 
 
-#: The tasks whose traces ``identify`` can re-run (``meta["task"]``).
-REPLAYS = {"probe": _replay_probe, "task1": _replay_task1}
+@dataclasses.dataclass(frozen=True)
+class Replayable:
+    """A task whose traces ``identify`` re-runs: how (``replay(params, meta)``), its config
+    class (a trace's ``meta["config"]`` may name only its fields), and what the replay reads
+    from a trace's meta."""
+
+    replay: Callable
+    config: type
+    meta_keys: tuple
 
 
-def _config_class(task: str):
-    from aerobull_jax.tasks import probe, task1
+#: The tasks whose traces ``identify`` can re-run, by ``meta["task"]``.
+REPLAYS = {"probe": Replayable(_replay_probe, probe.ProbeConfig, ("config", "sample_hz")),
+           "task1": Replayable(_replay_task1, task1.Task1Config, ("config", "gains", "duration", "sample_hz"))}
 
-    return {"probe": probe.ProbeConfig, "task1": task1.Task1Config}[task]
 
-
-#: What each replay reads from a trace's meta.
-META_KEYS = {"probe": ("config", "sample_hz"), "task1": ("config", "gains", "duration", "sample_hz")}
+def config_record(cfg) -> dict:
+    """A task's config as a trace's ``meta["config"]``: every field, as JSON lists."""
+    return {f.name: np.asarray(getattr(cfg, f.name)).tolist() for f in dataclasses.fields(cfg)}
 
 
 def params_of(meta: dict) -> Params:
@@ -478,7 +484,7 @@ class Identifier:
         self.params = params_of(meta)
         if self.params.is_ideal and "motor_tau" in self.names:
             self.names = tuple(k for k in self.names if k != "motor_tau")
-        self.replay = REPLAYS[meta["task"]](self.params, meta)
+        self.replay = REPLAYS[meta["task"]].replay(self.params, meta)
         self.nominal = {k: UNKNOWNS[k].nominal for k in self.names}
         self.scale = np.array([UNKNOWNS[k].scale for k in self.names])
         self.walls = self.replay.built.idx.tip_pair >= 0

@@ -26,17 +26,6 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 sys.path.insert(0, os.path.dirname(__file__))
 
 
-def stats(rows, k, Z):
-    ok = [r for r in rows if r["identifiable"][k]]
-    if not ok:
-        return {"identifiable": 0, "of": len(rows), "median_abs_error": None, "median_std_error": None,
-                "coverage_95": None}
-    err = np.array([r["estimates"][k] - r["truth"][k] for r in ok])
-    se = np.array([r["std_errors"][k] for r in ok])
-    return {"identifiable": len(ok), "of": len(rows), "median_abs_error": float(np.median(np.abs(err))),
-            "median_std_error": float(np.median(se)), "coverage_95": float(np.mean(np.abs(err) <= Z * se))}
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--vehicles", type=int, default=6)
@@ -92,7 +81,7 @@ def main(argv=None) -> int:
             f"{k} {res.estimates[k] - truth[k]:+.2e}" for k in res.names if res.estimates[k] is not None),
             file=sys.stderr, flush=True)
     names = idf.names
-    table = {k: {"probe": stats(probe_rows, k, identify.Z95), "task1": stats(rows, k, identify.Z95)}
+    table = {k: {"probe": val.stats(probe_rows, k), "task1": val.stats(rows, k)}
              for k in names}
     summary = {"vehicles": a.vehicles, "seed": v["seed"], "task1_duration_s": a.duration,
                "sample_hz": a.sample_hz, "gains": {"k_alpha": k_alpha, "k_alpha_i": k_alpha_i}, "table": table,
@@ -104,8 +93,7 @@ def main(argv=None) -> int:
     if os.path.exists(peer_json):
         with open(peer_json) as f:
             summary["probe_fit_s_median"] = json.load(f)["ours_median_s"]
-    with open(os.path.join(a.out, "identify_compare.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    val.write_json(a.out, "identify_compare", summary)
     units = {k: identify.UNKNOWNS[k].unit for k in names}
     lines = [f"# The probe against a Task 1 trace, on the same {a.vehicles} vehicles", "",
              f"Vehicles 0-{a.vehicles - 1} of the validation (seed {v['seed']}); the probe's 5.25 s of free flight "
@@ -136,9 +124,7 @@ def main(argv=None) -> int:
     probe_s = summary.get("probe_fit_s_median")
     lines += ["", "Fit time per vehicle (median): " + (f"probe {probe_s:.0f} s (identify_peer.py), " if probe_s else "")
               + f"Task 1 {summary['task1_fit_s_median']:.0f} s (after a compile of {summary['task1_compile_s']:.0f} s)."]
-    with open(os.path.join(a.out, "identify_compare.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    val.write_md(a.out, "identify_compare", lines)
     return 0
 
 

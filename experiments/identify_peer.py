@@ -233,8 +233,7 @@ def main(argv=None) -> int:
                "ours_first_s": ours_s[0], "ours_median_s": float(np.median(ours_s[1:] or ours_s)),
                "ours_total_s": float(np.sum(ours_s)), "peer_median_s": float(np.median(peer_s)),
                "peer_total_s": float(np.sum(peer_s))}
-    with open(os.path.join(a.out, "identify_peer.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    val.write_json(a.out, "identify_peer", summary)
     units = {k: identify.UNKNOWNS[k].unit for k in NAMES}
     g = lambda x, u: "-" if x is None else f"{x:.3g} {u}"  # noqa: E731
     pct = lambda x: "-" if x is None else f"{100 * x:.0f}%"  # noqa: E731
@@ -254,9 +253,7 @@ def main(argv=None) -> int:
               f"first vehicle (the compile), then {summary['ours_median_s']:.0f} s per vehicle (median), "
               f"{summary['ours_total_s']:.0f} s for all {a.vehicles}; the peer {summary['peer_median_s']:.1f} s per "
               f"vehicle (median), {summary['peer_total_s']:.0f} s for all."]
-    with open(os.path.join(a.out, "identify_peer.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    val.write_md(a.out, "identify_peer", lines)
     return 0
 
 

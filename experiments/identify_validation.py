@@ -37,6 +37,39 @@ def draw(n: int, seed: int) -> list[dict]:
     return [{k: float(cols[k][i]) for k in TRUTH_RANGES} for i in range(n)]
 
 
+def stats(rows, k) -> dict:
+    """The table entry of parameter ``k`` over fitted ``rows`` (truth, estimates, std errors,
+    identifiable; Gauss-Newton std errors if the rows have them): on how many it was
+    identifiable, its median and largest |error|, median std error, and how often the 95%
+    interval holds the truth."""
+    from aerobull_jax import identify
+
+    ok = [r for r in rows if r["identifiable"][k]]
+    err = np.array([r["estimates"][k] - r["truth"][k] for r in ok])
+    se = np.array([r["std_errors"][k] for r in ok])
+    laplace = bool(ok) and all("laplace_std_errors" in r for r in ok)
+    lse = np.array([r["laplace_std_errors"][k] for r in ok]) if laplace else None
+    return {"identifiable": len(ok), "of": len(rows),
+            "median_abs_error": float(np.median(np.abs(err))) if ok else None,
+            "max_abs_error": float(np.max(np.abs(err))) if ok else None,
+            "coverage_95": float(np.mean(np.abs(err) <= identify.Z95 * se)) if ok else None,
+            "coverage_95_laplace": float(np.mean(np.abs(err) <= identify.Z95 * lse)) if laplace else None,
+            "median_std_error": float(np.median(se)) if ok else None}
+
+
+def write_json(out: str, name: str, summary: dict) -> None:
+    """``out/name.json``: an experiment's results, written before its table is formatted."""
+    with open(os.path.join(out, f"{name}.json"), "w") as f:
+        json.dump(summary, f, indent=1)
+
+
+def write_md(out: str, name: str, lines: list) -> None:
+    """``out/name.md``: an experiment's table (rendered into the README), also printed."""
+    with open(os.path.join(out, f"{name}.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--vehicles", type=int, default=20)
@@ -84,18 +117,7 @@ def main(argv=None) -> int:
             f"{k} {res.estimates[k] - truth[k]:+.2e}" for k in res.names if res.estimates[k] is not None),
             file=sys.stderr, flush=True)
     names = idf.names
-    table = {}
-    for k in names:
-        ok = [r for r in rows if r["identifiable"][k]]
-        err = np.array([r["estimates"][k] - r["truth"][k] for r in ok])
-        se = np.array([r["std_errors"][k] for r in ok])
-        lse = np.array([r["laplace_std_errors"][k] for r in ok])
-        table[k] = {"identifiable": len(ok), "of": len(rows),
-                    "median_abs_error": float(np.median(np.abs(err))) if ok else None,
-                    "max_abs_error": float(np.max(np.abs(err))) if ok else None,
-                    "coverage_95": float(np.mean(np.abs(err) <= identify.Z95 * se)) if ok else None,
-                    "coverage_95_laplace": float(np.mean(np.abs(err) <= identify.Z95 * lse)) if ok else None,
-                    "median_std_error": float(np.median(se)) if ok else None}
+    table = {k: stats(rows, k) for k in names}
     pooled = [np.abs(r["estimates"][k] - r["truth"][k]) <= identify.Z95 * r["std_errors"][k]
               for r in rows for k in names if r["identifiable"][k]]
     off = [abs(r["estimates"][k] - r["truth"][k]) for r in rows for k in ("com_offset_x", "com_offset_y")
@@ -105,8 +127,7 @@ def main(argv=None) -> int:
                "com_offset_median_abs_error_m": float(np.median(off)) if off else None,
                "trace_generation_s": gen_s, "compile_s": rows[0]["compile_s"],
                "fit_s_median": float(np.median(fit_s)), "fit_s_total": float(np.sum(fit_s)), "rows": rows}
-    with open(os.path.join(a.out, "identify_validation.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    write_json(a.out, "identify_validation", summary)
     units = {k: identify.UNKNOWNS[k].unit for k in names}
     lines = [f"# identify on {a.vehicles} vehicles flown on the MuJoCo C engine",
              "",
@@ -132,9 +153,7 @@ def main(argv=None) -> int:
               "", f"Timing on this machine: the {a.vehicles} C traces {gen_s:.0f} s; one compile "
               f"{summary['compile_s']:.0f} s, then {summary['fit_s_median']:.1f} s per vehicle (median), "
               f"{summary['fit_s_total']:.0f} s for all."]
-    with open(os.path.join(a.out, "identify_validation.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_md(a.out, "identify_validation", lines)
     return 0
 
 

@@ -28,6 +28,9 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.dirname(__file__))
+
+import identify_validation as validation  # noqa: E402
 
 VEHICLE = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass", "motor_tau")
 
@@ -113,8 +116,7 @@ def main(argv=None) -> int:
                "predicted_l_star_m": pred.tolist(), "actual_l_star_m": act.tolist(),
                "l_hold_sim_m": l_hold, "limits_sim_m": sim_lims, "hold_grid_m": grid.tolist(), "hold_s": hold_s,
                "run_s": run_s}
-    with open(os.path.join(a.out, "safe_limit.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+    validation.write_json(a.out, "safe_limit", summary)
     lines = [f"# A safe plate limit from identify, on {n} held-out vehicles", "",
              f"Identified from each vehicle's C-engine probe (`identify_validation.py`); limit = quasi-static "
              f"l_dmax for a wall of mu >= {a.mu_min:g} at a 10 N push, less 2 standard errors and "
@@ -138,9 +140,7 @@ def main(argv=None) -> int:
              "flip or slip), less the same margin; a vehicle that holds none of the grid (from 0.20 m) gets "
              f"0, no self-displacement ({sum(1 for x in l_hold if x <= 0)} of {n}). Median simulated hold "
              f"{np.median(l_hold):.3f} m against the quasi-static l_dmax {np.median([x['l_dmax'] for x in lims]):.3f} m."]
-    with open(os.path.join(a.out, "safe_limit.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    validation.write_md(a.out, "safe_limit", lines)
     return 0
 
 

@@ -29,10 +29,9 @@ def check(truth: dict, engine: str = "mjx", sensor_noise: float = 1.0, seed: int
 
 def meta(cfg, sample_hz: float, ideal: bool, engine: str, sensor_noise: float, seed: int) -> dict:
     """The trace's record of how it was flown (not the vehicle's truth: identify must not see it)."""
-    import numpy as np
+    from aerobull_jax import identify
 
-    names = ("p0", "t_hover", "l_probe", "t_hold", "dz", "t_climb")
-    return {"task": "probe", "config": {k: np.asarray(getattr(cfg, k)).tolist() for k in names},
+    return {"task": "probe", "config": identify.config_record(cfg),
             "sample_hz": sample_hz, "ideal": ideal, "engine": engine, "sensor_noise": sensor_noise, "seed": seed}
 
 

@@ -28,11 +28,9 @@ def meta(cfg, gains_of: tuple, duration: float, sample_hz: float, ideal: bool, e
          env_opts: dict | None = None) -> dict:
     """A Task 1 trace's record of how it was flown, for ``identify`` (the friction, the
     vehicle's truth, is not in it)."""
-    import numpy as np
+    from aerobull_jax import identify
 
-    names = ("p0", "gap", "t_approach", "t_press", "t_stable", "f_push", "t_sd", "t_return", "yaw",
-             "l_fixed", "l_limit")
-    return {"task": "task1", "config": {k: np.asarray(getattr(cfg, k)).tolist() for k in names},
+    return {"task": "task1", "config": identify.config_record(cfg),
             "gains": {"k_alpha": float(gains_of[0]), "k_alpha_i": float(gains_of[1])}, "duration": float(duration),
             "sample_hz": float(sample_hz), "ideal": bool(ideal), "engine": engine, "env": dict(env_opts or {})}
 
