@@ -9,6 +9,7 @@ import pytest
 from aerobull_jax import model
 from aerobull_jax.control.arm import ArmModel, fk, gravity_torque, ik
 from aerobull_jax.params import G, Params
+from aerobull_jax.tasks import fig8 as fig8_mod
 from aerobull_jax.tasks import task2
 
 P = Params()
@@ -133,7 +134,7 @@ def test_task2_moment_budget_is_measured_and_closes(task2_run):
 @pytest.fixture(scope="module")
 def statics_study():
     # the eqs. (6)-(7) check case and one capped Fig. 8 case, in one vmapped rollout
-    return task2.statics_study(P, f_C1s=(4.0,), l_Cs=(0.15,))
+    return fig8_mod.statics_study(P, f_C1s=(4.0,), l_Cs=(0.15,))
 
 
 def test_eqs_6_and_7_hold_under_their_own_assumptions(statics_study):

@@ -43,19 +43,19 @@ def task1_parity(out1: str, params: Params) -> dict:
 
 def statics_sim(out: str, params: Params) -> dict:
     """Eqs. (6)-(7) under their own assumptions and the seed's Fig. 8, by simulation
-    (``task2.statics_study``); writes force_arm_sim.png and statics_sim/summary.json."""
+    (``fig8.statics_study``); writes force_arm_sim.png and statics_sim/summary.json."""
     from aerobull_jax import plots
-    from aerobull_jax.tasks import task2
+    from aerobull_jax.tasks.fig8 import FIG8_T2, statics_study
 
-    st = task2.statics_study(params)
+    st = statics_study(params)
     fig8 = [r for r in st.rows if r["kind"] == "fig8"]
     held = [r for r in fig8 if r["eq67"] is not None]
     dev = max(abs(r["eq67"]["f_h_rel_err"]) for r in held) if held else None
-    plots.force_arm_sim(out, fig8, task2.FIG8_T2, 2 * params.L)
+    plots.force_arm_sim(out, fig8, FIG8_T2, 2 * params.L)
     summary = {"fig8_max_rel_dev": dev, "fig8_cases": len(fig8), "fig8_held": len(held),
                "fig8_not_held": [{"l_C_m": r["l_C_m"], "f_C1_N": r["f_C1_set_N"]} for r in fig8
                                  if r["eq67"] is None],
-               "check": st.check, "rows": st.rows, "T2_cap_N": task2.FIG8_T2, "l1_plus_l2_m": 2 * params.L,
+               "check": st.check, "rows": st.rows, "T2_cap_N": FIG8_T2, "l1_plus_l2_m": 2 * params.L,
                "compile_s": st.compile_s, "run_s": st.run_s}
     summary = common.jsonable(summary)
     common.prepare_out(os.path.join(out, "statics_sim"))

@@ -34,7 +34,7 @@ from aerobull_jax.control.arm import arm_control
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference, rate_limit
 from aerobull_jax.params import Params
-from aerobull_jax.tasks import task1
+from aerobull_jax.tasks import common
 
 HOVER, OUT, HOLD_OUT, HOME, HOLD_HOME = 0, 1, 2, 3, 4
 
@@ -91,7 +91,7 @@ def reference(cfg: ProbeConfig, p: Params, t):
     t4 = t3 + t_move
     phase = ((t >= t1).astype(jp.int32) + (t >= t2).astype(jp.int32) + (t >= t3).astype(jp.int32)
              + (t >= t4).astype(jp.int32))
-    s, ds = task1.minjerk((t - t1) / cfg.t_climb)
+    s, ds = common.minjerk((t - t1) / cfg.t_climb)
     up = jp.array([0.0, 0.0, 1.0])
     p_ref = cfg.p0 + s * cfg.dz * up
     v_ref = ds / cfg.t_climb * cfg.dz * up
@@ -111,22 +111,22 @@ def make_policy(idx: model_mod.Index, nu: int):
         # the plate follows the probe's schedule, rate-limited like eq. (5)'s command
         l_ref = rate_limit(st.l_ref, l_target, p.l_rate, p.control_dt)
         cmd = dataclasses.replace(cmd, l=l_ref)
-        tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, task1.stow_reference(p))
+        tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, common.stow_reference(p))
         info = dict(phase=phase, expect_contact=jp.asarray(False), scored=jp.asarray(False), f_gate=meas.f_n,
                     alpha_ref=cmd.alpha, l_ref=l_ref, thrust=cmd.thrust, tau_arm=tau)
-        return task1.ctrl_vector(idx, nu, cmd, tau), ProbeState(cascade=cst, l_ref=l_ref), info
+        return common.ctrl_vector(idx, nu, cmd, tau), ProbeState(cascade=cst, l_ref=l_ref), info
 
     return policy
 
 
 def policy_params(params: Params = Params(), gains: Gains | None = None, cfg: ProbeConfig | None = None):
     return (Gains() if gains is None else gains, ProbeConfig() if cfg is None else cfg,
-            task1.arm_model(params, model_mod.Variant()))
+            common.arm_model(params, model_mod.Variant()))
 
 
 # the start is Task 1's: hover at cfg.p0, level, arm stowed (both configs carry p0)
-initial_qpos = task1.initial_qpos
-initial_data = task1.initial_data
+initial_qpos = common.initial_qpos
+initial_data = common.initial_data
 
 
 @dataclasses.dataclass

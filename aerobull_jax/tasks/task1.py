@@ -18,14 +18,20 @@ import time
 import jax
 import jax.numpy as jp
 import numpy as np
-from aerobull_jax._mjx import mjx
 
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim
-from aerobull_jax.control.arm import ArmModel, ArmReference, arm_control
+from aerobull_jax.control.arm import arm_control
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_gate
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
+from aerobull_jax.tasks import common
+from aerobull_jax.tasks.common import (arm_model, contact_started, ctrl_vector, flight_setpoint, initial_data,
+                                       initial_qpos, stow_reference)
+
+# The flight and arm helpers Task 2 and the probe share are in ``tasks.common``; task1 re-exports
+# them (``task1.initial_data``, ``task1.minjerk``, ...) for the callers that import them from here.
+minjerk = common.minjerk
 
 APPROACH, PRESS, SELF_DISPLACE, RETURN = 0, 1, 2, 3
 F_PUSH_N = 10.0  # N, the default push: the set-point's penetration times K_x
@@ -82,36 +88,6 @@ class Task1State:
                           t_contact=jp.zeros(()), cascade=CascadeState.zero())
 
 
-def minjerk(s):
-    """Minimum-jerk profile on [0, 1] and its derivative."""
-    s = jp.clip(s, 0.0, 1.0)
-    return s ** 3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
-
-
-def flight_setpoint(cfg: Task1Config, gains: Gains, p: Params, t, pressing):
-    """Position and velocity set-points of the approach, then of the press.
-
-    The approach is a minimum-jerk way-point to a stand-off ``gap`` in front of
-    the wall. The press ramps the set-point to ``f_push / K_x`` inside it.
-    """
-    x_contact = p.x_wall - p.x_tip  # base x at which the tip touches the wall
-    p_pre = jp.array([x_contact - cfg.gap, cfg.p0[1], cfg.p0[2]])
-    s, ds = minjerk(t / cfg.t_approach)
-    p_app = cfg.p0 + s * (p_pre - cfg.p0)
-    v_app = ds / cfg.t_approach * (p_pre - cfg.p0)
-    depth = cfg.gap + cfg.f_push / gains.impedance.K[0]
-    ramp = jp.clip((t - cfg.t_approach) / cfg.t_press, 0.0, 1.0)
-    p_in = p_pre + jp.array([1.0, 0.0, 0.0]) * depth * ramp
-    return jp.where(pressing, p_in, p_app), jp.where(pressing, 0.0, v_app)
-
-
-def contact_started(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, t_contact):
-    """(stable, new contact timer): the press is done and the tip has been loaded for t_stable."""
-    t_contact = jp.where(meas.f_n > gains.sd.f_contact, t_contact + p.control_dt, 0.0)
-    stable = (t >= cfg.t_approach + cfg.t_press) & (t_contact >= cfg.t_stable)
-    return stable, t_contact
-
-
 def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, st: Task1State):
     """Task 1's set-point and phase logic. Returns (Reference, new Task1State)."""
     p_ref, v_ref = flight_setpoint(cfg, gains, p, t, st.phase >= PRESS)
@@ -127,29 +103,11 @@ def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, s
     return ref, dataclasses.replace(st, phase=phase, t_sd_start=t_sd_start, t_contact=t_contact)
 
 
-def arm_model(params: Params, variant: model_mod.Variant) -> ArmModel:
-    """The arm controller's model of the arm that ``variant`` carries."""
-    f = lambda x: jp.asarray(x, dtype=jp.float32)  # noqa: E731
-    return ArmModel(L1=f(variant.arm_L1), L2=f(variant.arm_L2), m_link=f(params.m_link),
-                    m_tool=f(params.m_tool))
-
-
 def policy_params(params: Params = Params(), variant: model_mod.Variant = model_mod.Variant(),
                   gains: Gains | None = None, cfg: Task1Config | None = None):
     """The policy params (Gains, Task1Config, ArmModel) of ``make_policy``'s policy."""
     return (Gains() if gains is None else gains, Task1Config() if cfg is None else cfg,
             arm_model(params, variant))
-
-
-def ctrl_vector(idx: model_mod.Index, nu: int, cmd, tau_arm):
-    """Actuator controls from the flight command and the arm torques."""
-    return (jp.zeros(nu).at[jp.asarray(idx.act_rotor)].set(cmd.thrust).at[idx.act_tilt].set(cmd.alpha)
-            .at[idx.act_plate].set(cmd.l).at[jp.asarray(idx.act_arm)].set(tau_arm))
-
-
-def stow_reference(p: Params) -> ArmReference:
-    return ArmReference(force_mode=jp.asarray(False), q=jp.array([p.q_stow1, p.q_stow2]),
-                        f_push=jp.asarray(0.0), z=jp.asarray(0.0))
 
 
 def make_policy(idx: model_mod.Index, nu: int):
@@ -171,21 +129,6 @@ def make_policy(idx: model_mod.Index, nu: int):
         return ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
     return policy
-
-
-def initial_qpos(built: model_mod.Built, cfg: Task1Config, params: Params = Params()) -> np.ndarray:
-    qpos = model_mod.stowed_qpos(built, params)
-    r = built.idx.qpos_root
-    qpos[r:r + 3] = np.asarray(cfg.p0)
-    qpos[r + 3:r + 7] = [1.0, 0.0, 0.0, 0.0]
-    return qpos
-
-
-def initial_data(built: model_mod.Built, cfg: Task1Config, params: Params = Params(),
-                 mx=None) -> mjx.Data:
-    mx = built.mjx_model if mx is None else mx
-    d = mjx.make_data(mx)
-    return d.replace(qpos=jp.asarray(initial_qpos(built, cfg, params), dtype=d.qpos.dtype))
 
 
 # ----------------------------------------------------------------------------- metrics

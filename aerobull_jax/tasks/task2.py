@@ -29,7 +29,7 @@ from aerobull_jax.control.arm import ArmModel, ArmReference, arm_control, ik
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_gate
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
-from aerobull_jax.tasks import task1
+from aerobull_jax.tasks import common, task1
 
 APPROACH, PRESS, DISPLACE, EXTEND, PUSH = 0, 1, 2, 3, 4
 SCENARIOS = ("a", "b")
@@ -95,7 +95,7 @@ def ee_target(p: Params, l, gap, l_C):
 def arm_reference(cfg: Task2Config, p: Params, arm: ArmModel, t, meas: Measurement, st: Task2State):
     stow = jp.array([p.q_stow1, p.q_stow2])
     q_pre = ik(arm, ee_target(p, meas.l, cfg.ee_gap, cfg.l_C))
-    s, _ = task1.minjerk((t - st.t_phase) / cfg.t_extend)
+    s, _ = common.minjerk((t - st.t_phase) / cfg.t_extend)
     q_des = jp.where(st.phase == EXTEND, stow + s * (q_pre - stow), stow)
     ramp = jp.clip((t - st.t_phase - cfg.t_arm_delay) / cfg.t_ramp, 0.0, 1.0)
     pushing = st.phase == PUSH
@@ -113,13 +113,13 @@ def plate_target(cfg: Task2Config, phase, t_in):
 
 def reference(cfg: Task2Config, gains: Gains, p: Params, t, meas: Measurement, st: Task2State):
     f = cfg.flight
-    p_ref, v_ref = task1.flight_setpoint(f, gains, p, t, st.phase >= PRESS)
+    p_ref, v_ref = common.flight_setpoint(f, gains, p, t, st.phase >= PRESS)
     # the extra push: the set-point goes deeper into the wall as PUSH begins
     t_in = t - st.t_phase
     s = jp.clip(t_in / cfg.t_push_ramp, 0.0, 1.0)
     extra = jp.where(st.phase == PUSH, cfg.f_push_extra * s, 0.0) / gains.impedance.K[0]
     p_ref = p_ref + jp.array([1.0, 0.0, 0.0]) * extra
-    stable, t_contact = task1.contact_started(f, gains, p, t, meas, st.t_contact)
+    stable, t_contact = common.contact_started(f, gains, p, t, meas, st.t_contact)
     go = jp.stack([
         (st.phase == APPROACH) & (t >= f.t_approach),
         (st.phase == PRESS) & stable,
@@ -148,7 +148,7 @@ def make_policy(idx: model_mod.Index, nu: int):
         info = dict(phase=st.phase, expect_contact=st.phase >= DISPLACE, scored=st.phase == PUSH, f_gate=meas.f_n,
                     alpha_ref=cmd.alpha,
                     l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
-        return task1.ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
+        return common.ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
     return policy
 
@@ -342,8 +342,8 @@ def run(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu
     batched = jax.jit(jax.vmap(rollout, in_axes=(0, None, 0, 0, None, None)))
     stack = lambda xs: jax.tree.map(lambda *a: jp.stack(a), *xs)  # noqa: E731
     mx = model_mod.stack_models([builts[k].mjx_model for k in SCENARIOS])
-    pp = stack([(gains, cfgs[k], task1.arm_model(params, sc[k][0])) for k in SCENARIOS])
-    d0 = stack([task1.initial_data(builts[k], cfgs[k].flight, params) for k in SCENARIOS])
+    pp = stack([(gains, cfgs[k], common.arm_model(params, sc[k][0])) for k in SCENARIOS])
+    d0 = stack([common.initial_data(builts[k], cfgs[k].flight, params) for k in SCENARIOS])
     (trace, _), compile_s, run_s = sim.compile_and_run(batched, mx, params, pp, d0, Task2State.zero(), env)
     traces = {k: jax.tree.map(lambda x: x[i], trace) for i, k in enumerate(SCENARIOS)}
     mets = {k: metrics(traces[k], params, builts[k], float(cfgs[k].l_C)) for k in SCENARIOS}
@@ -359,124 +359,16 @@ def min_l_star(params: Params, L1: float = 0.05, L2: float = 0.05) -> float:
 
 
 # ----------------------------------------------------------------------------- eqs. (6)-(7) and Fig. 8
-def com_x(built: model_mod.Built, p: Params, l: float, q_arm) -> float:
-    """m, x_B of the whole vehicle's CoM (MuJoCo's ``subtree_com``) with the plate at l
-    and the arm at ``q_arm``, in the base frame."""
-    m = built.mj_model
-    d = mujoco.MjData(m)
-    d.qpos[:] = model_mod.stowed_qpos(built, p)
-    d.qpos[built.idx.qpos_plate] = l
-    d.qpos[built.idx.qpos_arm:built.idx.qpos_arm + 2] = np.asarray(q_arm)
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    b = built.idx.base_body
-    return float(d.subtree_com[b][0] - d.xpos[b][0])
+#: The eqs. (6)-(7) / Fig. 8 statics study is in ``tasks.fig8``: it runs this module's policy,
+#: so task2 cannot import it at load time (a cycle); ``task2.statics_study`` and the others
+#: still resolve, loaded on first use.
+_FIG8 = ("com_x", "l_com_on_front_rotors", "FIG8_F_C1", "FIG8_L_C", "FIG8_T2", "WAIT_SHORT_M", "StaticsStudy",
+         "statics_study")
 
 
-def l_com_on_front_rotors(built: model_mod.Built, p: Params, arm: ArmModel, l_C: float) -> float:
-    """m, the plate position at which the CoM of the actual model, its arm in the
-    pushing pose (the EE on the wall, l_C above the tip), sits on the front rotors.
+def __getattr__(name):
+    if name in _FIG8:
+        from aerobull_jax.tasks import fig8
 
-    Eq. (4) places it at m L / m_S for a stowed arm; the unfolded arm moves the
-    CoM a few mm, which eq. (6) would feel as gravity's moment. Bisection on the
-    engine's own CoM, which grows with l.
-    """
-    def err(l):
-        return com_x(built, p, l, np.asarray(ik(arm, ee_target(p, l, 0.0, l_C)))) - p.L
-
-    lo, hi = 0.0, p.l_max
-    if err(lo) > 0 or err(hi) < 0:
-        raise ValueError(f"no plate position in [0, {hi:.3f}] m puts the CoM on the front rotors")
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if err(mid) < 0 else (lo, mid)
-    return 0.5 * (lo + hi)
-
-
-#: The seed's Fig. 8: f_C1 from 0 to 8 N for l_C = 0.05 (the Task 2 operation point), 0.1
-#: and 0.15 m (the figure's two), at the seed's T2 = 20 N.
-FIG8_F_C1 = tuple(float(x) for x in range(0, 9))
-FIG8_L_C = (0.05, 0.10, 0.15)
-FIG8_T2 = 20.0
-#: m, how far short of its push position the plate waits while the arm unfolds (statics study)
-WAIT_SHORT_M = 0.02
-
-
-@dataclasses.dataclass
-class StaticsStudy:
-    rows: list  # one dict per simulated case: its inputs, eq67_check and the budget
-    check: dict  # the eqs. (6)-(7) case at the seed's operation point (f_C1 = 5 N, l_C = 0.05 m)
-    compile_s: float
-    run_s: float
-
-
-def statics_study(params: Params = Params(), f_C1s=FIG8_F_C1, l_Cs=FIG8_L_C, T2: float = FIG8_T2,
-                  beams: float = 0.1, f_push: float = 25.0, sample_hz: float = 20.0,
-                  t_ramp: float = 4.0,
-                  mu_lateral: float = 0.5, gains: Gains | None = None) -> StaticsStudy:
-    """Seed eqs. (6)-(7) under their own assumptions, by simulation, in one vmapped rollout.
-
-    The seed's Sec. VI-C assumes no friction and the CoM on the front rotors, in
-    its planar (x-z) model. So the wall here has no friction along the vertical
-    (``Variant.mu_z = 0``, MuJoCo's floor of 1e-5), and ``mu_lateral`` across:
-    a wall frictionless in both directions leaves the pushing vehicle unstable
-    in yaw (the tilted back thrust turns with the body and nothing holds the tip
-    sideways; the front rotors then saturate on yaw), a mode the planar statics
-    do not have. The plate stands where
-    the CoM of the actual model, arm unfolded, is on the front-rotor line
-    (``l_com_on_front_rotors``). The arm (beams of ``beams`` m, long enough to reach
-    0.15 m up) pushes f_C1 at l_C above the frame contact.
-
-    - Fig. 8 cases: the back group is capped at ``T2`` (the allocation's
-      ``cap_back_thrust``) and the impedance set-point asks for ``f_push`` > T2,
-      so the vehicle pushes as hard as T2 allows: the measured f_h = f_C1 + f_C2
-      is eq. (7)'s curve if eq. (6) holds. The vehicle presses with the usual
-      10 N; the extra push is ramped in once the arm pushes and the plate is in
-      place (``f_push_extra``), because a saturated press on a wall without
-      vertical friction pitches the vehicle far.
-    - the check case: f_C1 = 5 N at l_C = 0.05 m with the usual 10 N set-point and
-      no cap; eqs. (6)-(7) with the measured T2 predict its tilt and its push.
-    """
-    gains = Gains() if gains is None else gains
-    variant = model_mod.Variant(mu=mu_lateral, mu_z=0.0, arm_L1=beams, arm_L2=beams)
-    built = model_mod.build(params, variant)
-    arm = task1.arm_model(params, variant)
-    move = lambda l: float(l / params.l_rate + 2.0)  # noqa: E731
-    l_com = {l_C: l_com_on_front_rotors(built, params, arm, l_C) for l_C in sorted({*l_Cs, 0.05})}
-    # Quasi-static loading, each step ramped over t_ramp: the extra push into the T2 cap
-    # (the CoM still short of the line, so alpha has margin), then the arm's force, then
-    # the plate onto the line (a 2 cm step in 0.5 s is a 0.18 N m step of moment, which
-    # drives alpha into its stop); then STEADY_S + 4 s of hold. A 1.2 N m arm moment ramped
-    # in over 1 s pitches the vehicle 17 deg before its attitude integral has caught up.
-    t_push = 3 * t_ramp + STEADY_S + 4.0
-    base = Task2Config().replace(t_ramp=t_ramp, t_push_ramp=t_ramp, t_push=t_push)
-    cases = []
-    # The plate waits short of the line while the arm unfolds and pushes, then moves onto
-    # it: with the CoM on the front rotors and nothing pushing, alpha is at its 90 deg stop
-    # and no pitch authority is left, so the arm's moment must be there first.
-    wait = lambda l: max(l - WAIT_SHORT_M, 0.0)  # noqa: E731
-    # The plate servo gives under the arm's reaction by f_C1 / plate_kp (1.25 mm at 5 N, 0.3 mm
-    # of CoM); l_push adds it back, so that the plate stands at l_com while the arm pushes.
-    for l_C in l_Cs:
-        for f in f_C1s:
-            cfg = base.replace(l_target=wait(l_com[l_C]), l_push=l_com[l_C] + f / params.plate_kp,
-                               t_displace=move(l_com[l_C]), l_C=l_C, f_arm=f, T_back_max=T2,
-                               f_push_extra=f_push - float(base.flight.f_push), t_arm_delay=t_ramp)
-            cases.append(({"kind": "fig8", "l_C_m": l_C, "f_C1_set_N": f, "T2_cap_N": T2}, cfg))
-    cfg = base.replace(l_target=wait(l_com[0.05]), l_push=l_com[0.05] + 5.0 / params.plate_kp,
-                       t_displace=move(l_com[0.05]), l_C=0.05, f_arm=5.0)
-    cases.append(({"kind": "check", "l_C_m": 0.05, "f_C1_set_N": 5.0, "T2_cap_N": None}, cfg))
-    ticks, n = sim.sampling(params, cases[0][1].duration, sample_hz)
-    rollout = sim.make_rollout(built, make_policy(built.idx, built.mj_model.nu), n, ticks)
-    batched = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, None, None, None)))
-    pp = jax.tree.map(lambda *a: jp.stack(a), *[(gains, c, arm) for _, c in cases])
-    d0 = task1.initial_data(built, base.flight, params)
-    # a statics check: the realistic actuators, but exact sensing in still air
-    (trace, _), compile_s, run_s = sim.compile_and_run(batched, built.mjx_model, params, pp, d0,
-                                                       Task2State.zero(), sim.Env.quiet())
-    rows = []
-    for i, (info, _) in enumerate(cases):
-        tr = jax.tree.map(lambda x: x[i], trace)
-        m = metrics(tr, params, built, info["l_C_m"])
-        rows.append(dict(info, l_plate_m=l_com[info["l_C_m"]], **m))
-    return StaticsStudy(rows=rows, check=rows[-1], compile_s=compile_s, run_s=run_s)
+        return getattr(fig8, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

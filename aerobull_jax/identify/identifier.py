@@ -1,0 +1,191 @@
+"""``Identifier``: the two-pass fit of a trace, its uncertainty and identifiability."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax.numpy as jp
+import numpy as np
+
+from aerobull_jax import sim
+from aerobull_jax.identify.fit import MAX_STEPS, Fitter
+from aerobull_jax.identify.model_map import DEFAULT_UNKNOWNS, UNKNOWNS, ModelMap
+from aerobull_jax.identify.replay import REPLAYS, params_of
+from aerobull_jax.identify.stats import Z95, sandwich
+from aerobull_jax.identify.trace_io import CHANNELS, measured
+
+
+@dataclasses.dataclass
+class Identification:
+    names: tuple
+    estimates: dict  # name -> value, or None where not identifiable
+    std_errors: dict  # name -> std error (HAC), or None
+    laplace_std_errors: dict  # name -> std error of the plain Gauss-Newton covariance, or None
+    identifiable: dict  # name -> bool
+    why: dict  # name -> a short reason
+    residual_rms: dict  # channel group -> RMS of the final residual, in its unit
+    singular_values: list  # of the scaled Jacobian (each column times its scale)
+    weak_directions: list  # [{name: weight}] of the right singular vectors below 1e-3 of the largest
+    covariance: list  # HAC covariance of the identifiable parameters, in ``cov_names`` order
+    cov_names: list
+    bandwidth: int
+    steps: list  # LM steps per pass
+    converged: list  # per pass: whether the LM met its tolerance within MAX_STEPS
+    rerun_slide_m: float  # the re-run's tip slide along the wall at the estimate
+    fitted: np.ndarray  # (N, C) simulated channels at the estimate
+    meas: np.ndarray  # (N, C)
+    t: np.ndarray
+    compile_s: float
+    run_s: float
+
+    def summary(self) -> dict:
+        return {"estimates": self.estimates, "std_errors": self.std_errors,
+                "laplace_std_errors": self.laplace_std_errors, "identifiable": self.identifiable,
+                "why": self.why, "residual_rms": self.residual_rms, "singular_values": self.singular_values,
+                "weak_directions": self.weak_directions, "covariance": self.covariance,
+                "covariance_names": self.cov_names, "hac_bandwidth_samples": self.bandwidth,
+                "lm_steps": self.steps, "lm_converged": self.converged, "rerun_slide_m": self.rerun_slide_m,
+                "compile_s": self.compile_s, "run_s": self.run_s,
+                "units": {k: UNKNOWNS[k].unit for k in self.names},
+                "interval_95": {k: (None if self.std_errors[k] is None else
+                                    [self.estimates[k] - Z95 * self.std_errors[k],
+                                     self.estimates[k] + Z95 * self.std_errors[k]]) for k in self.names}}
+
+
+def check_names(names) -> tuple:
+    names = tuple(names)
+    if not names:
+        raise ValueError("--params needs at least one parameter")
+    bad = [k for k in names if k not in UNKNOWNS]
+    if bad:
+        raise ValueError(f"unknown parameter {bad[0]!r} for --params (known: {', '.join(UNKNOWNS)})")
+    if len(set(names)) != len(names):
+        raise ValueError("--params names a parameter twice")
+    return names
+
+
+class Identifier:
+    """Identify ``names`` from traces of one task and shape; the compiled fit is reused."""
+
+    def __init__(self, meta: dict, names=DEFAULT_UNKNOWNS):
+        self.names = check_names(names)
+        self.meta = meta
+        self.params = params_of(meta)
+        if self.params.is_ideal and "motor_tau" in self.names:
+            self.names = tuple(k for k in self.names if k != "motor_tau")
+        self.replay = REPLAYS[meta["task"]].replay(self.params, meta)
+        self.nominal = {k: UNKNOWNS[k].nominal for k in self.names}
+        self.scale = np.array([UNKNOWNS[k].scale for k in self.names])
+        self.walls = self.replay.built.idx.tip_pair >= 0
+        mmap, base, tans = ModelMap.build(self.params, self.names, self.nominal, self.walls)
+        self._map0 = (base, tans)
+        self.fitter = Fitter(self.replay, self.params, self.names, mmap)
+
+    def _args(self, center, mask, meas, sigma, w):
+        if center == self.nominal:
+            base, tans = self._map0
+        else:
+            m, base, tans = ModelMap.build(self.params, self.names, center, self.walls)
+            if m.varying != self.fitter.mmap.varying:
+                raise RuntimeError("the model's varying fields changed between passes")
+        f = lambda a: jp.asarray(a, dtype=float)  # noqa: E731
+        return (base, tans, f(self.scale), f(mask), f(meas), f(sigma), f(w))
+
+    def identify(self, trace: dict) -> Identification:
+        t0 = time.perf_counter()
+        compiled_before = self.fitter.compile_s is not None
+        n = self.replay.n_samples
+        if len(trace["t"]) != n:
+            raise ValueError(f"the trace has {len(trace['t'])} samples, its task's replay {n}")
+        meas = measured(trace)
+        w = np.ones((n, 1))
+        w[0] = 0.0  # the first sample is the start state, not a measurement of the model
+        sigma = np.concatenate([np.full(k, s) for _, _, k, s, _ in CHANNELS])
+        p = len(self.names)
+        mask = np.ones(p)
+        center = dict(self.nominal)
+        steps, converged = [], []
+        for pss in range(2):
+            args = self._args(center, mask, meas, sigma, w)
+            z, r, J, k, conv, slide = self.fitter.run(jp.zeros(p), args, max_steps=MAX_STEPS[pss])
+            steps.append(int(k))
+            converged.append(conv)
+            theta = np.array([center[q] for q in self.names]) + np.asarray(z, np.float64) * self.scale * mask
+            center = dict(zip(self.names, theta.tolist()))
+            # the physical residual of each channel: its RMS is the next pass's weight
+            phys = (np.asarray(r, np.float64).reshape(n, -1) * sigma)[1:]
+            rms = np.sqrt(np.mean(phys ** 2, axis=0))
+            if pss == 0:
+                free, _ = self._assess(np.asarray(J, np.float64), np.asarray(r, np.float64), mask, n)
+                mask = free.astype(float)
+                sigma = np.maximum(rms, 1e-3 * sigma)
+        compile_s = 0.0 if compiled_before else float(self.fitter.compile_s)
+        free, info = self._assess(np.asarray(J, np.float64), np.asarray(r, np.float64), mask, n)
+        cov, lap, K, idx = info["cov"], info["laplace"], info["bandwidth"], info["free_idx"]
+        est, se, lse, ok, why = {}, {}, {}, {}, {}
+        for j, q in enumerate(self.names):
+            u = UNKNOWNS[q]
+            if j in idx:
+                a = idx.index(j)
+                s, ls = math.sqrt(max(cov[a, a], 0.0)), math.sqrt(max(lap[a, a], 0.0))
+            else:
+                s = ls = math.inf
+            # friction acts on a contact only at the Coulomb limit: where the re-run's tip never slides,
+            # MuJoCo's soft cone still gives its force a weak dependence on mu, which is the
+            # contact model's regularization, not friction, and is not reported
+            sticks = q == "mu" and slide < sim.Health().slip_slide
+            good = bool(free[j]) and Z95 * s < u.scale and not sticks
+            ok[q] = good
+            est[q] = float(theta[j]) if good else None
+            se[q] = float(s) if good else None
+            lse[q] = float(ls) if good else None
+            if not info["moves"][j]:
+                why[q] = "the trace does not depend on it (its Jacobian column is zero: " + (
+                    "nothing touches the wall)" if q == "mu" else "it does not act here)")
+            elif sticks:
+                why[q] = (f"the re-run's tip never slides ({1e3 * slide:.1f} mm at the estimate): a sticking "
+                          "contact's force does not depend on friction (MuJoCo's soft cone gives it a weak "
+                          "dependence, the contact model's regularization, which is fitted but not reported)")
+            elif not good:
+                why[q] = (f"its 95% interval (+-{Z95 * s:.3g} {u.unit}) is wider than its scale "
+                          f"({u.scale:g} {u.unit})")
+            else:
+                why[q] = f"95% interval +-{Z95 * s:.3g} {u.unit}"
+        # the scaled Jacobian's spectrum (each column times its scale: comparable columns)
+        sv, vt = info["svd"]
+        weak = [{q: float(v) for q, v in zip(self.names, vt[i]) if abs(v) > 0.05}
+                for i in range(len(sv)) if sv[i] < 1e-3 * sv[0]]
+        fitted = meas - np.asarray(r, np.float64).reshape(n, -1) / np.maximum(w, 1e-30) * sigma
+        fitted[0] = np.nan
+        groups, c = {}, 0
+        for m, _, k, _, unit in CHANNELS:
+            groups[f"{m} [{unit}]"] = float(np.sqrt(np.mean(phys[:, c:c + k] ** 2)))
+            c += k
+        cov_names = [self.names[j] for j in idx if ok[self.names[j]]]
+        keep = [a for a, j in enumerate(idx) if ok[self.names[j]]]
+        return Identification(
+            names=self.names, estimates=est, std_errors=se, laplace_std_errors=lse, identifiable=ok, why=why,
+            residual_rms=groups, singular_values=[float(x) for x in sv], weak_directions=weak,
+            covariance=cov[np.ix_(keep, keep)].tolist(), cov_names=cov_names, bandwidth=int(K), steps=steps,
+            converged=converged, rerun_slide_m=slide,
+            fitted=fitted, meas=meas, t=np.asarray(trace["t"]), compile_s=compile_s,
+            run_s=time.perf_counter() - t0 - compile_s)
+
+    def _assess(self, J, r, mask, n_t):
+        """Which parameters the trace moves, and the covariance of those it moves."""
+        norms = np.linalg.norm(J, axis=0)
+        moves = norms > 1e-6 * max(norms.max(), 1e-30)
+        free = moves & (mask > 0)
+        idx = [j for j in range(len(self.names)) if free[j]]
+        cov = np.zeros((0, 0))
+        lap = np.zeros((0, 0))
+        K = 0
+        if idx:
+            # J is d r / d z, z = theta / scale: back to physical units
+            Jp = J[:, idx] / self.scale[idx]
+            cov, lap, K = sandwich(Jp, r, n_t)
+        sv = np.linalg.svd(J, compute_uv=True, full_matrices=False)
+        return free, {"cov": cov, "laplace": lap, "bandwidth": K, "free_idx": idx, "moves": moves,
+                      "svd": (sv[1], sv[2])}

@@ -1,0 +1,75 @@
+"""The closed-loop re-run of a recorded task (probe or Task 1), from its trace's ``meta``."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+from aerobull_jax import model as model_mod
+from aerobull_jax import sim
+from aerobull_jax.control.cascade import Gains
+from aerobull_jax.params import Params
+from aerobull_jax.tasks import common, probe, task1
+
+
+@dataclasses.dataclass(frozen=True)
+class Replay:
+    """What re-runs a recorded task in closed loop: its policy, inputs and sampling."""
+
+    built: model_mod.Built
+    policy: object
+    pp: object
+    state0: object
+    d0: object
+    n_samples: int
+    ticks: int
+
+
+def _replay_probe(params: Params, meta: dict) -> Replay:
+    # the probe flies far from the wall: its replay's model has no wall pairs (a smaller
+    # program; friction then has no field to act on, and is reported as not identifiable)
+    built = model_mod.build(params, wall_contacts=False)
+    cfg = probe.ProbeConfig().replace(**meta["config"])
+    ticks, n = sim.sampling(params, cfg.duration(params), meta["sample_hz"])
+    return Replay(built, probe.make_policy(built.idx, built.mj_model.nu), probe.policy_params(params, cfg=cfg),
+                  probe.ProbeState.zero(), probe.initial_data(built, cfg, params), n, ticks)
+
+
+def _replay_task1(params: Params, meta: dict) -> Replay:
+    # the wall is in the model: friction acts through the tip's contact, whose solver the
+    # Jacobian passes by its implicit derivative (``implicit.solve``)
+    built = model_mod.build(params)
+    cfg = task1.Task1Config().replace(**meta["config"])
+    g = meta["gains"]
+    gains = Gains().with_sd(g["k_alpha"], g["k_alpha_i"]).with_gate(load_cell=bool(meta.get("ideal")))
+    ticks, n = sim.sampling(params, meta["duration"], meta["sample_hz"])
+    return Replay(built, task1.make_policy(built.idx, built.mj_model.nu),
+                  task1.policy_params(params, model_mod.Variant(), gains, cfg), task1.Task1State.zero(),
+                  common.initial_data(built, cfg, params), n, ticks)
+
+
+@dataclasses.dataclass(frozen=True)
+class Replayable:
+    """A task whose traces ``identify`` re-runs: how (``replay(params, meta)``), its config
+    class (a trace's ``meta["config"]`` may name only its fields), and what the replay reads
+    from a trace's meta."""
+
+    replay: Callable
+    config: type
+    meta_keys: tuple
+
+
+#: The tasks whose traces ``identify`` can re-run, by ``meta["task"]``.
+REPLAYS = {"probe": Replayable(_replay_probe, probe.ProbeConfig, ("config", "sample_hz")),
+           "task1": Replayable(_replay_task1, task1.Task1Config, ("config", "gains", "duration", "sample_hz"))}
+
+
+def config_record(cfg) -> dict:
+    """A task's config as a trace's ``meta["config"]``: every field, as JSON lists."""
+    return {f.name: np.asarray(getattr(cfg, f.name)).tolist() for f in dataclasses.fields(cfg)}
+
+
+def params_of(meta: dict) -> Params:
+    return Params().ideal() if meta.get("ideal") else Params()

@@ -1,0 +1,90 @@
+"""The MuJoCo C engine as an oracle: the same closed loop as the MJX rollout, on ``mj_step``."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import mujoco
+import numpy as np
+
+from aerobull_jax import gusts, sensing
+from aerobull_jax.model import Built
+from aerobull_jax.params import Params
+from aerobull_jax.sim.contact import WALL_CONTACTS, measure, wall_forces_c
+from aerobull_jax.sim.env import Env
+from aerobull_jax.sim.health import Flags, Health, update_flags
+from aerobull_jax.sim.rollout import Policy, _rotor_thrust, _tick
+from aerobull_jax.sim.trace import sample
+
+
+def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0,
+              n_samples: int, ticks_per_sample: int, health: Health = Health(),
+              progress: Callable | None = None, env: Env | None = None):
+    """The same closed loop on the MuJoCo C engine (``mj_step``), float64.
+
+    The controller, the sensing and the gusts are the same jitted functions the
+    MJX rollout uses, from the same keys; only the physics engine differs.
+    Returns a trace dict of NumPy arrays.
+    """
+    env = Env.quiet() if env is None else env
+    m = built.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos0
+    d.qvel[:] = qvel0
+    mujoco.mj_forward(m, d)
+    idx = built.idx
+    pairs = [{m.geom(a).id, m.geom(b).id} for a, b in WALL_CONTACTS]
+    mu = float(m.pair_friction[idx.tip_pair, 0]) if idx.tip_pair >= 0 else 0.0
+
+    @jax.jit
+    def step_ctrl(pp, t, qpos, qvel, f_tip, f_ee, pstate, line, key, wind):
+        key, k_tick = jax.random.split(key)
+        meas, seen, ctrl, pstate, info, line, k_gust = _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, f_ee,
+                                                             pstate, env, line, k_tick)
+        return meas, seen, ctrl, pstate, info, line, key, gusts.step(env.gust, wind, k_gust, p.control_dt)
+
+    @jax.jit
+    def post(flags, meas, qpos, qvel, f_tip, f_ee, act_force, t, info, qpos_tick, seen, ctrl):
+        flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, info,
+                             _rotor_thrust(idx, act_force))
+        return flags, sample(p, t, meas, f_tip, f_ee, act_force, info, flags, qpos_tick, seen, ctrl)
+
+    @jax.jit
+    def start(qpos, qvel, f_tip, f_ee):
+        line = sensing.DelayLine.filled(measure(idx, qpos, qvel, f_tip, f_ee))
+        key, k_wind = jax.random.split(env.key)
+        return line, key, gusts.stationary(env.gust, k_wind)
+
+    line, key, wind = start(d.qpos.copy(), d.qvel.copy(), *wall_forces_c(m, d, pairs))
+    pstate = pstate0
+    flags = Flags.zero()
+    recs = []
+    k = 0
+    for i in range(n_samples):
+        for _ in range(ticks_per_sample):
+            f_tip, f_ee = wall_forces_c(m, d, pairs)
+            t = k * p.control_dt
+            k += 1
+            meas, seen, ctrl, pstate_new, info, line_new, key, wind_new = step_ctrl(
+                pp, np.float32(t), d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, pstate, line, key, wind)
+            qpos_tick, act_tick = d.qpos.copy(), d.actuator_force.copy()
+            if not bool(flags.done):
+                qpos_prev, qvel_prev, act_prev = d.qpos.copy(), d.qvel.copy(), d.act.copy()
+                d.ctrl[:] = np.asarray(ctrl)
+                d.xfrc_applied[idx.base_body, :3] = np.asarray(wind)
+                for _ in range(p.substeps):
+                    mujoco.mj_step(m, d)
+            flags_new, rec = post(flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, act_tick,
+                                  t, info, qpos_tick, seen, ctrl)
+            if bool(flags_new.done) and not bool(flags.done):
+                d.qpos[:], d.qvel[:], d.act[:] = qpos_prev, qvel_prev, act_prev
+                mujoco.mj_forward(m, d)
+            if not bool(flags_new.done):
+                pstate, line = pstate_new, line_new
+            wind = wind_new
+            flags = flags_new
+        recs.append(jax.tree.map(np.asarray, rec))
+        if progress is not None:
+            progress(i + 1, n_samples)
+    return {k: np.stack([r[k] for r in recs]) for k in recs[0]}

@@ -1,0 +1,191 @@
+"""The controller tick both engines share (``_tick``) and the MJX rollout in one ``lax.scan``."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jp
+import numpy as np
+from aerobull_jax._mjx import mjx
+
+from aerobull_jax import gusts, implicit, sensing
+from aerobull_jax.model import Built
+from aerobull_jax.params import Params
+from aerobull_jax.sim.contact import contact_dims, contact_slots, measure, wall_force_mjx
+from aerobull_jax.sim.env import Env
+from aerobull_jax.sim.health import Flags, Health, update_flags
+from aerobull_jax.sim.trace import TRACE_FIELDS, sample
+
+
+#: A policy tick: (policy_params, Params, t, Measurement, policy_state)
+#:   -> (ctrl (nu,), new policy_state, info dict with "phase", "expect_contact",
+#:       "scored" (the tip's slide now counts toward ``slipped``), "alpha_ref", "l_ref",
+#:       "thrust", "tau_arm").
+Policy = Callable
+
+
+def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate, env, line, key, exact=False):
+    """One controller tick: (true measurement, the sensors' reading, ctrl, policy state, info,
+    delay line, gust key). The controller reads the sensors ``delay`` ticks late; ``exact``
+    (static) leaves out the sensing code: the controller reads the true state at once."""
+    k_noise, k_gust = jax.random.split(key)
+    meas = measure(idx, qpos, qvel, tip_force, ee_force)
+    if exact:
+        seen = late = meas
+    else:
+        seen = sensing.corrupt(meas, env.noise, env.noise_scale, k_noise)
+        late, line = sensing.delayed(line, seen, env.delay)
+    ctrl, pstate, info = policy(pp, p, t, late, pstate)
+    return meas, seen, ctrl, pstate, info, line, k_gust
+
+
+def _rotor_thrust(idx, act_force):
+    return act_force[jp.asarray(idx.act_rotor)]
+
+
+# ----------------------------------------------------------------------------- MJX
+#: How derivatives pass the constraint solver (``make_rollout``'s ``solver_grad``).
+SOLVER_GRADS = ("unrolled", "implicit")
+
+
+def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample: int,
+                 health: Health = Health(), progress: Callable | None = None,
+                 fields: tuple | None = None, remat: bool = False, solver_grad: str = "unrolled",
+                 frozen_samples: int = 0, unroll: int = 1, still: bool = False):
+    """Build ``rollout(mjx_model, params, policy_params, data0, policy_state0, env=None) -> (trace, final)``.
+
+    Pure and jittable; wrap it in ``jax.jit`` and ``jax.vmap`` as needed. The
+    model is an argument, so a stack of variants (``model.stack_models``) can be
+    vmapped. ``trace`` is a dict of arrays with a leading axis of n_samples.
+
+    The controller clock is an integer tick count, not ``data.time``: float32
+    time drifts by milliseconds over a long run, and the phase logic and the C
+    oracle must see the same clock. ``progress(i)``, if given, is called from
+    the compiled loop with the number of samples done (for a terminal display).
+    ``fields`` keeps only those trace fields (a sweep needs a few, not all).
+    ``remat`` rematerializes each control tick under reverse-mode autodiff, so
+    the tape holds one carry per tick instead of every intermediate of its
+    physics steps. ``solver_grad`` is how derivatives pass the constraint
+    solver: ``"unrolled"`` through its iterations (``mjx.step``), or
+    ``"implicit"`` from its optimality condition (``implicit.step``: the same
+    primal, cheaper tangents, and reverse mode at full iterations).
+    The first ``frozen_samples`` trace samples run in a scan of their own with
+    the policy parameters under ``stop_gradient``: for parameters that cannot
+    act yet (Task 1's eq. (5) gains before self-displacement can start) the
+    derivatives are the same, and that stretch carries no tangents.
+    ``unroll`` unrolls the scan over a tick's physics steps (``lax.scan``'s
+    ``unroll``); the values are the same. ``env`` (``Env``) is the sensing and the
+    wind; None is ``Env.quiet()``, exact measurements in still air. ``still=True`` leaves the
+    sensing and gust code out of the program altogether (``env`` is then ignored): the same
+    values as ``Env.quiet()``, a smaller program to compile and differentiate.
+    """
+    if not 0 <= frozen_samples <= n_samples:
+        raise ValueError(f"frozen_samples must be in [0, {n_samples}], got {frozen_samples}")
+    if solver_grad not in SOLVER_GRADS:
+        raise ValueError(f"solver_grad must be one of {', '.join(SOLVER_GRADS)}, got {solver_grad!r}")
+    if solver_grad == "implicit":
+        implicit.check_supported()
+    if solver_grad == "implicit":
+        mj_step = implicit.step_info
+    else:
+        def mj_step(m, d):
+            return mjx.step(m, d), implicit.NO_INFO
+    record = TRACE_FIELDS if fields is None else tuple(fields)
+    idx = built.idx
+    tip_slot, ee_slot = contact_slots(built)
+    tip_dim, ee_dim = contact_dims(built)
+    tip_pair = idx.tip_pair
+
+    base = idx.base_body
+
+    def rollout(mx: mjx.Model, p: Params, pp, data0: mjx.Data, pstate0, env: Env | None = None):
+        env = Env.quiet() if env is None else env
+        substeps = p.substeps
+        mu = mx.pair_friction[tip_pair, 0] if tip_pair >= 0 else jp.zeros(())
+
+        def physics(carry, _):
+            d, n_unc, n_chg = carry
+            d, info = mj_step(mx, d)
+            return (d, n_unc + info["unconverged"], n_chg + info["active_changed"]), None
+
+        def tick(pp, carry):
+            d, pstate, flags, k, key, wind, line = carry
+            t = k * p.control_dt
+            f_tip = wall_force_mjx(d, tip_slot, tip_dim)
+            f_ee = wall_force_mjx(d, ee_slot, ee_dim)
+            key, k_tick = jax.random.split(key)
+            meas, seen, ctrl, pstate_new, info, line_new, k_gust = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
+                                                                         f_tip, f_ee, pstate, env, line, k_tick,
+                                                                         exact=still)
+            wind_new = wind if still else gusts.step(env.gust, wind, k_gust, p.control_dt)
+            d_in = d.replace(ctrl=ctrl, xfrc_applied=d.xfrc_applied.at[base, :3].set(wind))
+            zero = jp.zeros((), jp.int32)
+            (d_new, n_unc, n_chg), _ = jax.lax.scan(physics, (d_in, zero, zero), None,
+                                                    length=substeps, unroll=unroll)
+            flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip, mu, info,
+                                     _rotor_thrust(idx, d.actuator_force))
+            flags_new = dataclasses.replace(flags_new, unconverged=flags.unconverged + n_unc,
+                                            active_changes=flags.active_changes + n_chg)
+            # A flipped or non-finite run stops at its last good state.
+            keep = flags_new.done
+            d_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), d, d_new)
+            pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
+            rec = sample(p, t, meas, f_tip, f_ee, d.actuator_force, info, flags_new, d.qpos, seen, ctrl)
+            return (d_new, pstate_new, flags_new, k + 1, key, wind_new, line_new), {f: rec[f] for f in record}
+
+        tick_fn = jax.checkpoint(tick) if remat else tick
+
+        def chunks(pp, carry, first, n):
+            def chunk(carry, i):
+                carry, recs = jax.lax.scan(lambda c, _: tick_fn(pp, c), carry, None,
+                                           length=ticks_per_sample)
+                if progress is not None:  # about 50 reports a run: each one costs a host round trip
+                    every = max(1, n_samples // 50)
+                    report = ((i + 1) % every == 0) | (i + 1 == n_samples)
+                    jax.lax.cond(report, lambda: jax.debug.callback(progress, i + 1), lambda: None)
+                return carry, jax.tree.map(lambda x: x[-1], recs)
+            return jax.lax.scan(chunk, carry, first + jp.arange(n))
+
+        f_tip0 = wall_force_mjx(data0, tip_slot, tip_dim)
+        line0 = sensing.DelayLine.filled(measure(idx, data0.qpos, data0.qvel, f_tip0,
+                                                 wall_force_mjx(data0, ee_slot, ee_dim)))
+        key, k_wind = jax.random.split(env.key)
+        carry = (data0, pstate0, Flags.zero(), jp.zeros((), jp.int32), key,
+                 gusts.stationary(env.gust, k_wind), line0)
+        parts = []
+        if frozen_samples:
+            carry, tr = chunks(jax.lax.stop_gradient(pp), carry, 0, frozen_samples)
+            parts.append(tr)
+        if frozen_samples < n_samples:
+            carry, tr = chunks(pp, carry, frozen_samples, n_samples - frozen_samples)
+            parts.append(tr)
+        trace = parts[0] if len(parts) == 1 else jax.tree.map(lambda *a: jp.concatenate(a), *parts)
+        d, pstate, flags = carry[:3]
+        return trace, (d, pstate, flags)
+
+    return rollout
+
+
+def with_tangent(tree, z):
+    """``tree`` with ``0 * sum(z)`` added to its float leaves: the same values, but every
+    float carry of the rollout's scans now holds a tangent from the start. JAX's forward
+    mode and vmap of a scan iterate to a fixed point of which carries have tangents (are
+    batched), tracing the body each time, and nested scans multiply those traces; with
+    every carry live at entry each scan is traced once (about a third less tracing)."""
+    e = 0.0 * jp.sum(z)
+    return jax.tree.map(lambda x: x + e.astype(x.dtype) if jp.issubdtype(x.dtype, jp.floating) else x, tree)
+
+
+def compile_and_run(fn, *args):
+    """Compile a jitted ``fn`` for ``args``, run it once, and return
+    (output as NumPy arrays, compile seconds, run seconds): the runners' timings."""
+    import time
+
+    t0 = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.tree.map(np.asarray, jax.block_until_ready(compiled(*args)))
+    return out, compile_s, time.perf_counter() - t0
