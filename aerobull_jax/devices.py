@@ -39,3 +39,43 @@ def expose_cpu_cores(n: int | None = None) -> int:
         raise ValueError(f"the number of CPU devices must be >= 1, got {n}")
     os.environ["XLA_FLAGS"] = f"{flags} {_FLAG}={n}".strip()
     return n
+
+
+#: Set to 1 to turn the persistent compilation cache off (as ``aerobull --no-compile-cache`` does).
+NO_CACHE_ENV = "AEROBULL_NO_COMPILE_CACHE"
+
+
+def compile_cache_dir(environ=None) -> str:
+    """The folder of JAX's persistent compilation cache for the CLI: ``JAX_COMPILATION_CACHE_DIR``
+    if set, else ``$XDG_CACHE_HOME/aerobull-jax/jax`` (``~/.cache/aerobull-jax/jax``)."""
+    environ = os.environ if environ is None else environ
+    if environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return environ["JAX_COMPILATION_CACHE_DIR"]
+    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "aerobull-jax", "jax")
+
+
+def use_compile_cache(enabled: bool = True) -> str | None:
+    """Turn on JAX's persistent compilation cache, so that a second run of a command loads its
+    compiled programs instead of compiling them again (tens of seconds each on a CPU).
+
+    Call it before JAX is imported: it sets JAX's environment variables. JAX keys each
+    entry by the program's own text (its HLO, hence every constant and shape in it), the
+    compile options, the backend and JAX's version, so a changed program is compiled
+    afresh, never served from the cache (tests/test_compile_cache.py). Off when
+    ``enabled`` is False or ``AEROBULL_NO_COMPILE_CACHE=1``. Returns the folder, or None
+    when off. A folder that cannot be made leaves the cache off, with no error: the
+    cache only saves time.
+    """
+    if not enabled or os.environ.get(NO_CACHE_ENV, "") not in ("", "0"):
+        os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
+        return None
+    path = compile_cache_dir()
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = path
+    # programs that compile in under a second are cheaper to compile than to load
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    return path

@@ -117,9 +117,6 @@ class Params:
     q_stow2: float = _field(-(math.pi - 0.4), "rad, stowed elbow angle: beam 2 folds back up (chosen)")
     arm_tau_max: float = _field(1.5, "N m, joint torque limit of the arm servos (chosen: a small servo)")
 
-    # --- contact (seed: static friction 0.5 at the tip) ---
-    mu: float = _field(0.5, "-, tip/wall friction coefficient (seed)")
-
     # --- timing ---
     dt: float = _field(0.002, "s, physics timestep (chosen: 5 steps per control tick keep the 20 ms contact time constant resolved)", static=True)
     control_hz: int = _field(100, "Hz, controller rate (seed)", static=True)
@@ -143,7 +140,7 @@ class Params:
         for name in positive:
             if vals[name] <= 0:
                 raise ValueError(f"Params.{name} must be > 0, got {vals[name]}")
-        for name in ("m_tilt", "h_r", "coax_gap", "mu", "servo_kv", "plate_kv", "motor_tau", "servo_tau_max",
+        for name in ("m_tilt", "h_r", "coax_gap", "servo_kv", "plate_kv", "motor_tau", "servo_tau_max",
                      "plate_f_max", "servo_armature", "plate_armature", "l_margin", "tilt_stop_margin"):
             if vals[name] < 0:
                 raise ValueError(f"Params.{name} must be >= 0, got {vals[name]}")

@@ -32,11 +32,7 @@ def com_x(params: Params, theta: dict, l: float) -> tuple[float, float]:
     """(x of the whole vehicle's CoM in the base frame [m], its mass [kg]) with the plate at l."""
     from aerobull_jax import identify
 
-    v, lighter = identify.variant_of(theta, params)
-    spec = model_mod.build_spec(params, v, wall_contacts=False)
-    if lighter:
-        spec.body("base").mass = spec.body("base").mass + lighter
-    m = spec.compile()
+    m = model_mod.build_spec(params, identify.variant_of(theta, params), wall_contacts=False).compile()
     d = mujoco.MjData(m)
     idx = model_mod.index(m)
     qpos = np.array(m.qpos0)

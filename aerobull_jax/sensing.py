@@ -27,10 +27,8 @@ import dataclasses
 import jax
 import jax.numpy as jp
 
+from aerobull_jax.axes import MAX_DELAY  # noqa: F401 - control ticks, the ring buffer's length
 from aerobull_jax.control.types import Measurement, hat
-
-#: The longest delay a run may ask for, in control ticks (the ring buffer's length).
-MAX_DELAY = 5
 
 
 @jax.tree_util.register_dataclass

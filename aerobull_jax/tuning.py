@@ -152,10 +152,9 @@ def gains_of(theta) -> dict:
 
 def _with_gains(pp, theta):
     """Policy parameters of a batch with every sample's eq. (5) gains set to exp(theta)."""
-    g, cfg, arm = pp
-    n = g.sd.k_alpha.shape[0]
+    n = pp.gains.sd.k_alpha.shape[0]
     k = jp.exp(theta)
-    return g.with_sd(jp.broadcast_to(k[0], (n,)), jp.broadcast_to(k[1], (n,))), cfg, arm
+    return pp.replace(gains=pp.gains.with_sd(jp.broadcast_to(k[0], (n,)), jp.broadcast_to(k[1], (n,))))
 
 
 class Tuner:
@@ -231,12 +230,7 @@ class Tuner:
                           devices=self.sweep.devices, ideal=self.ideal)
         if sw.n_trace != self.sweep.n_trace or sw.ticks != self.sweep.ticks:
             raise ValueError("the spec must run as long as the training spec")
-        if not set(sw.fields) <= set(self.sweep.fields):
-            raise ValueError(f"the spec varies model fields the training batch does not: {sw.fields}")
-        # batch the training's model fields (a sample at its defaults stacks its own values)
-        sw.fields = list(self.sweep.fields)
-        sw.mx_axes = sweeps.model_axes(sw.base.mjx_model, sw.fields)
-        return sw
+        return sw  # every sweep batches the same model fields (model_fields.FIELDS)
 
     def on(self, spec: sweeps.SweepSpec) -> "Tuner":
         """The same objective and gradient, compiled once, over the samples of ``spec``

@@ -77,11 +77,7 @@ class Peer:
     def _model(self, theta: dict):
         from aerobull_jax import identify
 
-        v, lighter = identify.variant_of(theta, self.p)
-        spec = self.model_mod.build_spec(self.p, v, wall_contacts=False)
-        if lighter:
-            spec.body("base").mass = spec.body("base").mass + lighter
-        return spec.compile()
+        return self.model_mod.build_spec(self.p, identify.variant_of(theta, self.p), wall_contacts=False).compile()
 
     def fit(self, trace: dict) -> dict:
         import mujoco.rollout

@@ -8,26 +8,82 @@ the README differs, so a re-run that changes a number must also update the READM
 
     python experiments/readme.py          # rewrite the blocks in README.md
     python experiments/readme.py --check  # exit 1 if any block is stale
+
+Where the outputs are read from (``SOURCE``): rewriting reads the working tree (the
+files a maintainer's run just wrote); the check, and tests/test_readme.py, read the
+outputs as git has them (its index: what is committed, or staged with ``git add``), so
+that a user's own ``aerobull reproduce``, which rewrites ``figures/`` on their machine
+with their CPU's timings and round-off, cannot make the suite fail. Outside a git
+checkout the check reads the working tree too.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
+import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BLOCK = re.compile(r"(<!-- begin (\w+) -->\n)(.*?)(<!-- end \2 -->)", re.S)
 
 
+#: "worktree": the files on disk; "git": the versions in git's index (see the module docstring)
+SOURCE = "worktree"
+
+
+def _git(*args) -> bytes | None:
+    """git's output in ROOT, or None outside a git checkout (or without git)."""
+    try:
+        r = subprocess.run(["git", "-C", ROOT, *args], capture_output=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return r.stdout if r.returncode == 0 else None
+
+
+def _in_git() -> bool:
+    return SOURCE == "git" and _git("rev-parse", "--is-inside-work-tree") is not None
+
+
+def _bytes(rel) -> bytes:
+    if _in_git():
+        blob = _git("show", f":{rel}")
+        if blob is None:
+            raise FileNotFoundError(f"{rel} is not in git's index")
+        return blob
+    with open(os.path.join(ROOT, rel), "rb") as f:
+        return f.read()
+
+
 def _load(rel):
-    with open(os.path.join(ROOT, rel)) as f:
-        return json.load(f) if rel.endswith(".json") else f.read()
+    text = _bytes(rel).decode()
+    return json.loads(text) if rel.endswith(".json") else text
+
+
+def _load_npz(rel) -> dict:
+    import numpy as np
+
+    with np.load(io.BytesIO(_bytes(rel))) as z:
+        return {k: z[k] for k in z.files}
 
 
 def _exists(rel):
+    if _in_git():
+        return _git("cat-file", "-e", f":{rel}") is not None
     return os.path.exists(os.path.join(ROOT, rel))
+
+
+def _glob(pattern) -> list:
+    """Paths (relative to ROOT) matching ``pattern``, sorted."""
+    import fnmatch
+    import glob
+
+    if _in_git():
+        listed = (_git("ls-files") or b"").decode().splitlines()
+        return sorted(p for p in listed if fnmatch.fnmatch(p, pattern))
+    return sorted(os.path.relpath(p, ROOT) for p in glob.glob(os.path.join(ROOT, pattern)))
 
 
 def f(x, fmt=".3f", none="-"):
@@ -61,6 +117,27 @@ def params():
         val = f"{v:.6g}" if isinstance(v, float) else str(v)
         lines.append(f"| `{name}` | {val} | {doc} |")
     return "\n".join(lines)
+
+
+def axes_table():
+    sys.path.insert(0, ROOT)
+    from aerobull_jax import axes
+
+    return axes.markdown() + "\n\nFrom `aerobull_jax/axes.py` (tasks: where a row acts; `all`: both study tasks)."
+
+
+def sweep_task2():
+    s = _load("figures/sweep_task2/summary.json")
+    q = s["tau_peak_quantiles_Nm"]
+    r = {k: tuple(v) for k, v in s["ranges"].items()}
+    rng = ", ".join(f"{k} {lo:g} to {hi:g}" for k, (lo, hi) in r.items())
+    return (f"`figures/sweep_task2` ({s['count']} samples, `aerobull sweep --task task2 "
+            + " ".join(f"--{k.replace('_', '-').lower()} {lo:g}:{hi:g}" for k, (lo, hi) in r.items())
+            + f" --samples {s['count']}`; {rng}): {s['held']} of {s['count']} pushed and held (flip probability "
+            f"{s['flip_probability']:.3f}, slip probability {s['slip_probability']:.3f}, contact lost "
+            f"{s['contact_lost_probability']:.3f}); peak joint torque over those {s['held']}: 5/50/95% "
+            f"{q['q05']:.3f} / {q['q50']:.3f} / {q['q95']:.3f} N m; compile {s['compile_s']:.0f} s, run "
+            f"{s['run_s']:.0f} s on {s['devices']} CPU device(s).")
 
 
 def task1():
@@ -188,13 +265,11 @@ def results_md(name):
 
 
 def gpu():
-    import glob
-
-    found = sorted(glob.glob(os.path.join(ROOT, "experiments", "results", "gpu_*.md")))
+    found = _glob("experiments/results/gpu_*.md")
     if not found:
         return ("Not measured yet: no device machine could be started in any session so far (each try is "
                 "listed in the closing notes of issue 14).")
-    return "\n\n".join(_load(os.path.relpath(p, ROOT)).strip() for p in found)
+    return "\n\n".join(_load(p).strip() for p in found)
 
 
 def energy():
@@ -312,8 +387,7 @@ def sensitivities():
     from aerobull_jax.params import Params
 
     p = Params()
-    with np.load(os.path.join(ROOT, "figures/sweep_sensitivities/sweep.npz")) as z:
-        t = {k: z[k] for k in z.files}
+    t = _load_npz("figures/sweep_sensitivities/sweep.npz")
     ok = ~t["flipped"]
     hi, lo = ok & (t["mu"] >= 0.3), ok & (t["mu"] < 0.3)
     med = lambda k, m: float(np.median(t[k][m]))  # noqa: E731
@@ -326,7 +400,7 @@ def sensitivities():
             f"{1e3 * med('d_l_star_m_d_mu', lo):+.1f} mm below (medians; measured, not explained here).")
 
 
-BLOCKS = {"identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
+BLOCKS = {"axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
           "bench_cli": results("bench_cli_cpu2.txt"), "identify_peer": results_md("identify_peer.md"),
@@ -344,6 +418,8 @@ def render(text: str) -> str:
 
 
 def main(check=False):
+    global SOURCE
+    SOURCE = "git" if check else "worktree"
     path = os.path.join(ROOT, "README.md")
     with open(path) as fh:
         text = fh.read()

@@ -32,6 +32,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 
 import identify_validation as validation  # noqa: E402
 
+from aerobull_jax import axes  # noqa: E402
+
 VEHICLE = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass", "motor_tau")
 
 
@@ -61,7 +63,7 @@ def main(argv=None) -> int:
         for lf in grid:
             for k in VEHICLE:
                 v = r["estimates"][k]
-                hold[k].append(float(np.clip(v if v is not None else sweeps.PARAMS[k][0], *sweeps._BOUNDS[k])))
+                hold[k].append(float(np.clip(v if v is not None else axes.AXES[k].nominal, axes.AXES[k].lo, axes.AXES[k].hi)))
             hold["mu"].append(a.mu_min)
             hold["l_fixed"].append(float(lf))
     t0 = time.perf_counter()
@@ -82,11 +84,11 @@ def main(argv=None) -> int:
         for r, lim in zip(rows, lims):
             src = r["estimates"] if g == "predicted" else r["truth"]
             for k in VEHICLE:
-                v = src[k] if src[k] is not None else sweeps.PARAMS[k][0]  # unidentified: nominal
-                cols[k].append(float(np.clip(v, *sweeps._BOUNDS[k])))
+                v = src[k] if src[k] is not None else axes.AXES[k].nominal  # unidentified: nominal
+                cols[k].append(float(np.clip(v, axes.AXES[k].lo, axes.AXES[k].hi)))
             fast = g.startswith("fast")
             cols["mu"].append(a.mu_wall if fast or g == "slow_no_limit" else r["truth"]["mu"])
-            cols["k_alpha_i"].append(a.k_alpha_i if fast else sweeps.PARAMS["k_alpha_i"][0])
+            cols["k_alpha_i"].append(a.k_alpha_i if fast else axes.AXES["k_alpha_i"].nominal)
             cols["l_limit"].append(lim["l_limit"] if g == "fast_limit" else
                                    sim_lims[len(cols["l_limit"]) % n] if g == "fast_limit_sim" else -1.0)
     t0 = time.perf_counter()

@@ -1,4 +1,8 @@
-"""The README holds no stale number, and its Python API example runs."""
+"""The README holds no stale number, and its Python API example runs.
+
+The blocks are checked against the outputs as git has them (``readme.SOURCE = "git"``):
+a user's own ``aerobull reproduce`` rewrites ``figures/`` with their CPU's timings and
+round-off, and must not make this suite fail."""
 
 import os
 import re
@@ -9,6 +13,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "experiments"))
 
 import readme  # noqa: E402
+
+readme.SOURCE = "git"
 
 
 def _text():
@@ -27,8 +33,7 @@ def test_every_measured_block_is_rendered_from_the_committed_outputs():
 
 def test_the_reproduce_table_is_report_md():
     # the README's table is REPORT.md's, row for row
-    with open(os.path.join(ROOT, "figures", "REPORT.md")) as f:
-        report = f.read()
+    report = readme._load("figures/REPORT.md")
     rows = [line for line in report.splitlines() if line.startswith("| ") and "kind" not in line]
     assert len(rows) >= 15
     for row in rows:

@@ -63,15 +63,15 @@ def test_sigkill_then_interrupt_then_resume_equals_an_uninterrupted_run(referenc
             assert "fingerprint" in z.files
     # resume here, and interrupt it (what Ctrl-C raises) once it has added a chunk: a clean
     # exit 130 that says what it kept
-    run_chunk = sweeps.Sweep.run_chunk
+    finish_chunk = sweeps.Sweep.finish_chunk
 
-    def one_then_interrupt(self, idx, pp_map=None):
+    def one_then_interrupt(self, started):
         if getattr(self, "_ran_one", False):
             raise KeyboardInterrupt
         self._ran_one = True
-        return run_chunk(self, idx, pp_map)
+        return finish_chunk(self, started)
 
-    monkeypatch.setattr(sweeps.Sweep, "run_chunk", one_then_interrupt)
+    monkeypatch.setattr(sweeps.Sweep, "finish_chunk", one_then_interrupt)
     capsys.readouterr()
     assert cli.main([*ARGS, "--resume", "--out", str(tmp_path)]) == 130
     monkeypatch.undo()
@@ -114,7 +114,26 @@ def test_resume_refuses_chunks_of_another_sweep(reference_dir):
         sweeps.Sweep(spec, chunk=2).check_resume(str(reference_dir))
 
 
-def test_the_fingerprint_covers_the_code(monkeypatch):
-    a = sweeps._code_hash()
-    monkeypatch.setattr(sweeps, "_ROLLOUT_SOURCES", sweeps._ROLLOUT_SOURCES[1:])
-    assert sweeps._code_hash() != a
+def test_the_fingerprint_covers_every_source_file_of_the_package(tmp_path, monkeypatch):
+    from aerobull_jax.sweeps import resume
+
+    root = os.path.dirname(os.path.dirname(resume.__file__))
+    on_disk = sorted(os.path.relpath(os.path.join(d, f), root) for d, _, fs in os.walk(root)
+                     for f in fs if f.endswith(".py") and "__pycache__" not in d)
+    assert resume.source_files() == on_disk  # no hand-kept list: a new module is hashed too
+    # a copy of the package with one byte changed in one file hashes differently
+    import shutil
+
+    copy = tmp_path / "aerobull_jax"
+    shutil.copytree(root, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    a = resume.code_hash()
+    monkeypatch.setattr(resume, "_package_root", lambda: str(copy))
+    resume.code_hash.cache_clear()
+    try:
+        assert resume.code_hash() == a
+        with open(copy / "gusts.py", "a") as f:
+            f.write("\n# a change\n")
+        resume.code_hash.cache_clear()
+        assert resume.code_hash() != a
+    finally:
+        resume.code_hash.cache_clear()

@@ -38,13 +38,15 @@ def alone(tmp_path_factory):
 
 
 def test_batched_model_has_each_samples_derived_constants(sweep4):
+    # the chunk's model, as the compiled program gets it (model_fields, by array arithmetic), against
+    # each sample's own MuJoCo compile, leaf by leaf (tests/test_model_fields.py: every field, float64)
     sw, _ = sweep4
-    mx, axes = sweeps.batch_models(sw.base, P, sw._variants(range(4)), sw.fields)
+    mx = sw.inputs(np.arange(4))[0]
     assert "body_subtreemass" in sw.fields and "dof_invweight0" in sw.fields
     for i in (1, 2):
-        v = sw._variants([i])[0]
+        v = model.Variant(**{k: float(sw.samples[k][i]) for k in ("mu", "com_offset_x", "extra_mass")})
         ref = mjx.put_model(model.build_spec(P, v).compile())
-        got = sweeps.take(mx, axes, i)
+        got = sweeps.take(mx, sw.mx_axes, i)
         for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(got), jax.tree.leaves(ref)):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7,
                                        err_msg=jax.tree_util.keystr(path))
@@ -87,7 +89,7 @@ def test_an_interrupted_sweep_resumes_only_what_is_missing(alone):
 
 
 def test_spec_validation_and_draws():
-    with pytest.raises(ValueError, match="unknown sweep parameter"):
+    with pytest.raises(ValueError, match="unknown quantity"):
         sweeps.SweepSpec(ranges={"bogus": (0, 1)})
     with pytest.raises(ValueError, match="mu"):
         sweeps.SweepSpec(ranges={"mu": (-0.1, 0.5)})

@@ -173,3 +173,36 @@ def test_task2_steady_torques_match_the_static_arm(task2_run):
         F = -(R.reshape(3, 3).T @ np.asarray(tr["f_ee_w"][i]))  # the arm on the wall, body frame
         err.append(np.asarray(tr["tau_arm"][i]) - np.asarray(J.T @ jp.array([F[0], F[2]]) + gravity_torque(a, q, g_xz)))
     np.testing.assert_allclose(np.mean(err, axis=0), 0.0, atol=0.02)
+
+
+def test_the_task2_studys_samples_are_scenario_b_with_its_noise():
+    # The inputs of a Task 2 study's samples (model by model_fields, PolicyParams by the axes'
+    # rows, one noise key for all) equal what `aerobull task2` builds for scenario (b) with
+    # MuJoCo's own compile: the same inputs to the same rollout (the measured peak torques agree
+    # to 4e-6, README)
+    from aerobull_jax import sim, sweeps
+    from aerobull_jax._mjx import mjx
+    from aerobull_jax.control.cascade import Gains
+    from aerobull_jax.tasks import common, task2_study
+    from aerobull_jax.tasks.base import PolicyParams
+
+    sw = sweeps.Sweep(sweeps.SweepSpec(samples=2, seed=0), task=task2_study.TASK, chunk=2,
+                      devices=jax.devices()[:1])
+    mx, pp, d0, env = sw.inputs(np.arange(2))
+    v, cfg = task2.scenarios(P, task2_study.L_STAR_SEED)["b"]
+    ref_mx = mjx.put_model(model.build_spec(P, v).compile())
+    ref_pp = PolicyParams(Gains(), cfg, common.arm_model(P, v))
+    ref_env = sim.Env.make(0)
+    ref_q = common.initial_qpos(model.build(P, v), cfg.flight, P)
+    for i in (0, 1):
+        got = sweeps.take(mx, sw.mx_axes, i)
+        for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(got), jax.tree.leaves(ref_mx)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7,
+                                       err_msg=jax.tree_util.keystr(path))
+        for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(jax.tree.map(lambda x: x[i], pp)),
+                                jax.tree.leaves(ref_pp)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, err_msg=jax.tree_util.keystr(path))
+        np.testing.assert_array_equal(np.asarray(env.key[i]), np.asarray(ref_env.key))
+        assert float(env.noise_scale[i]) == 1.0 and int(env.delay[i]) == 0
+        np.testing.assert_allclose(np.asarray(d0.qpos[i]), ref_q, rtol=1e-6, atol=1e-7)
+    assert sw.n_trace * sw.ticks / P.control_hz == pytest.approx(cfg.duration, abs=0.02)  # 50 Hz, the whole run

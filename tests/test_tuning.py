@@ -151,9 +151,8 @@ def test_a_nonfinite_sample_scores_the_penalty_with_a_finite_gradient(tuner):
     theta = tuning.theta_of(*POINT)
     clean = tuner.evaluate(theta)
     mx, pp, d0, env = tuner.args
-    g0, cfg, arm = pp
-    bad = dataclasses.replace(cfg, f_push=cfg.f_push.at[1].set(jp.nan))
-    tuner.args = (mx, (g0, bad, arm), d0, env)
+    bad = dataclasses.replace(pp.cfg, f_push=pp.cfg.f_push.at[1].set(jp.nan))
+    tuner.args = (mx, pp.replace(cfg=bad), d0, env)
     try:
         loss, g, aux = tuner.value_and_grad(theta)
     finally:

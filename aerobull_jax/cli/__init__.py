@@ -11,7 +11,8 @@ from __future__ import annotations
 import sys
 
 from aerobull_jax.cli import energy, gate, identify, probe, reproduce, robust, statics, sweep, task1, task2, tune
-from aerobull_jax.cli.common import EXIT_USAGE, RANGE_UNITS, Parser, UserError
+from aerobull_jax import axes
+from aerobull_jax.cli.common import EXIT_USAGE, RANGES, Parser, UserError
 
 COMMANDS = (statics, task1, task2, sweep, tune, energy, gate, robust, probe, identify, reproduce)
 
@@ -20,6 +21,10 @@ def build_parser() -> Parser:
     parser = Parser(prog="aerobull",
                     description="AEROBULL differentiable simulator (JAX + MuJoCo MJX): reproduce the seed "
                                 "paper's statics and tasks, and run batch studies.")
+    parser.add_argument("--no-compile-cache", action="store_true",
+                        help="compile every program afresh instead of loading it from JAX's persistent "
+                             "compilation cache (default: on, in ~/.cache/aerobull-jax/jax or "
+                             "JAX_COMPILATION_CACHE_DIR; AEROBULL_NO_COMPILE_CACHE=1 turns it off too)")
     sub = parser.add_subparsers(dest="cmd", metavar="COMMAND", parser_class=Parser)
     sub.required = True
     for cmd in COMMANDS:
@@ -30,7 +35,7 @@ def build_parser() -> Parser:
 def _join_negative_values(argv):
     """'--com-offset-x -0.01:0.01' -> '--com-offset-x=-0.01:0.01': argparse would take the
     value for an option."""
-    opts = {"--" + k.replace("_", "-") for k in RANGE_UNITS} | {"--mu-dist", "--init", "--seed", "--samples",
+    opts = {axes.AXES[k].option for k in RANGES} | {"--mu-dist", "--init", "--seed", "--samples",
                                                               "--chunk", "--mu", "--duration", "--force",
                                                               "--push-force", "--G0", "--T2", "--l-star",
                                                               "--k-alpha", "--k-alpha-i", "--sample-hz",
@@ -58,6 +63,7 @@ def main(argv=None) -> int:
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:
         args = parser.parse_args(argv)
+        devices.use_compile_cache(not args.no_compile_cache)  # before JAX starts
         return args.func(args)
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from aerobull_jax import axes
+
 EXIT_USAGE = 2
 
 
@@ -55,13 +57,12 @@ def note(msg):
     print(msg, file=sys.stderr, flush=True)
 
 
-#: The sweep parameters with a --name LO:HI option, and their units.
-RANGE_UNITS = {"mu": "-", "com_offset_x": "m", "com_offset_y": "m", "plate_mass_error": "kg",
-               "extra_mass": "kg", "y0": "m", "z0": "m", "motor_tau": "s", "sensor_noise": "- (1: realistic)",
-               "delay": "control ticks", "gust_sigma": "N", "gust_tau": "s", "wind_x": "N"}
-MASS_RANGES = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass")
-#: The ranges a training distribution of ``aerobull tune`` may have besides friction.
-TRAIN_RANGES = MASS_RANGES + ("motor_tau", "sensor_noise", "delay", "gust_sigma", "gust_tau", "wind_x")
+#: The quantities of ``axes.AXES`` with a --name LO:HI option of their own: all but the gains,
+#: which ``--gains NAME=LO:HI`` takes.
+RANGES = tuple(k for k, a in axes.AXES.items() if a.where != axes.GAINS)
+#: The ranges a training distribution of ``aerobull tune`` may have besides friction (--mu-dist):
+#: the vehicle and its air.
+TRAIN_RANGES = tuple(k for k in RANGES if k != "mu" and axes.AXES[k].where in (axes.MODEL, axes.ENV))
 
 
 def add_vehicle_options(p):
@@ -84,8 +85,17 @@ def env_opts(args) -> dict:
             "gust_tau": tau, "wind_x": args.wind_x}
 
 
-def add_range_options(p, names, help_fmt):
-    """One --name LO:HI option per sweep parameter in ``names``."""
+def range_help(name: str) -> str:
+    """An option's help, from its row of ``axes.AXES`` (the bounds only where they are plain
+    numbers: a derived bound needs JAX, and ``--help`` must not start it)."""
+    a = axes.AXES[name]
+    bounds = "" if callable(a.bounds) else f", within [{a.bounds[0]:g}, {a.bounds[1]:g}]"
+    return f"{a.doc}: a range LO:HI, or one value, in {a.unit}{bounds} (acts on {a.where})"
+
+
+def add_range_options(p, names, suffix=""):
+    """One --name LO:HI option per quantity in ``names``, with the help of its ``axes`` row."""
     for k in names:
-        p.add_argument("--" + k.replace("_", "-"), dest=k, type=value_range, default=None, metavar="LO:HI",
-                       help=help_fmt.format(k=k, unit=RANGE_UNITS[k]))
+        a = axes.AXES[k]
+        p.add_argument(a.option, dest=k, type=value_range, default=None, metavar="LO:HI",
+                       help=range_help(k) + suffix)

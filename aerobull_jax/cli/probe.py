@@ -1,5 +1,6 @@
 """``aerobull probe``: parse, check, call ``jobs.probe.run``, print."""
 
+from aerobull_jax import axes
 from aerobull_jax.cli.common import checked, finite_float, integer
 
 
@@ -10,10 +11,10 @@ def add(sub):
                                    "and log what its sensors read and what it commanded. Writes "
                                    "probe_trace.npz (read by 'aerobull identify'), probe.png and summary.json "
                                    "(which holds the hidden truth).")
-    for k, unit in (("com_offset_x", "m"), ("com_offset_y", "m"), ("plate_mass_error", "kg"),
-                    ("extra_mass", "kg"), ("mu", "-"), ("motor_tau", "s")):
-        p.add_argument("--" + k.replace("_", "-"), dest=k, type=finite_float, default=None,
-                       help=f"the vehicle's hidden {k} in {unit} (default: nominal)")
+    for k, a in axes.identifiable().items():
+        p.add_argument(a.option, dest=k, type=finite_float, default=None,
+                       help=f"the vehicle's hidden {a.doc}, in {a.unit}, within [{a.lo:g}, {a.hi:g}] "
+                            f"(default: the nominal)")
     p.add_argument("--engine", choices=("mjx", "c"), default="mjx",
                    help="physics: MJX (default) or the MuJoCo C engine")
     p.add_argument("--sensor-noise", type=finite_float, default=1.0, metavar="S",

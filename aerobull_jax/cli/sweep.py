@@ -3,21 +3,28 @@
 import os
 import sys
 
-from aerobull_jax.cli.common import (RANGE_UNITS, UserError, add_range_options, checked, finite_float,
-                                     integer, note, value_range)
+from aerobull_jax import axes
+from aerobull_jax.cli.common import (RANGES, UserError, add_range_options, checked, finite_float, integer, note,
+                                     value_range)
 
-GAIN_NAMES = ("k_alpha", "k_alpha_i", "K_x", "D_x")
+GAIN_NAMES = axes.names(axes.GAINS)
 
 
 def add(sub):
-    p = sub.add_parser("sweep", help="Monte Carlo or grid sweep of Task 1 over friction, mass and gains",
-                       description="Run Task 1's self-displacement for many samples, vmapped and chunked, and "
-                                   "report l*, alpha, settle time, over-displacement, tip slide and the health "
-                                   "flags of each. Ranges are lo:hi (uniform) or one value. Writes sweep.npz, "
-                                   "sweep.csv, three figures and summary.json.")
-    add_range_options(p, tuple(RANGE_UNITS), "range of {k} in {unit}")
+    p = sub.add_parser("sweep", help="Monte Carlo or grid sweep of a task over friction, mass, the arm and gains",
+                       description="Run a task for many samples, vmapped and chunked. Task 1 (default): its "
+                                   "self-displacement, reporting l*, alpha, settle time, over-displacement, tip "
+                                   "slide and the health flags of each. Task 2: scenario (b), the arm pushing "
+                                   "from a non-displaced CoM, reporting the peak and steady joint torques, the "
+                                   "forces and the health flags. Ranges are lo:hi (uniform) or one value. Writes "
+                                   "sweep.npz, sweep.csv, the figures and summary.json.")
+    p.add_argument("--task", choices=("task1", "task2"), default="task1",
+                   help="the task each sample runs (default task1); a range of a quantity that does not act "
+                        "in it is refused")
+    add_range_options(p, RANGES)
     p.add_argument("--gains", default=None, metavar="NAME=LO:HI,...",
-                   help="gain ranges: k_alpha, k_alpha_i (eq. (5)), K_x, D_x (impedance along x)")
+                   help="gain ranges: " + "; ".join(f"{k} ({axes.AXES[k].doc}, {axes.AXES[k].unit})"
+                                                    for k in GAIN_NAMES))
     p.add_argument("--samples", type=integer, default=64, help="number of random samples (default 64)")
     p.add_argument("--grid", default=None, metavar="NAME=N,...",
                    help="sample these ranges on a grid of N points each instead (with --samples random "
@@ -50,7 +57,7 @@ def _pairs(text, what):
 
 
 def ranges_of(args) -> dict:
-    ranges = {k: getattr(args, k) for k in RANGE_UNITS if getattr(args, k) is not None}
+    ranges = {k: getattr(args, k) for k in RANGES if getattr(args, k) is not None}
     for k, v in _pairs(args.gains or "", "--gains").items():
         if k not in GAIN_NAMES:
             raise UserError(f"--gains: unknown gain {k!r} (known: {', '.join(GAIN_NAMES)})")
@@ -75,7 +82,7 @@ def main(args) -> int:
             raise UserError(f"--grid {k}: the number of points must be an integer, got {v!r}") from None
     if args.chunk is not None:
         checked(checks.count, "--chunk", args.chunk)
-    spec = checked(job.make_spec, ranges, args.samples, grid, args.seed, args.duration)
+    spec = checked(job.make_spec, ranges, args.samples, grid, args.seed, args.duration, args.task)
     if args.chunk is not None and args.chunk > spec.n:
         note(f"note: --chunk {args.chunk} is more than the sweep's samples ({spec.n}); the chunk is capped "
              f"at {spec.n}")
@@ -91,20 +98,28 @@ def main(args) -> int:
     try:
         s = checked(job.run, args.out, spec, params, args.chunk, args.resume,
                     progress=common.progress_bar("chunks"), on_start=started, ideal=args.ideal,
-                    sensitivities=args.sensitivities)
+                    sensitivities=args.sensitivities, task=args.task)
     except KeyboardInterrupt:
         sw = getattr(started, "sweep", None)
         kept = 0 if sw is None else sw.kept_chunks
         print(f"\nerror: interrupted; {kept} finished chunk(s) are kept in {os.path.join(args.out, 'chunks')}; "
               f"run the same command with --resume to go on", file=sys.stderr)
         return 130
-    q = s["l_star_quantiles_m"]
-    print(f"{s['count']} samples: flip probability {s['flip_probability']:.3f}, slip probability "
-          f"{s['slip_probability']:.3f} (tip slide > {s['slip_threshold_mm']:g} mm while self-displacing), "
-          f"{s['nonfinite_count']} non-finite")
-    if q:
-        print(f"l* quantiles [m]: 5% {q['q05']:.4f}, 25% {q['q25']:.4f}, 50% {q['q50']:.4f}, "
-              f"75% {q['q75']:.4f}, 95% {q['q95']:.4f}")
+    if args.task == "task1":
+        q = s["l_star_quantiles_m"]
+        print(f"{s['count']} samples: flip probability {s['flip_probability']:.3f}, slip probability "
+              f"{s['slip_probability']:.3f} (tip slide > {s['slip_threshold_mm']:g} mm while self-displacing), "
+              f"{s['nonfinite_count']} non-finite")
+        if q:
+            print(f"l* quantiles [m]: 5% {q['q05']:.4f}, 25% {q['q25']:.4f}, 50% {q['q50']:.4f}, "
+                  f"75% {q['q75']:.4f}, 95% {q['q95']:.4f}")
+    else:
+        q = s["tau_peak_quantiles_Nm"]
+        print(f"{s['count']} samples: {s['held']} pushed and held; flip probability {s['flip_probability']:.3f}, "
+              f"slip probability {s['slip_probability']:.3f}, {s['nonfinite_count']} non-finite")
+        if q:
+            print(f"peak joint torque quantiles [N m] over the {s['held']} that held: 5% {q['q05']:.3f}, "
+                  f"50% {q['q50']:.3f}, 95% {q['q95']:.3f}")
     tput = s["env_steps_per_s"]
     print(f"compile {s['compile_s'] or 0:.1f} s, run {s['run_s']:.1f} s, write {s['write_s']:.1f} s"
           + (f", {tput:,.0f} env-steps/s" if tput else " (every chunk resumed from disk)"))

@@ -38,7 +38,7 @@ def add(sub):
                                    "summary.json.")
     p.add_argument("--mu-dist", type=_dist, default=(0.2, 0.8), metavar="uniform:LO:HI",
                    help="training distribution of the wall friction (default uniform:0.2:0.8)")
-    add_range_options(p, TRAIN_RANGES, "uniform range of {k} in {unit} (default: none)")
+    add_range_options(p, TRAIN_RANGES, "; uniform (default: the nominal)")
     p.add_argument("--samples", type=integer, default=16, help="training samples (default 16)")
     p.add_argument("--eval-samples", type=integer, default=64, help="held-out samples (default 64)")
     p.add_argument("--steps", type=integer, default=50, help="adam steps (default 50)")

@@ -4,63 +4,50 @@ model in them (``ModelMap``) that makes the model differentiable in the paramete
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jp
 import numpy as np
 
+from aerobull_jax import axes
 from aerobull_jax import model as model_mod
-from aerobull_jax._mjx import mjx
 from aerobull_jax.params import Params
 
 
-@dataclasses.dataclass(frozen=True)
-class Unknown:
-    """A parameter ``identify`` can estimate: its unit, its scale (the size of error that
-    matters, which also sets ``identifiable``), its bounds and the compile step of its
-    model tangent."""
-
-    unit: str
-    nominal: float
-    scale: float
-    lo: float
-    hi: float
-    step: float
-    doc: str
-
-
-#: The parameters ``identify`` can estimate (``model.Variant``'s fields of the same name).
-UNKNOWNS = {
-    "com_offset_x": Unknown("m", 0.0, 0.01, -0.05, 0.05, 1e-3, "base CoM error along x_B"),
-    "com_offset_y": Unknown("m", 0.0, 0.01, -0.05, 0.05, 1e-3, "base CoM error along y_B"),
-    "plate_mass_error": Unknown("kg", 0.0, 0.1, -0.5, 0.5, 1e-2, "plate heavier (+) or lighter (-) than m_S"),
-    "extra_mass": Unknown("kg", 0.0, 0.1, -0.5, 1.0, 1e-2, "unmodelled payload at the base CoM (< 0: lighter)"),
-    "mu": Unknown("-", 0.5, 0.2, 1e-3, 2.0, 1e-2, "tip/wall friction"),
-    "motor_tau": Unknown("s", Params().motor_tau, 0.01, 0.005, 0.2, 1e-3, "the rotors' thrust time constant"),
-}
+#: The parameters ``identify`` can estimate: the rows of ``axes.AXES`` with a scale (the size of
+#: error that matters, which also sets ``identifiable``), with their units, nominals, bounds and
+#: the step of their model tangents.
+UNKNOWNS = axes.identifiable()
+Unknown = axes.Axis  # a row of that table
 DEFAULT_UNKNOWNS = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass", "mu", "motor_tau")
 
 
 def variant_of(theta: dict, params: Params) -> model_mod.Variant:
-    """The compiled variant of parameter values ``theta`` (clipped to where a model exists)."""
-    kw = {}
-    for k, v in theta.items():
-        u = UNKNOWNS[k]
-        kw[k] = float(np.clip(v, u.lo, u.hi))
-    extra = kw.pop("extra_mass", 0.0)
+    """The variant of parameter values ``theta`` (clipped to where a model exists); a negative
+    extra_mass is a lighter base."""
+    kw = {k: float(np.clip(v, UNKNOWNS[k].lo, UNKNOWNS[k].hi)) for k, v in theta.items()}
     if params.is_ideal:
         kw.pop("motor_tau", None)
-    # a lighter base (extra_mass < 0) is a base CoM mass error; Variant keeps payloads >= 0
-    return model_mod.Variant(**kw, extra_mass=max(extra, 0.0)), min(extra, 0.0)
+    return model_mod.Variant(**kw)
+
+
+@functools.lru_cache(maxsize=4)
+def _nominal(params: Params, wall_contacts: bool) -> model_mod.Built:
+    return model_mod.build(params, wall_contacts=wall_contacts)
 
 
 def _compiled_leaves(params: Params, theta: dict, wall_contacts: bool):
-    v, lighter = variant_of(theta, params)
-    spec = model_mod.build_spec(params, v, wall_contacts=wall_contacts)
-    if lighter:
-        base = spec.body("base")
-        base.mass = base.mass + lighter
-    return jax.tree_util.tree_flatten(mjx.put_model(spec.compile()))
+    """The leaves of the model at parameter values ``theta`` (clipped to where a model exists),
+    by ``model_fields``' array arithmetic: the same fields as a MuJoCo compile of that variant."""
+    from aerobull_jax import model_fields
+
+    values = {k: [float(np.clip(v, UNKNOWNS[k].lo, UNKNOWNS[k].hi))] for k, v in theta.items()}
+    if params.is_ideal:
+        values.pop("motor_tau", None)
+    mx, ax = model_fields.batched_model(_nominal(params, wall_contacts), params, values, 1)
+    one = jax.tree.map(lambda a, x: x if a is None else x[0], ax, mx, is_leaf=lambda a: a is None)
+    return jax.tree_util.tree_flatten(one)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
+from aerobull_jax import axes
 from aerobull_jax.params import G, Params
 
-#: -, the largest wall friction accepted: twice that of rubber on dry concrete (about 1);
-#: past it the Coulomb model of a tip on a wall means little.
-MU_MAX = 2.0
+#: -, the largest wall friction accepted (``axes``: twice that of rubber on dry concrete, about 1;
+#: past it the Coulomb model of a tip on a wall means little).
+MU_MAX = axes.AXES["mu"].hi
 #: N, the least push: the contact gate of eq. (5) needs a tip force above 2 N
 #: (``SelfDisplacementGains.f_contact``) before the plate may move.
 PUSH_MIN = 2.5
@@ -80,6 +81,20 @@ def scored_duration(d: float | None, name: str = "--duration") -> float | None:
     return float(d)
 
 
+def task2_duration(d: float | None, name: str = "--duration") -> float | None:
+    """A duration long enough for Task 2's study to push with the arm for 1 s or more."""
+    if d is None:
+        return None
+    positive(name, d)
+    from aerobull_jax.tasks import task2
+
+    start = SD_START_S + task2.T_DISPLACE_S + task2.T_EXTEND_S  # no array made: nothing compiles
+    if d < start + 1.0:
+        raise ValueError(f"{name} must be at least {start + 1.0:g} s for Task 2: its push starts at about "
+                         f"{start:g} s and is scored for 1 s or more; got {d:g}")
+    return float(d)
+
+
 def push_max(p: Params = Params()) -> float:
     """N, the largest push the back rotors can make before the CoM moves: at l = 0 they also
     carry half the weight (r_l = 0.5), so ``sqrt((4 u_max)^2 - (m g / 2)^2)``."""
@@ -115,21 +130,23 @@ def statics(G0: float, T2: float):
 def env(sensor_noise: float = 1.0, delay: int = 0, gust_sigma: float = 0.0, gust_tau: float = 1.0,
         wind_x: float = 0.0):
     """The sensing and wind options of a task (``sim.Env``)."""
-    from aerobull_jax import sensing
-
+    a = axes.AXES
     finite("--sensor-noise", sensor_noise)
-    if not 0 <= sensor_noise <= 10:
-        raise ValueError(f"--sensor-noise must be within [0, 10] (1: the documented realistic level), got {sensor_noise:g}")
-    if not isinstance(delay, int) or not 0 <= delay <= sensing.MAX_DELAY:
-        raise ValueError(f"--delay must be a whole number of control ticks in [0, {sensing.MAX_DELAY}], got {delay}")
+    if not a["sensor_noise"].lo <= sensor_noise <= a["sensor_noise"].hi:
+        raise ValueError(f"--sensor-noise must be within [{a['sensor_noise'].lo:g}, {a['sensor_noise'].hi:g}] "
+                         f"(1: the documented realistic level), got {sensor_noise:g}")
+    if not isinstance(delay, int) or not a["delay"].lo <= delay <= a["delay"].hi:
+        raise ValueError(f"--delay must be a whole number of control ticks in [{a['delay'].lo:g}, "
+                         f"{a['delay'].hi:g}], got {delay}")
     finite("--gust", gust_sigma)
-    if not 0 <= gust_sigma <= 5:
-        raise ValueError(f"--gust sigma must be within [0, 5] N, got {gust_sigma:g}")
-    if not 0.05 <= gust_tau <= 10:
-        raise ValueError(f"--gust tau must be within [0.05, 10] s, got {gust_tau:g}")
+    if not a["gust_sigma"].lo <= gust_sigma <= a["gust_sigma"].hi:
+        raise ValueError(f"--gust sigma must be within [{a['gust_sigma'].lo:g}, {a['gust_sigma'].hi:g}] N, "
+                         f"got {gust_sigma:g}")
+    if not a["gust_tau"].lo <= gust_tau <= a["gust_tau"].hi:
+        raise ValueError(f"--gust tau must be within [{a['gust_tau'].lo:g}, {a['gust_tau'].hi:g}] s, got {gust_tau:g}")
     finite("--wind-x", wind_x)
-    if abs(wind_x) > 5:
-        raise ValueError(f"--wind-x must be within +-5 N, got {wind_x:g}")
+    if not a["wind_x"].lo <= wind_x <= a["wind_x"].hi:
+        raise ValueError(f"--wind-x must be within +-{a['wind_x'].hi:g} N, got {wind_x:g}")
 
 
 def make_env(seed: int = 0, sensor_noise: float = 1.0, delay: int = 0, gust_sigma: float = 0.0,

@@ -52,15 +52,14 @@ def run(out: str = "figures/energy", params: Params = Params(), push_force: floa
     rollout = sim.make_rollout(sw.base, sw.policy, n, ticks,
                                fields=("t", "phase", "l", "alpha", "f_n", "f_t", "act_force", "flipped"))
     mx, pp, d0, env = sw.inputs(np.arange(len(pairs)))
-    g, cfg, arm = pp
-    cfg = dataclasses.replace(cfg, l_fixed=jp.asarray([l for l, _ in pairs], dtype=float),
+    cfg = dataclasses.replace(pp.cfg, l_fixed=jp.asarray([l for l, _ in pairs], dtype=float),
                               f_push=jp.full((len(pairs),), push_force, dtype=float))
     if env_opts:
         one = checks.make_env(ideal=ideal, **env_opts)
         env = jax.tree.map(lambda x: jp.broadcast_to(x, (len(pairs),) + jp.shape(x)), one)
     fn = jax.jit(jax.vmap(lambda mx, pp, d0, env: rollout(mx, p, pp, d0, task1.Task1State.zero(), env)[0],
                           in_axes=(sw.mx_axes, 0, 0, 0)))
-    (trace), compile_s, run_s = sim.compile_and_run(fn, mx, (g, cfg, arm), d0, env)
+    (trace), compile_s, run_s = sim.compile_and_run(fn, mx, pp.replace(cfg=cfg), d0, env)
     rotors = list(sw.base.idx.act_rotor)
     rows = []
     for i, (l, mu) in enumerate(pairs):

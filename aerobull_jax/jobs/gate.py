@@ -40,8 +40,7 @@ def run(out: str = "figures/gate", params: Params = Params(), noise=NOISE, sampl
     rows = []
     for gate in ("observer", "load cell"):
         def pp_map(pp, gate=gate):
-            g, cfg, arm = pp
-            return dataclasses.replace(g, load_cell=jp.full((n,), gate == "load cell")), cfg, arm
+            return pp.replace(gains=dataclasses.replace(pp.gains, load_cell=jp.full((n,), gate == "load cell")))
         m = sw.run_chunk(np.arange(n), pp_map=pp_map)  # one compile serves both gates
         for j, s in enumerate(noise):
             sel = slice(j * samples, (j + 1) * samples)

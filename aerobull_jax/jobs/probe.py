@@ -4,23 +4,20 @@ from __future__ import annotations
 
 import os
 
+from aerobull_jax import axes
 from aerobull_jax.jobs import checks, common
 from aerobull_jax.params import Params
 
 ENGINES = ("mjx", "c")
-#: The hidden truth a probe may be flown with (``model.Variant``'s fields), and their bounds.
-TRUTH = {"com_offset_x": (-0.05, 0.05), "com_offset_y": (-0.05, 0.05), "plate_mass_error": (-0.5, 0.5),
-         "extra_mass": (0.0, 1.0), "mu": (0.0, checks.MU_MAX), "motor_tau": (0.005, 0.2)}
+#: The hidden truth a probe may be flown with: the quantities identify estimates (``axes``).
+TRUTH = tuple(axes.identifiable())
 
 
 def check(truth: dict, engine: str = "mjx", sensor_noise: float = 1.0, seed: int = 0):
     for k, v in truth.items():
         if k not in TRUTH:
             raise ValueError(f"unknown vehicle parameter {k!r} (known: {', '.join(TRUTH)})")
-        lo, hi = TRUTH[k]
-        checks.finite("--" + k.replace("_", "-"), v)
-        if not lo <= v <= hi:
-            raise ValueError(f"--{k.replace('_', '-')} must be within [{lo:g}, {hi:g}], got {v:g}")
+        axes.AXES[k].check(v)
     if engine not in ENGINES:
         raise ValueError(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     checks.seed(seed)

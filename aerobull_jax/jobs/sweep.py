@@ -1,4 +1,4 @@
-"""``aerobull sweep``: Monte Carlo and grid sweeps of Task 1, vmapped, chunked, resumable."""
+"""``aerobull sweep``: Monte Carlo and grid sweeps of a task, vmapped, chunked, resumable."""
 
 from __future__ import annotations
 
@@ -10,13 +10,22 @@ from aerobull_jax.params import Params
 
 
 def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: int = 0,
-              duration: float | None = None):
-    """A checked ``SweepSpec`` (``ValueError`` with one line on bad input)."""
-    from aerobull_jax import sweeps
+              duration: float | None = None, task: str = "task1"):
+    """A checked ``SweepSpec`` of ``task`` (``ValueError`` with one line on bad input)."""
+    from aerobull_jax import axes, sweeps
 
     checks.count("--samples", samples)
     checks.seed(seed)
-    checks.scored_duration(duration)
+    if task == "task2":
+        checks.task2_duration(duration)
+    else:
+        checks.scored_duration(duration)
+    for k in ranges:
+        a = axes.get(k)
+        if not a.acts_in(task):
+            raise ValueError(f"{a.option} does not act in {task} (it acts in {', '.join(a.tasks)})")
+    if task == "task2":
+        reach(ranges)
     if "mu" in ranges:
         for x in ranges["mu"]:
             checks.mu(x)
@@ -24,9 +33,28 @@ def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: i
                             duration=duration)
 
 
+def reach(ranges: dict, params: Params = Params()):
+    """Task 2's arm must reach the wall from every plate position a study draws: the shortest
+    beams and the plate nearest home (``task2.min_l_star``); ``ValueError`` otherwise."""
+    from aerobull_jax import axes
+    from aerobull_jax.tasks import task2, task2_study
+
+    own = task2_study.nominal()
+    lo = {k: ranges[k][0] if k in ranges else own[k] if k in own else axes.AXES[k].nominal
+          for k in ("arm_L1", "arm_L2", "l_target")}
+    need = task2.min_l_star(params, lo["arm_L1"], lo["arm_L2"])
+    if lo["l_target"] < need:
+        raise ValueError(f"Task 2's arm of beams {lo['arm_L1']:g} + {lo['arm_L2']:g} m reaches the wall only from a "
+                         f"plate at l >= {need:.3f} m, and the study draws l_target from {lo['l_target']:g} m: "
+                         f"give longer --arm-l1/--arm-l2 or a larger --l-target")
+
+
 def run(out: str, spec, params: Params = Params(), chunk: int | None = None, resume: bool = False,
-        progress=None, on_start=None, ideal: bool = False, sensitivities: bool = False) -> dict:
-    """Run a sweep and write sweep.npz, sweep.csv, three figures and summary.json to ``out``.
+        progress=None, on_start=None, ideal: bool = False, sensitivities: bool = False, task: str = "task1") -> dict:
+    """Run a sweep of ``task`` and write sweep.npz, sweep.csv, its figures and summary.json to ``out``.
+
+    Task 1: l* against friction, the flip map and l*'s histogram. Task 2 (``task2_study``):
+    the peak joint torque's distribution (Fig. 10b as a distribution).
 
     ``sensitivities`` adds the forward-mode derivatives of l*, l at 89 deg and the
     over-displacement by friction and the CoM offsets to every sample
@@ -38,13 +66,14 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
     built, before the compile. Returns the summary, with ``compile_s``,
     ``run_s`` and ``write_s``.
     """
-    from aerobull_jax import plots, sweeps
+    from aerobull_jax import plots, sweeps, tasks
 
-    params = params.ideal() if ideal else params
     if chunk is not None:
         checks.count("--chunk", chunk)
+    record = tasks.study_task(task)
     common.prepare_out(out)
-    sw = sweeps.Sweep(spec, params, chunk=chunk, ideal=ideal, sensitivities=sensitivities)
+    sw = sweeps.Sweep(spec, params, chunk=chunk, ideal=ideal, sensitivities=sensitivities, task=record)
+    params = sw.params  # the ideal vehicle's, with ideal=True
     if resume:
         sw.check_resume(out)  # StaleChunks before anything is compiled or printed
     if on_start is not None:
@@ -52,10 +81,12 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
     res = sw.run(out, resume=resume, progress=progress)
     t0 = time.perf_counter()
     sweeps.write_table(os.path.join(out, "sweep.npz"), os.path.join(out, "sweep.csv"), res.table)
-    files = ["sweep.npz", "sweep.csv",
-             os.path.basename(plots.sweep_lstar_vs_mu(out, res.table, params.l_ideal)),
-             os.path.basename(plots.sweep_flip_map(out, res.table)),
-             os.path.basename(plots.sweep_lstar_hist(out, res.table, params.l_ideal))]
+    if task == "task1":
+        figs = [plots.sweep_lstar_vs_mu(out, res.table, params.l_ideal), plots.sweep_flip_map(out, res.table),
+                plots.sweep_lstar_hist(out, res.table, params.l_ideal)]
+    else:
+        figs = [plots.task2_torque_distribution(out, res.table, limit=params.arm_tau_max)]
+    files = ["sweep.npz", "sweep.csv", *(os.path.basename(f) for f in figs)]
     if sensitivities:
         files.append(os.path.basename(plots.sweep_sensitivities(out, res.table)))
     write_s = time.perf_counter() - t0

@@ -49,3 +49,30 @@ def gate_noise(out_dir, rows):
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
     return _save(fig, os.path.join(out_dir, "gate.png"))
+
+
+def task2_torque_distribution(out_dir, table, limit=None, reference=None):
+    """Fig. 10b as a distribution: the peak joint torque of every sample of a Task 2 study
+    (histogram), and against the tool mass, coloured by the beams' total length. Failed
+    samples (flipped, non-finite, push not reached) are counted in the title, not drawn."""
+    tau = np.asarray(table["tau_peak_Nm"], dtype=float)
+    held = np.isfinite(tau)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9.5, 3.6))
+    a.hist(tau[held], bins=min(30, max(5, int(held.sum() // 4))), color="tab:blue", alpha=0.8)
+    if reference is not None:
+        a.axvline(reference, color="tab:red", ls="--", lw=1, label="Task 2 (b), REPORT")
+    if limit is not None:
+        a.axvline(limit, color="0.3", ls=":", lw=1, label=f"servo limit {limit:g} N m")
+    if reference is not None or limit is not None:
+        a.legend(fontsize=8)
+    a.set_xlabel("peak |joint torque| during the push [N m]")
+    a.set_ylabel("samples")
+    beams = np.asarray(table["arm_L1"]) + np.asarray(table["arm_L2"])
+    sc = b.scatter(np.asarray(table["m_tool"])[held], tau[held], c=beams[held], s=10, cmap="viridis")
+    fig.colorbar(sc, ax=b, label=r"$L_1 + L_2$ [m]")
+    if limit is not None:
+        b.axhline(limit, color="0.3", ls=":", lw=1)
+    b.set_xlabel("tool mass [kg]")
+    b.set_ylabel("peak |joint torque| [N m]")
+    fig.suptitle(f"Task 2 (b) study: {int(held.sum())} of {len(tau)} samples pushed and held", fontsize=10)
+    return _save(fig, os.path.join(out_dir, "task2_torque_distribution.png"))

@@ -90,7 +90,7 @@ def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Meas
     is caught before its state is kept. ``info`` is the policy's: its ``phase``,
     ``expect_contact`` and ``scored`` (the phase whose slide decides ``slipped``).
     """
-    expect_contact = info["expect_contact"]
+    expect_contact = info.expect_contact
     cos_flip = math.cos(math.radians(health.flip_deg))
     q = qpos[idx.qpos_root + 3:idx.qpos_root + 7]
     # z-component of z_B in the world (R[2, 2]) from the quaternion, scaled by |q|^2.
@@ -109,9 +109,9 @@ def update_flags(flags: Flags, health: Health, p: Params, idx: Index, meas: Meas
     at_limit = tip_force[1] ** 2 + tip_force[2] ** 2 >= (health.slip_ratio * mu * meas.f_n) ** 2
     speed = jp.sqrt(v_tip @ v_tip + 1e-12) - 1e-6  # NaN-safe at rest
     ds = jp.where(moving & at_limit, jp.maximum(speed, 0.0) * p.control_dt, 0.0)
-    phase = jp.clip(info["phase"], 0, N_PHASES - 1).astype(jp.int32)
+    phase = jp.clip(info.phase, 0, N_PHASES - 1).astype(jp.int32)
     slide = flags.slide.at[phase].add(ds)
-    slide_scored = flags.slide_scored + jp.where(info["scored"], ds, 0.0)
+    slide_scored = flags.slide_scored + jp.where(info.scored, ds, 0.0)
     new = moving & (~flags.anchored | (phase != flags.anchor_phase))
     anchor = jp.where(new, tip, flags.anchor)
     e = tip - anchor

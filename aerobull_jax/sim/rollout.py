@@ -19,10 +19,8 @@ from aerobull_jax.sim.health import Flags, Health, update_flags
 from aerobull_jax.sim.trace import TRACE_FIELDS, sample
 
 
-#: A policy tick: (policy_params, Params, t, Measurement, policy_state)
-#:   -> (ctrl (nu,), new policy_state, info dict with "phase", "expect_contact",
-#:       "scored" (the tip's slide now counts toward ``slipped``), "alpha_ref", "l_ref",
-#:       "thrust", "tau_arm").
+#: A policy tick: (tasks.base.PolicyParams, Params, t, Measurement, policy_state)
+#:   -> (ctrl (nu,), new policy_state, tasks.base.PolicyInfo).
 Policy = Callable
 
 

@@ -20,6 +20,7 @@ from aerobull_jax.control.arm import ArmModel, ik
 from aerobull_jax.control.cascade import Gains
 from aerobull_jax.params import Params
 from aerobull_jax.tasks import common
+from aerobull_jax.tasks.base import PolicyParams
 from aerobull_jax.tasks.task2 import STEADY_S, Task2Config, Task2State, ee_target, make_policy, metrics
 
 
@@ -133,7 +134,7 @@ def statics_study(params: Params = Params(), f_C1s=FIG8_F_C1, l_Cs=FIG8_L_C, T2:
     ticks, n = sim.sampling(params, cases[0][1].duration, sample_hz)
     rollout = sim.make_rollout(built, make_policy(built.idx, built.mj_model.nu), n, ticks)
     batched = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, None, None, None)))
-    pp = jax.tree.map(lambda *a: jp.stack(a), *[(gains, c, arm) for _, c in cases])
+    pp = jax.tree.map(lambda *a: jp.stack(a), *[PolicyParams(gains, c, arm) for _, c in cases])
     d0 = common.initial_data(built, base.flight, params)
     # a statics check: the realistic actuators, but exact sensing in still air
     (trace, _), compile_s, run_s = sim.compile_and_run(batched, built.mjx_model, params, pp, d0,

@@ -35,6 +35,7 @@ from aerobull_jax.control.cascade import CascadeState, Gains, cascade
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference, rate_limit
 from aerobull_jax.params import Params
 from aerobull_jax.tasks import common
+from aerobull_jax.tasks.base import PolicyInfo, PolicyParams
 
 HOVER, OUT, HOLD_OUT, HOME, HOLD_HOME = 0, 1, 2, 3, 4
 
@@ -100,10 +101,10 @@ def reference(cfg: ProbeConfig, p: Params, t):
 
 
 def make_policy(idx: model_mod.Index, nu: int):
-    """The probe's policy tick for ``sim.make_rollout``; policy params (Gains, ProbeConfig, ArmModel)."""
+    """The probe's policy tick for ``sim.make_rollout``; ``PolicyParams`` (gains, ProbeConfig, arm model)."""
 
     def policy(pp, p: Params, t, meas: Measurement, st: ProbeState):
-        gains, cfg, arm = pp
+        gains, cfg, arm = pp.gains, pp.cfg, pp.arm
         p_ref, v_ref, l_target, phase = reference(cfg, p, t)
         ref = Reference(p=p_ref, v=v_ref, yaw=jp.asarray(0.0), sd_enable=jp.asarray(False),
                         plate_home=jp.asarray(False), l_fixed=jp.asarray(-1.0), T_back_max=jp.asarray(NO_CAP))
@@ -112,16 +113,16 @@ def make_policy(idx: model_mod.Index, nu: int):
         l_ref = rate_limit(st.l_ref, l_target, p.l_rate, p.control_dt)
         cmd = dataclasses.replace(cmd, l=l_ref)
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, common.stow_reference(p))
-        info = dict(phase=phase, expect_contact=jp.asarray(False), scored=jp.asarray(False), f_gate=meas.f_n,
-                    alpha_ref=cmd.alpha, l_ref=l_ref, thrust=cmd.thrust, tau_arm=tau)
+        info = PolicyInfo(phase=phase, expect_contact=jp.asarray(False), scored=jp.asarray(False), f_gate=meas.f_n,
+                          alpha_ref=cmd.alpha, l_ref=l_ref, thrust=cmd.thrust, tau_arm=tau)
         return common.ctrl_vector(idx, nu, cmd, tau), ProbeState(cascade=cst, l_ref=l_ref), info
 
     return policy
 
 
 def policy_params(params: Params = Params(), gains: Gains | None = None, cfg: ProbeConfig | None = None):
-    return (Gains() if gains is None else gains, ProbeConfig() if cfg is None else cfg,
-            common.arm_model(params, model_mod.Variant()))
+    return PolicyParams(gains=Gains() if gains is None else gains, cfg=ProbeConfig() if cfg is None else cfg,
+                        arm=common.arm_model(params, model_mod.Variant()))
 
 
 # the start is Task 1's: hover at cfg.p0, level, arm stowed (both configs carry p0)

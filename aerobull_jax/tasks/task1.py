@@ -26,6 +26,7 @@ from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_g
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
 from aerobull_jax.tasks import common
+from aerobull_jax.tasks.base import PolicyInfo, PolicyParams, Task
 from aerobull_jax.tasks.common import (arm_model, contact_started, ctrl_vector, flight_setpoint, initial_data,
                                        initial_qpos, stow_reference)
 
@@ -105,27 +106,27 @@ def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, s
 
 def policy_params(params: Params = Params(), variant: model_mod.Variant = model_mod.Variant(),
                   gains: Gains | None = None, cfg: Task1Config | None = None):
-    """The policy params (Gains, Task1Config, ArmModel) of ``make_policy``'s policy."""
-    return (Gains() if gains is None else gains, Task1Config() if cfg is None else cfg,
-            arm_model(params, variant))
+    """The ``PolicyParams`` (gains, Task1Config, arm model) of ``make_policy``'s policy."""
+    return PolicyParams(gains=Gains() if gains is None else gains, cfg=Task1Config() if cfg is None else cfg,
+                        arm=arm_model(params, variant))
 
 
 def make_policy(idx: model_mod.Index, nu: int):
     """The Task 1 policy tick for ``sim.make_rollout``.
 
-    Policy params are (Gains, Task1Config, ArmModel). The arm stays stowed, held
+    Policy params are ``PolicyParams`` (gains, Task1Config, arm model). The arm stays stowed, held
     by its own joint PD (seed: in Task 1 the arm stays still).
     """
 
     def policy(pp, p: Params, t, meas: Measurement, st: Task1State):
-        gains, cfg, arm = pp
+        gains, cfg, arm = pp.gains, pp.cfg, pp.arm
         meas, cst = contact_gate(gains, p, meas, st.cascade)  # f_n: load cell or observer
         ref, st = reference(cfg, gains, p, t, meas, dataclasses.replace(st, cascade=cst))
         cmd, cst = cascade(gains, p, meas, ref, st.cascade)
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, stow_reference(p))
-        info = dict(phase=st.phase, expect_contact=st.phase >= SELF_DISPLACE, scored=st.phase == SELF_DISPLACE,
-                    f_gate=meas.f_n,
-                    alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
+        info = PolicyInfo(phase=st.phase, expect_contact=st.phase >= SELF_DISPLACE,
+                          scored=st.phase == SELF_DISPLACE, f_gate=meas.f_n, alpha_ref=cmd.alpha, l_ref=cmd.l,
+                          thrust=cmd.thrust, tau_arm=tau)
         return ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
     return policy
@@ -335,3 +336,35 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
     (trace, _), compile_s, run_s = sim.compile_and_run(rollout, built.mjx_model, params, pp, d0,
                                                        Task1State.zero(), env)
     return Task1Run(trace, metrics(trace, params), compile_s, run_s, "mjx")
+
+
+# ----------------------------------------------------------------------------- the task's record
+#: The metric columns a study's table keeps (``metrics_jax``'s names).
+COLUMNS = ("l_star_m", "l_at_alpha90_m", "l_end_zone2_m", "alpha_zone2_deg", "rise_time_s",
+           "settle_time_s", "max_over_displacement_m", "push_force_zone2_N", "slide_mm", "slide_onset_mm",
+           "travel_mm", "gate_delay_s", "false_gate_s", "power_sd_W", "energy_J",
+           "flipped", "slipped", "contact_lost", "nonfinite")
+
+
+def study_summary(table: dict, ok) -> dict:
+    """A study's headline statistics: slips, slides, Zone 2 and l*'s quantiles (samples ``ok``
+    neither flipped nor went non-finite)."""
+    ok = ok & np.isfinite(table["l_star_m"])
+    ls = table["l_star_m"][ok]
+    q = {f"q{int(100 * p):02d}": float(np.quantile(ls, p)) for p in (0.05, 0.25, 0.5, 0.75, 0.95)} if ok.any() else {}
+    return {"slip_probability": float(np.mean(table["slipped"])), "slip_threshold_mm": 1e3 * sim.Health().slip_slide,
+            "slide_mm_quantiles": {f"q{int(100 * p):02d}": float(np.nanquantile(table["slide_mm"], p))
+                                   for p in (0.5, 0.9, 0.99)},
+            "slide_onset_mm_median": float(np.nanmedian(table["slide_onset_mm"])),
+            "zone2_reached_fraction": float(np.mean(np.isfinite(table["l_star_m"]))),
+            "l_star_quantiles_m": q}
+
+
+def study_config() -> Task1Config:
+    """A study's Task 1: up to the end of Zone 2 (no return phase)."""
+    return Task1Config().replace(t_return=0.0)
+
+
+TASK = Task(name="task1", config=study_config, state0=Task1State.zero, make_policy=make_policy,
+            policy_params=policy_params, initial_qpos=initial_qpos, duration=lambda cfg: cfg.duration,
+            metric_fields=METRIC_FIELDS, metrics=metrics_jax, columns=COLUMNS, summary=study_summary)

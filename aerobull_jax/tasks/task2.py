@@ -30,10 +30,13 @@ from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_g
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
 from aerobull_jax.tasks import common, task1
+from aerobull_jax.tasks.base import PolicyInfo, PolicyParams
 
 APPROACH, PRESS, DISPLACE, EXTEND, PUSH = 0, 1, 2, 3, 4
 SCENARIOS = ("a", "b")
 STEADY_S = 2.0  # s, the end of PUSH over which steady values are averaged
+T_DISPLACE_S = 9.0  # s, the default time for the plate to reach its target and settle
+T_EXTEND_S = 2.0  # s, the arm's unfolding
 EE_GAP_M = 0.01  # m, the end effector's pre-contact stand-off from the wall
 
 
@@ -47,8 +50,8 @@ class Task2Config:
     flight: task1.Task1Config = dataclasses.field(default_factory=task1.Task1Config)
     l_target: jax.Array = _f(0.28)  # m, plate position before the push (a: l*, b: 0)
     l_push: jax.Array = _f(-1.0)  # m, plate position during the push; < 0: stay at l_target
-    t_displace: jax.Array = _f(9.0)  # s, allowed for the plate to reach l_target and settle
-    t_extend: jax.Array = _f(2.0)  # s, arm unfolding
+    t_displace: jax.Array = _f(T_DISPLACE_S)  # s, allowed for the plate to reach l_target and settle
+    t_extend: jax.Array = _f(T_EXTEND_S)  # s, arm unfolding
     t_ramp: jax.Array = _f(1.0)  # s, force ramp
     t_push: jax.Array = _f(6.0)  # s, pushing
     f_arm: jax.Array = _f(5.0)  # N, normal force of the end effector (seed: 5 N)
@@ -136,18 +139,17 @@ def reference(cfg: Task2Config, gains: Gains, p: Params, t, meas: Measurement, s
 
 
 def make_policy(idx: model_mod.Index, nu: int):
-    """Task 2's policy tick: policy params are (Gains, Task2Config, ArmModel)."""
+    """Task 2's policy tick: policy params are ``PolicyParams`` (gains, Task2Config, arm model)."""
 
     def policy(pp, p: Params, t, meas: Measurement, st: Task2State):
-        gains, cfg, arm = pp
+        gains, cfg, arm = pp.gains, pp.cfg, pp.arm
         meas, cst = contact_gate(gains, p, meas, st.cascade)  # f_n: load cell or observer
         ref, st = reference(cfg, gains, p, t, meas, dataclasses.replace(st, cascade=cst))
         cmd, cst = cascade(gains, p, meas, ref, st.cascade)  # the arm is a disturbance to it
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R,
                           arm_reference(cfg, p, arm, t, meas, st))
-        info = dict(phase=st.phase, expect_contact=st.phase >= DISPLACE, scored=st.phase == PUSH, f_gate=meas.f_n,
-                    alpha_ref=cmd.alpha,
-                    l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
+        info = PolicyInfo(phase=st.phase, expect_contact=st.phase >= DISPLACE, scored=st.phase == PUSH,
+                          f_gate=meas.f_n, alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
         return common.ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
     return policy
@@ -316,14 +318,24 @@ class Task2Run:
     l_star: float
 
 
+#: m, each scenario's two beams (the seed: (b)'s are 4 times as long as (a)'s)
+BEAMS = {"a": 0.05, "b": 0.2}
+
+
+def displace_time(params: Params, l_star: float) -> float:
+    """s, the time both scenarios allow the plate: its travel to l* at the rate limit, then 2 s
+    to settle (the same timeline for (a) and (b))."""
+    return float(l_star / params.l_rate + 2.0)
+
+
 def scenarios(params: Params, l_star: float, mu: float = 0.5):
     """(variant, Task2Config) of scenarios (a) displaced and (b) non-displaced."""
     base = Task2Config()
-    move = lambda l: float(l / params.l_rate + 2.0)  # noqa: E731  plate travel, then settle
-    a = (model_mod.Variant(mu=mu, arm_L1=0.05, arm_L2=0.05),
-         base.replace(l_target=l_star, t_displace=move(l_star), l_C=params.l_C))
-    b = (model_mod.Variant(mu=mu, arm_L1=0.2, arm_L2=0.2),
-         base.replace(l_target=0.0, t_displace=move(l_star), l_C=params.l_C))  # same timeline as (a)
+    t = displace_time(params, l_star)
+    a = (model_mod.Variant(mu=mu, arm_L1=BEAMS["a"], arm_L2=BEAMS["a"]),
+         base.replace(l_target=l_star, t_displace=t, l_C=params.l_C))
+    b = (model_mod.Variant(mu=mu, arm_L1=BEAMS["b"], arm_L2=BEAMS["b"]),
+         base.replace(l_target=0.0, t_displace=t, l_C=params.l_C))  # same timeline as (a)
     return {"a": a, "b": b}
 
 
@@ -342,7 +354,7 @@ def run(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu
     batched = jax.jit(jax.vmap(rollout, in_axes=(0, None, 0, 0, None, None)))
     stack = lambda xs: jax.tree.map(lambda *a: jp.stack(a), *xs)  # noqa: E731
     mx = model_mod.stack_models([builts[k].mjx_model for k in SCENARIOS])
-    pp = stack([(gains, cfgs[k], common.arm_model(params, sc[k][0])) for k in SCENARIOS])
+    pp = stack([PolicyParams(gains, cfgs[k], common.arm_model(params, sc[k][0])) for k in SCENARIOS])
     d0 = stack([common.initial_data(builts[k], cfgs[k].flight, params) for k in SCENARIOS])
     (trace, _), compile_s, run_s = sim.compile_and_run(batched, mx, params, pp, d0, Task2State.zero(), env)
     traces = {k: jax.tree.map(lambda x: x[i], trace) for i, k in enumerate(SCENARIOS)}

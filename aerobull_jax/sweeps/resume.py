@@ -1,0 +1,139 @@
+"""Resume that cannot lie: what a chunk's results depend on, and the chunk files on disk.
+
+A sweep's ``manifest`` is one hash per part its numbers depend on (the spec, Params,
+the options, the sampling, the chunk size, the platform, the versions, the code).
+The code part hashes every source file of the package and the MJCF (``code_hash``):
+a module the rollout uses cannot be left off a list, because there is no list.
+Chunks are written to a temporary file and renamed, so a killed run leaves whole
+chunks only; a resume keeps them only if every part matches.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+
+import numpy as np
+
+
+class StaleChunks(ValueError):
+    """The chunks on disk come from another sweep (spec, Params, options or code)."""
+
+
+def _package_root() -> str:
+    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def source_files() -> list:
+    """Every Python source of the package, relative to its folder, sorted (what ``code_hash`` reads)."""
+    root = _package_root()
+    out = []
+    for d, dirs, files in os.walk(root):
+        dirs[:] = sorted(x for x in dirs if x != "__pycache__")
+        out += [os.path.relpath(os.path.join(d, f), root) for f in files if f.endswith(".py")]
+    return sorted(out)
+
+
+@functools.lru_cache(maxsize=1)
+def code_hash() -> str:
+    """sha256 of the MJCF and of every source file of the package (16 hex digits)."""
+    from aerobull_jax import model
+
+    root = _package_root()
+    h = hashlib.sha256()
+    for rel in source_files():
+        with open(os.path.join(root, rel), "rb") as f:
+            h.update(rel.encode() + b"\0" + f.read())
+    with open(model.mjcf_path(), "rb") as f:
+        h.update(b"mjcf\0" + f.read())
+    return h.hexdigest()[:16]
+
+
+def versions() -> dict:
+    import importlib.metadata as md
+
+    from aerobull_jax import __version__
+
+    out = {"aerobull-jax": __version__}
+    for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def short_hash(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def fingerprint(manifest: dict) -> str:
+    return short_hash(manifest)
+
+
+def chunk_path(cdir: str, c: int) -> str:
+    return os.path.join(cdir, f"chunk_{c:05d}.npz")
+
+
+def kept_chunks(out_dir: str, manifest: dict, n_chunks: int) -> dict:
+    """The chunks in ``out_dir/chunks`` that a resume keeps: {chunk index: path}.
+
+    Raises ``StaleChunks``, naming what differs, if any chunk there comes from another
+    sweep. Cheap: nothing is compiled.
+    """
+    cdir = os.path.join(out_dir, "chunks")
+    if not os.path.isdir(cdir):
+        return {}
+    on_disk = sorted(f for f in os.listdir(cdir) if f.startswith("chunk_") and f.endswith(".npz"))
+    if not on_disk:
+        return {}
+    mpath = os.path.join(cdir, "manifest.json")
+    old = {}
+    if os.path.exists(mpath):
+        try:
+            with open(mpath) as f:
+                old = json.load(f)
+        except (OSError, ValueError):
+            raise StaleChunks(f"{mpath} is damaged (not JSON); run without --resume to start afresh") from None
+    differ = [k for k in manifest if old.get(k) != manifest[k]]
+    if differ:
+        raise StaleChunks(f"{cdir} holds {len(on_disk)} chunk(s) of a different sweep (it differs in: "
+                          f"{', '.join(differ)}); run without --resume to start afresh, or give another --out")
+    fp, kept = fingerprint(manifest), {}
+    for c in range(n_chunks):
+        path = chunk_path(cdir, c)
+        if os.path.exists(path):
+            try:
+                with np.load(path) as z:
+                    ok = str(z["fingerprint"]) == fp
+            except Exception:  # noqa: BLE001 - a truncated or foreign file, named in one line
+                raise StaleChunks(f"{path} is damaged (not a whole chunk); delete it or run without "
+                                  f"--resume") from None
+            if not ok:
+                raise StaleChunks(f"{path} is not from this sweep; run without --resume")
+            kept[c] = path
+    return kept
+
+
+def write_manifest(cdir: str, manifest: dict):
+    os.makedirs(cdir, exist_ok=True)
+    mpath = os.path.join(cdir, "manifest.json")
+    tmp = f"{mpath}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(manifest, f, indent=1, sort_keys=True)
+    os.replace(tmp, mpath)
+
+
+def write_chunk(cdir: str, c: int, fp: str, chunk: int, results: dict):
+    """One finished chunk, atomically (a temporary file, then a rename)."""
+    tmp = os.path.join(cdir, f".chunk_{c:05d}.tmp.npz")
+    np.savez(tmp, fingerprint=fp, chunk=chunk, **results)
+    os.replace(tmp, chunk_path(cdir, c))
+
+
+def drop_chunks(cdir: str):
+    for f in os.listdir(cdir):
+        if f.startswith("chunk_") and f.endswith(".npz"):
+            os.remove(os.path.join(cdir, f))

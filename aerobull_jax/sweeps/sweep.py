@@ -1,0 +1,349 @@
+"""The sweep: any task over a ``SweepSpec``, vmapped, chunked, sharded and resumable.
+
+One compiled program per task shape (samples per chunk, duration, trace rate, model
+options): every model field a study can vary is always batched (``model_fields.FIELDS``)
+and every other quantity is an input leaf, so sweeps over different quantities, the
+tuner's batches and the resume tests share one program. A flagged sample (flipped,
+NaN) freezes at its last good state in the rollout, so it cannot poison its
+neighbours.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import time
+
+import jax
+import jax.numpy as jp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from aerobull_jax import axes, model_fields, sim
+from aerobull_jax import model as model_mod
+from aerobull_jax._mjx import mjx
+from aerobull_jax.params import Params
+from aerobull_jax.sweeps import inputs
+from aerobull_jax.sweeps import resume as store
+from aerobull_jax.sweeps.plan import BYTES_PER_ENV_FACTOR, auto_chunk, auto_devices, device_bytes_limit, round_up
+from aerobull_jax.sweeps.spec import SweepSpec
+
+#: The quantities ``sensitivities=True`` differentiates the metrics by (forward mode); the
+#: finite-difference step of their model tangents is each row's ``axes`` step.
+SENS_PARAMS = ("mu", "com_offset_x", "com_offset_y")
+
+
+def _task1():
+    from aerobull_jax.tasks import task1
+
+    return task1
+
+
+def sens_columns() -> tuple:
+    """The sensitivity columns: d_<metric>_d_<param> (metric unit per parameter unit)."""
+    return tuple(f"d_{m}_d_{q}" for m in _task1().SENS_METRICS for q in SENS_PARAMS)
+
+
+def shift_model(mx, tangents, z):
+    """``mx`` with each field ``f`` of ``tangents`` moved by ``z @ tangents[f]`` (a tangent map)."""
+    top, stat = {}, {}
+    for f, t in tangents.items():
+        ref = getattr(mx.stat, f[5:]) if f.startswith("stat.") else getattr(mx, f)
+        val = ref + jp.tensordot(z.astype(t.dtype), t, axes=1).astype(ref.dtype)
+        (stat if f.startswith("stat.") else top)[f[5:] if f.startswith("stat.") else f] = val
+    out = mx.replace(**top)
+    return out.replace(stat=mx.stat.replace(**stat)) if stat else out
+
+
+def take(tree, tree_axes, i):
+    """Sample i of a batched pytree with vmap ``tree_axes`` (None: shared)."""
+    return jax.tree.map(lambda a, x: x if a is None else x[i], tree_axes, tree, is_leaf=lambda a: a is None)
+
+
+@dataclasses.dataclass
+class SweepResult:
+    table: dict  # name -> (n,) parameters and metrics
+    summary: dict
+
+
+class Sweep:
+    """A compiled sweep runner for one spec and task: build once, run chunks.
+
+    ``task`` is a ``tasks.base.Task`` (default Task 1). ``iterations``,
+    ``ls_iterations`` and ``floor_contacts`` change the model (speed studies);
+    ``remat``, ``solver_grad`` and ``frozen_s`` only change how the rollout is
+    differentiated (``sim.make_rollout``; the tuner sets them): the policy
+    parameters run under ``stop_gradient`` for the first ``frozen_s`` seconds.
+    """
+
+    def __init__(self, spec: SweepSpec, params: Params = Params(), chunk: int | None = None,
+                 devices=None, sample_hz: float | None = None, iterations: int | None = None,
+                 ls_iterations: int | None = None, floor_contacts: bool = False,
+                 remat: bool = False, solver_grad: str = "unrolled", frozen_s: float = 0.0,
+                 tolerance: float | None = None, unroll: int = 1, ideal: bool = False,
+                 sensitivities: bool = False, task=None):
+        task = _task1().TASK if task is None else task
+        if ideal:
+            params = params.ideal()
+            if "motor_tau" in spec.varied:
+                raise ValueError("motor_tau cannot be swept on the ideal vehicle (its rotors have no lag)")
+        if sensitivities and task.name != "task1":
+            raise ValueError("sensitivities are Task 1's (l*, l at 89 deg, the over-displacement)")
+        idle = [k for k in spec.varied if not axes.get(k).acts_in(task.name)]
+        if idle:
+            raise ValueError(f"{idle[0]} does not act in {task.name} (it acts in {', '.join(axes.AXES[idle[0]].tasks)})")
+        sample_hz = task.sample_hz if sample_hz is None else sample_hz
+        self.task, self.ideal = task, bool(ideal)
+        self.spec, self.params = spec, params
+        # model options (None: the MJCF's solver settings), for speed studies
+        self.options = {"iterations": iterations, "ls_iterations": ls_iterations,
+                        "floor_contacts": floor_contacts, "tolerance": tolerance}
+        self._remat, self._solver_grad, self._frozen_s, self._unroll = remat, solver_grad, frozen_s, unroll
+        self.kept_chunks = 0
+        # devices=None: every local device, except that small CPU sweeps use fewer
+        self.devices = auto_devices(spec.n, jax.devices()) if devices is None else list(devices)
+        nd = len(self.devices)
+        self.base = model_mod.build(params, model_mod.Variant(), **self.options)
+        platform = self.devices[0].platform
+        self.bytes_per_env = BYTES_PER_ENV_FACTOR * sum(
+            x.nbytes for x in jax.tree.leaves(mjx.make_data(self.base.mjx_model)) if hasattr(x, "nbytes"))
+        self.chunk = auto_chunk(spec.n, nd, platform, self.bytes_per_env,
+                                device_bytes_limit(self.devices[0])) if chunk is None else int(chunk)
+        if self.chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
+        self.chunk_asked = self.chunk
+        # a chunk past the samples would only simulate padding; every device gets a whole share
+        self.chunk = min(round_up(self.chunk, nd), round_up(spec.n, nd))
+        # every quantity that acts in the task; one the spec leaves alone takes the task's own value
+        own = {**task.nominal(), **({"sensor_noise": 0.0} if ideal else {})}  # the ideal vehicle measures exactly
+        self.samples = {k: (np.full(spec.n, float(own[k])) if k in own and k not in spec.varied else v)
+                        for k, v in spec.draw().items() if axes.AXES[k].acts_in(task.name)}
+        model_fields.check_values(params, inputs.model_values(self.samples, self.ideal), spec.n)
+        #: every model field a study can vary, batched whatever this spec varies (one program)
+        self.fields = list(model_fields.FIELDS)
+        self.sensitivities = bool(sensitivities)
+        task1 = _task1()
+        #: the table's metric columns: the task's, and the sensitivities if asked
+        self.metric_names = task.columns + ((*sens_columns(), *(f"smooth_{m}" for m in task1.SENS_METRICS))
+                                            if self.sensitivities else ())
+        self.cfg = task.config()
+        duration = task.duration(self.cfg) if spec.duration is None else spec.duration
+        self.ticks, self.n_trace = sim.sampling(params, duration, sample_hz)
+        self.steps_per_env = self.n_trace * self.ticks * params.substeps
+        # trace samples whose ticks all come before frozen_s (see sim.make_rollout)
+        frozen_samples = min(self.n_trace, math.ceil(frozen_s * params.control_hz - 1e-9) // self.ticks)
+        policy = task.make_policy(self.base.idx, self.base.mj_model.nu)
+        self.policy = policy  # the tuner builds its plain rollout from it
+        rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks, fields=task.metric_fields,
+                                   remat=remat, solver_grad=solver_grad, frozen_samples=frozen_samples,
+                                   unroll=unroll)
+        self.rollout = rollout  # (mx, params, pp, d0, state0, env) -> (trace, final); tuning reuses it
+        state0 = task.state0
+
+        def one(mx, pp, d0, env):
+            trace, _ = rollout(mx, params, pp, d0, state0(), env)
+            return task.metrics(trace, params)
+
+        def one_sens(mx, pp, d0, env, tangents):
+            # forward mode: one tangent per parameter, through the model's tangent fields
+            def f(z):
+                trace, _ = rollout(shift_model(mx, tangents, z), params, pp, sim.with_tangent(d0, z),
+                                   sim.with_tangent(state0(), z), env)
+                sm = task1.sensitivity_metrics(trace, params)
+                return sm, (sm, task.metrics(trace, params))
+
+            J, (sm, m) = jax.jacfwd(f, has_aux=True)(jp.zeros(len(SENS_PARAMS)))
+            cols = {c: J[a, b] for (a, b), c in zip(itertools.product(range(J.shape[0]), range(J.shape[1])),
+                                                     sens_columns())}
+            # the differentiated (interpolated) values themselves, for checks against finite differences
+            smooth = {f"smooth_{k}": sm[a] for a, k in enumerate(task1.SENS_METRICS)}
+            return {**m, **cols, **smooth}
+
+        self.mx_axes = model_fields.axes(self.base.mjx_model)
+        self._qpos0 = task.initial_qpos(self.base, self.cfg, params)
+        self._d0 = mjx.make_data(self.base.mjx_model)
+        if self.sensitivities:
+            self._fn = jax.jit(jax.vmap(one_sens, in_axes=(self.mx_axes, 0, 0, 0, 0)))
+        else:
+            self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0, 0)))
+        self.mesh = Mesh(np.array(self.devices), ("batch",))
+        self.compile_s = None
+
+    # ------------------------------------------------------------------ a chunk's inputs
+    def nominal_pp(self):
+        """The task's policy parameters at every nominal (the ideal vehicle reads a load cell)."""
+        pp = self.task.policy_params(self.params, cfg=self.cfg)
+        return pp.replace(gains=pp.gains.with_gate(load_cell=self.params.is_ideal))
+
+    def values(self, idx) -> dict:
+        """Every quantity of ``axes.AXES`` for the samples ``idx``: name -> (n,) float64."""
+        idx = np.asarray(idx)
+        return {k: v[idx] for k, v in self.samples.items()}
+
+    def inputs(self, idx):
+        """(batched model, policy parameters, start data, environment[, model tangents]) of the
+        samples ``idx``, sharded over the sweep's devices: the compiled program's arguments."""
+        values = self.values(idx)
+        n = len(idx)
+        mx, _ = inputs.model(self.base, self.params, values, n, self.ideal)
+        b = inputs.batch(self.nominal_pp(), values, self.spec.seed, idx, fold=not self.task.common_noise)
+        qpos = inputs.start_qpos(self._qpos0, self.base.idx.qpos_root,
+                                 np.asarray(self.task.start(b.pp.cfg), np.float64))
+        d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=self._d0.qpos.dtype))
+        args = (self._shard(mx, self.mx_axes), self._shard(b.pp, 0), self._shard(d0, 0), self._shard(b.env, 0))
+        if self.sensitivities:
+            args = args + (self._shard(self.tangents(values, n), 0),)
+        return args
+
+    def tangents(self, values: dict, n: int) -> dict:
+        """{field: (n, len(SENS_PARAMS), *shape)}: d field / d parameter of each sample's model, by
+        central differences of ``model_fields`` (exact for the linear fields: friction, the CoM
+        position; second-order accurate for the solver's inverse weights)."""
+        cols = {f: [] for f in self.fields}
+        for q in SENS_PARAMS:
+            a, h = axes.AXES[q], axes.AXES[q].step
+            x = values[q]
+            # one-sided at the ends of the quantity's range, where no model exists beyond
+            lo, hi = np.maximum(x - h, a.lo), np.minimum(x + h, a.hi)
+            mlo, _ = inputs.model(self.base, self.params, {**values, q: lo}, n, self.ideal)
+            mhi, _ = inputs.model(self.base, self.params, {**values, q: hi}, n, self.ideal)
+            for f in self.fields:
+                ga, gb = (np.asarray(_field(m, f), np.float64) for m in (mlo, mhi))
+                cols[f].append((gb - ga) / (hi - lo).reshape((-1,) + (1,) * (ga.ndim - 1)))
+        return {f: jp.asarray(np.stack(c, axis=1), dtype=float) for f, c in cols.items()}
+
+    def _shard(self, tree, tree_axes):
+        batched = NamedSharding(self.mesh, PartitionSpec("batch"))
+        shared = NamedSharding(self.mesh, PartitionSpec())
+        if not isinstance(tree_axes, int):
+            return jax.tree.map(lambda a, x: jax.device_put(x, shared if a is None else batched),
+                                tree_axes, tree, is_leaf=lambda a: a is None)
+        return jax.device_put(tree, batched)
+
+    def start_chunk(self, idx, pp_map=None):
+        """Prepare the inputs of the samples ``idx`` and dispatch their program, without waiting
+        for it (JAX runs it asynchronously): (outputs in flight, len(idx)).
+
+        ``pp_map``, if given, edits the batched policy parameters first; the tuner
+        evaluates other gains with the same compiled sweep.
+        """
+        idx = np.asarray(idx)
+        pad = self.chunk - len(idx)
+        full = np.concatenate([idx, np.repeat(idx[-1:], pad)]) if pad > 0 else idx
+        args = self.inputs(full)
+        if pp_map is not None:
+            args = (args[0], pp_map(args[1]), *args[2:])
+        if self.compile_s is None:
+            t0 = time.perf_counter()
+            self._compiled = self._fn.lower(*args).compile()
+            self.compile_s = time.perf_counter() - t0
+        return self._compiled(*args), len(idx)
+
+    def finish_chunk(self, started) -> dict:
+        """Wait for a chunk of ``start_chunk``: its metrics, dict of (len(idx),) arrays."""
+        out, n = started
+        out = jax.block_until_ready(out)
+        return {k: np.asarray(v)[:n] for k, v in out.items() if k in self.metric_names}
+
+    def run_chunk(self, idx, pp_map=None) -> dict:
+        """Metrics (dict of (len(idx),) arrays) of the samples ``idx`` (see ``start_chunk``)."""
+        return self.finish_chunk(self.start_chunk(idx, pp_map))
+
+    # ------------------------------------------------------------------ resume
+    def manifest(self) -> dict:
+        """What a chunk's results depend on, one hash per part (``fingerprint`` hashes them all).
+
+        The spec; Params; the task, the solver and model options; the trace rate
+        and the duration; the chunk size; the platform (a GPU rounds differently);
+        the versions of this package, JAX, MuJoCo and MJX; and every source file of
+        the package with the MJCF (``store.code_hash``).
+        """
+        h = store.short_hash
+        return {
+            "spec": self.spec.fingerprint(),
+            "params": h(dataclasses.asdict(self.params)),
+            "options": h({**self.options, "remat": self._remat, "solver_grad": self._solver_grad,
+                          "frozen_s": self._frozen_s, "unroll": self._unroll, "ideal": self.ideal,
+                          **({"sensitivities": True} if self.sensitivities else {}),
+                          **({"task": self.task.name} if self.task.name != "task1" else {})}),
+            "sampling": h({"ticks_per_sample": self.ticks, "n_trace": self.n_trace}),
+            "chunk": str(self.chunk),
+            "platform": self.devices[0].platform,
+            "versions": h(store.versions()),
+            "code": store.code_hash(),
+        }
+
+    def fingerprint(self) -> str:
+        return store.fingerprint(self.manifest())
+
+    def check_resume(self, out_dir: str) -> dict:
+        """The chunks in ``out_dir/chunks`` that a resume keeps: {chunk index: path}.
+
+        Raises ``StaleChunks``, naming what differs, if any chunk there comes from
+        another sweep (``manifest``). Cheap: nothing is compiled.
+        """
+        return store.kept_chunks(out_dir, self.manifest(), -(-self.spec.n // self.chunk))
+
+    def run(self, out_dir: str | None = None, resume: bool = False, progress=None) -> SweepResult:
+        """Run every chunk; with ``out_dir``, keep each finished chunk on disk.
+
+        Each chunk is written atomically (a temporary file, then a rename), so a
+        killed run leaves whole chunks only. ``resume=True`` keeps the chunks already
+        in ``out_dir/chunks`` if they come from this very sweep (``manifest``), and
+        raises ``StaleChunks`` naming what differs if they do not. Without
+        ``resume``, old chunks there are discarded first.
+        """
+        n = self.spec.n
+        chunks = [np.arange(i, min(i + self.chunk, n)) for i in range(0, n, self.chunk)]
+        fp, manifest = self.fingerprint(), self.manifest()
+        cdir = None if out_dir is None else f"{out_dir}/chunks"
+        results = [None] * len(chunks)
+        if cdir:
+            kept = self.check_resume(out_dir) if resume else {}
+            store.write_manifest(cdir, manifest)
+            if not resume:
+                store.drop_chunks(cdir)
+            for c, path in kept.items():
+                with np.load(path) as z:
+                    results[c] = {k: z[k] for k in self.metric_names}
+        todo = [c for c in range(len(chunks)) if results[c] is None]
+        done0 = len(chunks) - len(todo)
+        self.kept_chunks = done0
+        # the inputs of chunk j + 1 are prepared (on the host) while the device runs chunk j
+        t0, compile_s = time.perf_counter(), self.compile_s or 0.0
+        started = self.start_chunk(chunks[todo[0]]) if todo else None
+        for j, c in enumerate(todo):
+            following = self.start_chunk(chunks[todo[j + 1]]) if j + 1 < len(todo) else None
+            results[c] = self.finish_chunk(started)
+            started = following
+            if cdir:
+                store.write_chunk(cdir, c, fp, self.chunk, results[c])
+            self.kept_chunks = done0 + j + 1
+            if progress is not None:
+                progress(done0 + j + 1, len(chunks))
+        run_s = time.perf_counter() - t0 - ((self.compile_s or 0.0) - compile_s)
+        table = dict(self.samples)
+        for k in self.metric_names:
+            table[k] = np.concatenate([r[k] for r in results])
+        ran = sum(len(chunks[c]) for c in todo)
+        out = SweepResult(table=table, summary=self._summary(table, ran, run_s))
+        out.summary.update(resumed_chunks=done0, chunks=len(chunks), fingerprint=fp)
+        return out
+
+    def _summary(self, table, ran, run_s):
+        ok = ~(table["flipped"] | table["nonfinite"])
+        out = {
+            "count": int(len(table["flipped"])), "flip_probability": float(np.mean(table["flipped"])),
+            "nonfinite_count": int(np.sum(table["nonfinite"])),
+            "env_steps_per_s": (ran * self.steps_per_env / run_s) if run_s > 0 else None,
+            "steps_per_env": self.steps_per_env, "compile_s": self.compile_s, "run_s": run_s,
+            "chunk": self.chunk, "devices": len(self.devices), "platform": self.devices[0].platform,
+            "varied_model_fields": self.fields, "fingerprint": self.spec.fingerprint(), "seed": self.spec.seed,
+            "task": self.task.name,
+        }
+        return {**out, **self.task.summary(table, ok)}
+
+
+def _field(mx, f):
+    return getattr(mx.stat, f[5:]) if f.startswith("stat.") else getattr(mx, f)
