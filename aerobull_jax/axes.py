@@ -102,58 +102,51 @@ def _as(v, like):
     return jp.asarray(v, dtype=like.dtype)
 
 
-def _variant(name):
+def _at(make, path: str):
+    """A nominal reader: the value at ``path`` (attribute names and indices, dot-separated) of
+    ``make()``, read when asked (the factories import JAX; the CLI's parser must not)."""
     def get():
-        from aerobull_jax import model
-
-        return getattr(model.Variant(), name)
-    return get
-
-
-def _params(name):
-    def get():
-        from aerobull_jax.params import Params
-
-        return getattr(Params(), name)
-    return get
-
-
-def _gains(path):
-    def get():
-        from aerobull_jax.control.cascade import Gains
-
-        x = Gains()
+        x = make()
         for part in path.split("."):
             x = x[int(part)] if part.isdigit() else getattr(x, part)
         return x
     return get
 
 
-def _env(path):
-    def get():
-        from aerobull_jax import sim
+def _variant():
+    from aerobull_jax import model
 
-        x = sim.Env.make()
-        for part in path.split("."):
-            x = x[int(part)] if part.isdigit() else getattr(x, part)
-        return x
-    return get
+    return model.Variant()
 
 
-def _task1(name):
-    def get():
-        from aerobull_jax.tasks import task1
+def _params():
+    from aerobull_jax.params import Params
 
-        return getattr(task1.Task1Config(), name)
-    return get
+    return Params()
 
 
-def _task2(name):
-    def get():
-        from aerobull_jax.tasks import task2
+def _gains():
+    from aerobull_jax.control.cascade import Gains
 
-        return getattr(task2.Task2Config(), name)
-    return get
+    return Gains()
+
+
+def _env():
+    from aerobull_jax import sim
+
+    return sim.Env.make()
+
+
+def _task1():
+    from aerobull_jax.tasks import task1
+
+    return task1.Task1Config()
+
+
+def _task2():
+    from aerobull_jax.tasks import task2
+
+    return task2.Task2Config()
 
 
 def _set_gain(section, field, col=None):
@@ -242,61 +235,61 @@ MAX_DELAY = 5
 #: the same seed gives the same samples).
 AXES = {a.name: a for a in (
     Axis("mu", "-", "tip/wall friction coefficient (seed: static friction 0.5)", (1e-3, 2.0), 1e-2, MODEL,
-         _variant("mu"), scale=0.2,
+         _at(_variant, "mu"), scale=0.2,
          why="past twice rubber on dry concrete the Coulomb model means little; mu = 0 is a frictionless "
              "model of its own"),
-    Axis("com_offset_x", "m", "base CoM error along x_B", (-0.05, 0.05), 1e-3, MODEL, _variant("com_offset_x"),
+    Axis("com_offset_x", "m", "base CoM error along x_B", (-0.05, 0.05), 1e-3, MODEL, _at(_variant, "com_offset_x"),
          scale=0.01),
-    Axis("com_offset_y", "m", "base CoM error along y_B", (-0.05, 0.05), 1e-3, MODEL, _variant("com_offset_y"),
+    Axis("com_offset_y", "m", "base CoM error along y_B", (-0.05, 0.05), 1e-3, MODEL, _at(_variant, "com_offset_y"),
          scale=0.01),
     Axis("plate_mass_error", "kg", "plate heavier (+) or lighter (-) than m_S", (-0.5, 0.5), 1e-2, MODEL,
-         _variant("plate_mass_error"), scale=0.1),
+         _at(_variant, "plate_mass_error"), scale=0.1),
     Axis("extra_mass", "kg", "unmodelled payload at the base CoM (< 0: a lighter base)", (-0.5, 1.0), 1e-2, MODEL,
-         _variant("extra_mass"), scale=0.1),
-    Axis("k_alpha", "m/rad", "proportional gain of eq. (5)", (0.0, 1.0), 1e-3, GAINS, _gains("sd.k_alpha"),
+         _at(_variant, "extra_mass"), scale=0.1),
+    Axis("k_alpha", "m/rad", "proportional gain of eq. (5)", (0.0, 1.0), 1e-3, GAINS, _at(_gains, "sd.k_alpha"),
          apply=_set_gain("sd", "k_alpha")),
-    Axis("k_alpha_i", "m/(rad s)", "integral gain of eq. (5)", (1e-4, 1.0), 1e-3, GAINS, _gains("sd.k_alpha_i"),
+    Axis("k_alpha_i", "m/(rad s)", "integral gain of eq. (5)", (1e-4, 1.0), 1e-3, GAINS, _at(_gains, "sd.k_alpha_i"),
          apply=_set_gain("sd", "k_alpha_i")),
-    Axis("K_x", "N/m", "impedance stiffness along x", (1.0, 200.0), 0.5, GAINS, _gains("impedance.K.0"),
+    Axis("K_x", "N/m", "impedance stiffness along x", (1.0, 200.0), 0.5, GAINS, _at(_gains, "impedance.K.0"),
          apply=_set_gain("impedance", "K", 0)),
-    Axis("D_x", "N s/m", "impedance damping along x", (0.0, 200.0), 0.5, GAINS, _gains("impedance.D.0"),
+    Axis("D_x", "N s/m", "impedance damping along x", (0.0, 200.0), 0.5, GAINS, _at(_gains, "impedance.D.0"),
          apply=_set_gain("impedance", "D", 0)),
-    Axis("y0", "m", "initial lateral position", (-1.0, 1.0), 1e-3, INIT, lambda: _task1("p0")()[1],
+    Axis("y0", "m", "initial lateral position", (-1.0, 1.0), 1e-3, INIT, _at(_task1, "p0.1"),
          apply=_set_p0(1)),
-    Axis("z0", "m", "initial altitude", (0.3, 3.0), 1e-3, INIT, lambda: _task1("p0")()[2], apply=_set_p0(2)),
+    Axis("z0", "m", "initial altitude", (0.3, 3.0), 1e-3, INIT, _at(_task1, "p0.2"), apply=_set_p0(2)),
     Axis("motor_tau", "s", "the rotors' thrust time constant (the vehicle's; the controller keeps Params')",
-         (0.005, 0.2), 1e-3, MODEL, _params("motor_tau"), scale=0.01),
+         (0.005, 0.2), 1e-3, MODEL, _at(_params, "motor_tau"), scale=0.01),
     Axis("sensor_noise", "-", "scale on the sensor noise's standard deviations (sensing.SensorNoise; "
-         "1: realistic, 0: exact)", (0.0, 10.0), 0.1, ENV, _env("noise_scale"), apply=_set_noise),
+         "1: realistic, 0: exact)", (0.0, 10.0), 0.1, ENV, _at(_env, "noise_scale"), apply=_set_noise),
     Axis("delay", "control ticks", "measurement delay, rounded to a whole tick", (0.0, MAX_DELAY), 1.0, ENV,
-         _env("delay"), apply=_set_delay, integer=True),
+         _at(_env, "delay"), apply=_set_delay, integer=True),
     Axis("gust_sigma", "N", "standard deviation of each gust force component", (0.0, 5.0), 0.05, ENV,
-         _env("gust.sigma"), apply=_set_gust("sigma")),
-    Axis("gust_tau", "s", "gust correlation time", (0.05, 10.0), 0.05, ENV, _env("gust.tau"),
+         _at(_env, "gust.sigma"), apply=_set_gust("sigma")),
+    Axis("gust_tau", "s", "gust correlation time", (0.05, 10.0), 0.05, ENV, _at(_env, "gust.tau"),
          apply=_set_gust("tau")),
     Axis("wind_x", "N", "mean wind force along world x (toward the wall)", (-5.0, 5.0), 0.05, ENV,
-         _env("gust.mean.0"), apply=_set_gust("mean", 0)),
+         _at(_env, "gust.mean.0"), apply=_set_gust("mean", 0)),
     Axis("l_limit", "m", "eq. (5)'s plate limit, e.g. a safe limit from identify (< 0: the stroke's)",
-         (-1.0, 1.0), 1e-3, CONFIG, _task1("l_limit"), apply=_set_cfg("l_limit"), tasks=("task1",)),
+         (-1.0, 1.0), 1e-3, CONFIG, _at(_task1, "l_limit"), apply=_set_cfg("l_limit"), tasks=("task1",)),
     Axis("l_fixed", "m", "drive the plate to this l instead of eq. (5) (< 0: eq. (5))", (-1.0, 1.0), 1e-3, CONFIG,
-         _task1("l_fixed"), apply=_set_cfg("l_fixed"), tasks=("task1",)),
+         _at(_task1, "l_fixed"), apply=_set_cfg("l_fixed"), tasks=("task1",)),
     Axis("f_push", "N", "Task 1's push on the wall: the set-point's penetration times K_x", _push_bounds,
-         0.1, CONFIG, _task1("f_push"), apply=_set_cfg("f_push"),
+         0.1, CONFIG, _at(_task1, "f_push"), apply=_set_cfg("f_push"),
          why="the contact gate needs more than 2 N, and 4 back rotors that also carry half the weight push "
              "at most this much"),
     Axis("m_tool", "kg", "the tool's mass at the end effector (the arm controller knows it)", (0.01, 0.5), 1e-3,
-         MODEL, _params("m_tool"), apply=_set_arm("m_tool")),
+         MODEL, _at(_params, "m_tool"), apply=_set_arm("m_tool")),
     Axis("arm_L1", "m", "the arm's first beam (the arm controller knows it)", (0.01, 0.5), 1e-3, MODEL,
-         _variant("arm_L1"), apply=_set_arm("L1")),
+         _at(_variant, "arm_L1"), apply=_set_arm("L1")),
     Axis("arm_L2", "m", "the arm's second beam (the arm controller knows it)", (0.01, 0.5), 1e-3, MODEL,
-         _variant("arm_L2"), apply=_set_arm("L2")),
+         _at(_variant, "arm_L2"), apply=_set_arm("L2")),
     Axis("f_arm", "N", "Task 2: the end effector's push on the wall (seed: 5 N)", (0.5, 9.5), 0.05, CONFIG,
-         _task2("f_arm"), apply=_set_cfg("f_arm", flight=False), tasks=("task2",),
+         _at(_task2, "f_arm"), apply=_set_cfg("f_arm", flight=False), tasks=("task2",),
          why="the vehicle pushes 10 N and the alignment frame carries the rest"),
     Axis("l_target", "m", "Task 2: the plate's position before and during the push (scenario (b): 0)",
-         (0.0, 0.3), 1e-3, CONFIG, _task2("l_target"), apply=_set_cfg("l_target", flight=False), tasks=("task2",)),
+         (0.0, 0.3), 1e-3, CONFIG, _at(_task2, "l_target"), apply=_set_cfg("l_target", flight=False), tasks=("task2",)),
     Axis("t_displace", "s", "Task 2: time allowed for the plate to reach l_target and settle before the arm "
-         "unfolds", (1.0, 30.0), 0.01, CONFIG, _task2("t_displace"), apply=_set_cfg("t_displace", flight=False),
+         "unfolds", (1.0, 30.0), 0.01, CONFIG, _at(_task2, "t_displace"), apply=_set_cfg("t_displace", flight=False),
          tasks=("task2",)),
 )}
 

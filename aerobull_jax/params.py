@@ -48,6 +48,19 @@ import jax
 G = 9.81  # m/s^2, standard gravity
 
 
+def concrete_values(obj, cls: str) -> dict | None:
+    """A dataclass's fields as {name: value} when all are concrete numbers, each checked
+    finite (``ValueError`` naming ``cls.name``); None while JAX rebuilds it with tracers
+    (jit and vmap), which must pass through unchecked."""
+    vals = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+    if not all(isinstance(v, numbers.Real) for v in vals.values()):
+        return None
+    for name, v in vals.items():
+        if not math.isfinite(v):
+            raise ValueError(f"{cls}.{name} must be finite, got {v}")
+    return vals
+
+
 def _field(default, doc, static=False):
     meta = {"doc": doc}
     if static:
@@ -125,14 +138,9 @@ class Params:
     x_wall: float = _field(1.0, "m, world x of the vertical wall surface (chosen)")
 
     def __post_init__(self):
-        # Only concrete numbers are checked; JAX rebuilds this class with
-        # tracers during jit and vmap, and those must pass through.
-        vals = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        if not all(isinstance(v, numbers.Real) for v in vals.values()):
+        vals = concrete_values(self, "Params")
+        if vals is None:
             return
-        for name, v in vals.items():
-            if not math.isfinite(v):
-                raise ValueError(f"Params.{name} must be finite, got {v}")
         positive = ("m", "m_S", "L", "W", "L0", "l_S", "r_tip", "u_max", "k_tau", "r_ee",
                     "m_link", "m_tool", "arm_tau_max",
                     "alpha_rate", "l_rate", "dt", "control_hz", "servo_kp", "plate_kp",

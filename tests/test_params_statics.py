@@ -58,7 +58,8 @@ def test_com_relation_and_ideal_plate_position():
     (dict(L=-0.07), "L"),
     (dict(W=-0.1), "W"),
     (dict(l_S=0.0), "l_S"),
-    (dict(mu=-0.2), "mu"),
+    (dict(motor_tau=-0.01), "motor_tau"),
+    (dict(m_tool=float("nan")), "m_tool"),
     (dict(dt=0.003), "dt"),
 ])
 def test_params_validation_names_the_field(kw, field):

@@ -152,10 +152,12 @@ def test_the_env_is_batched_like_friction():
                             samples=4, duration=5.5)
     sw = sweeps.Sweep(spec, chunk=4)
     assert "actuator_dynprm" in sw.fields  # the rotor lag is a batched model field, no compile
-    env = sw.envs(np.arange(4))
+    env = sw.batch(np.arange(4)).env
     assert env.noise_scale.shape == (4,) and env.delay.dtype == jp.int32
+    np.testing.assert_allclose(np.asarray(env.noise_scale), sw.samples["sensor_noise"], rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(env.delay), np.rint(sw.samples["delay"]).astype(int))
     # a sample's key depends on its index only: chunking cannot change its noise
-    np.testing.assert_array_equal(sw.envs(np.arange(2, 4)).key, env.key[2:])
+    np.testing.assert_array_equal(sw.batch(np.arange(2, 4)).env.key, env.key[2:])
     mx, _, _, _ = sw.inputs(np.arange(4))
     np.testing.assert_allclose(np.asarray(mx.actuator_dynprm)[:, 0, 0], sw.samples["motor_tau"], rtol=1e-6)
     assert dataclasses.is_dataclass(env)

@@ -181,13 +181,19 @@ class Sweep:
         idx = np.asarray(idx)
         return {k: v[idx] for k, v in self.samples.items()}
 
+    def batch(self, idx) -> inputs.Batch:
+        """The policy parameters and environments of the samples ``idx`` (no model: cheap). A
+        sample's key depends on its index only, so the chunking cannot change its noise."""
+        return inputs.batch(self.nominal_pp(), self.values(idx), self.spec.seed, np.asarray(idx),
+                            fold=not self.task.common_noise)
+
     def inputs(self, idx):
         """(batched model, policy parameters, start data, environment[, model tangents]) of the
         samples ``idx``, sharded over the sweep's devices: the compiled program's arguments."""
         values = self.values(idx)
         n = len(idx)
         mx, _ = inputs.model(self.base, self.params, values, n, self.ideal)
-        b = inputs.batch(self.nominal_pp(), values, self.spec.seed, idx, fold=not self.task.common_noise)
+        b = self.batch(idx)
         qpos = inputs.start_qpos(self._qpos0, self.base.idx.qpos_root,
                                  np.asarray(self.task.start(b.pp.cfg), np.float64))
         d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=self._d0.qpos.dtype))
