@@ -1,18 +1,12 @@
-"""MJCF variants of AEROBULL, built with ``mujoco.MjSpec``.
-
-Every variant is compiled on the CPU by MuJoCo, so that the derived constants
-(``body_subtreemass``, ``dof_invweight0``, ...) match its masses. Editing
-``body_mass`` on an ``mjx.Model`` would leave them stale; see the project notes.
-Batches of variants are made by stacking such models (``stack_models``).
-"""
+"""MJCF variants of AEROBULL, built with ``mujoco.MjSpec`` and compiled by MuJoCo, so that the
+derived constants (``body_subtreemass``, ``dof_invweight0``, ...) match the masses; a batch of N
+variants' fields is computed by array arithmetic in ``model_fields``, checked against this."""
 
 from __future__ import annotations
 
 import dataclasses
 import functools
 import importlib.resources
-import math
-import numbers
 import pathlib
 
 import jax
@@ -21,7 +15,7 @@ import mujoco
 import numpy as np
 from aerobull_jax._mjx import mjx
 
-from aerobull_jax.params import Params
+from aerobull_jax.params import Params, concrete_values
 
 #: Rotor number -> (front?, side y sign, top layer?, spin sigma: +1 CCW).
 #: The layout is written out in mjcf/aerobull.xml.
@@ -43,6 +37,9 @@ WALL_PAIRS = ("tip_wall", "ee_wall")
 MU_MIN = 1e-5
 #: Landing-gear pairs against the floor, kept only with ``floor_contacts=True``.
 FLOOR_PAIRS = tuple(f"foot{i}_floor" for i in range(1, 5))
+#: kg, the lightest base a negative extra_mass (a lighter base than Params') may leave
+MIN_BASE_MASS = 0.1
+_DEFAULT_BASE_MASS = Params().m_base  # kg, Variant's bound: build_spec checks its own params
 
 
 def mjcf_path() -> str:
@@ -79,25 +76,26 @@ class Variant:
     mu_z: float = -1.0
     com_offset_x: float = 0.0  # m, base CoM error along x_B
     com_offset_y: float = 0.0  # m, base CoM error along y_B
-    extra_mass: float = 0.0  # kg, unmodelled payload at the base CoM
+    extra_mass: float = 0.0  # kg, unmodelled payload at the base CoM (< 0: a lighter base)
     plate_mass_error: float = 0.0  # kg, plate heavier (+) or lighter (-) than m_S
-    motor_tau: float = -1.0  # s, the rotors' true thrust time constant; < 0: Params.motor_tau
+    motor_tau: float | None = None  # s, the rotors' true thrust time constant; None: Params.motor_tau
     arm_L1: float = 0.05  # m, first arm beam (seed Task 2: 0.05 in scenario a, 0.2 in b)
     arm_L2: float = 0.05  # m, second arm beam
 
     def __post_init__(self):
-        vals = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        if not all(isinstance(v, numbers.Real) for v in vals.values()):
+        vals = concrete_values(self, "Variant", optional=("motor_tau",))
+        if vals is None:
             return
-        for name, v in vals.items():
-            if not math.isfinite(v):
-                raise ValueError(f"Variant.{name} must be finite, got {v}")
+        if self.motor_tau is not None and self.motor_tau < 0:
+            raise ValueError(f"Variant.motor_tau must be >= 0 s (None: Params'), got {self.motor_tau}")
         if self.mu < 0:
             raise ValueError(f"Variant.mu (friction) must be >= 0, got {self.mu}")
         if self.mu == 0 and self.mu_z > 0:
             raise ValueError("Variant.mu_z needs lateral friction: mu = 0 is a frictionless contact")
-        if self.extra_mass < 0:
-            raise ValueError(f"Variant.extra_mass must be >= 0, got {self.extra_mass}")
+        # negative: a lighter base than Params'; build_spec checks it against its own params
+        if _DEFAULT_BASE_MASS + self.extra_mass < MIN_BASE_MASS:
+            raise ValueError(f"Variant.extra_mass must be >= {MIN_BASE_MASS - _DEFAULT_BASE_MASS:g} kg "
+                             f"(a base of {MIN_BASE_MASS} kg), got {self.extra_mass}")
         for name in ("arm_L1", "arm_L2"):
             if not 0.01 <= vals[name] <= 0.5:
                 raise ValueError(f"Variant.{name} must be within [0.01, 0.5] m, got {vals[name]}")
@@ -216,7 +214,7 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
         # the rotor's lag: thrust (act) follows ctrl with time constant motor_tau, integrated
         # exactly by the engine (MuJoCo's filterexact, the same in MJX and C); 0 is no lag. A
         # variant's own tau is the true vehicle's; the controller keeps Params.motor_tau.
-        _set_lag(a, v.motor_tau if v.motor_tau >= 0 else p.motor_tau)
+        _set_lag(a, p.motor_tau if v.motor_tau is None else v.motor_tau)
     # The arm: beams of variant length, light links and a heavy tool.
     mount = [p.arm_mount_x, 0, p.arm_mount_z]
     spec.site("arm_mount").pos = mount
@@ -253,6 +251,8 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     # Masses. The base ipos balances the tilt frame so that the nominal CoM is
     # at O_B with l = 0 (seed: the CoM coincides with the CoG in free flight).
     m_base = p.m_base + v.extra_mass
+    if m_base < MIN_BASE_MASS:
+        raise ValueError(f"Variant.extra_mass leaves a base of {m_base} kg (at least {MIN_BASE_MASS})")
     base = spec.body("base")
     x_nom = p.m_tilt * L / p.m_base
     z_nom = -p.m_tilt * h / p.m_base

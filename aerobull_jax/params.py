@@ -48,11 +48,13 @@ import jax
 G = 9.81  # m/s^2, standard gravity
 
 
-def concrete_values(obj, cls: str) -> dict | None:
+def concrete_values(obj, cls: str, optional: tuple = ()) -> dict | None:
     """A dataclass's fields as {name: value} when all are concrete numbers, each checked
     finite (``ValueError`` naming ``cls.name``); None while JAX rebuilds it with tracers
-    (jit and vmap), which must pass through unchecked."""
+    (jit and vmap), which must pass through unchecked. An ``optional`` field may be None
+    (not given), and is then left out."""
     vals = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+    vals = {k: v for k, v in vals.items() if not (k in optional and v is None)}
     if not all(isinstance(v, numbers.Real) for v in vals.values()):
         return None
     for name, v in vals.items():

@@ -174,7 +174,7 @@ def test_variant_friction_and_asymmetry(params):
 
 
 @pytest.mark.parametrize("kw, field", [
-    (dict(mu=-0.1), "mu"), (dict(extra_mass=-1.0), "extra_mass"), (dict(com_offset_x=0.2), "com_offset_x")])
+    (dict(mu=-0.1), "mu"), (dict(extra_mass=-2.5), "extra_mass"), (dict(com_offset_x=0.2), "com_offset_x")])
 def test_variant_validation(kw, field):
     with pytest.raises(ValueError, match=field):
         model.Variant(**kw)
