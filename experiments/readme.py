@@ -400,7 +400,7 @@ def sensitivities():
             f"{1e3 * med('d_l_star_m_d_mu', lo):+.1f} mm below (medians; measured, not explained here).")
 
 
-BLOCKS = {"axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
+BLOCKS = {"bench_inputs": results("bench_inputs_cpu2.txt"), "axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
           "bench_cli": results("bench_cli_cpu2.txt"), "identify_peer": results_md("identify_peer.md"),
