@@ -14,8 +14,10 @@ it acts and how it is applied:
 * ``CONFIG``: a field of the task's configuration (e.g. ``Task1Config``).
 * ``INIT``: the initial state.
 
-``apply(batch, v)`` sets the row's value in a batch of policy parameters, environments
-and start positions (``Batch``) for every sample at once; model rows have none. The
+``apply(batch, v)`` sets the row's value in a batch of policy parameters and environments
+(``sweeps.inputs.Batch``) for every sample at once. A model row's fields come from
+``model_fields``; it has an ``apply`` only where the controller knows the value too (the
+arm's tool and beams, which the arm controller's model carries). The
 sweep and tuning ranges, the CLI's range options and their help, the single-run checks,
 identify's unknowns and the README's table are all generated from this table: a new
 batched quantity is one row here (plus, for a model quantity, its line in
@@ -45,7 +47,7 @@ class Axis:
     step: float  # finite-difference step (sensitivities, identify's model tangents), in ``unit``
     where: str  # MODEL, ENV, GAINS, CONFIG or INIT
     default: Callable[[], float]
-    apply: Callable[[Any, Any], Any] | None = None  # (Batch, (n,) values) -> Batch; None for MODEL rows
+    apply: Callable[[Any, Any], Any] | None = None  # (Batch, (n,) values) -> Batch; None: the model alone
     scale: float | None = None  # identify: the size that matters (None: not identified)
     integer: bool = False  # drawn values are rounded to whole numbers where applied
     why: str = ""  # the reason for the bounds, for the one-line error
@@ -277,7 +279,8 @@ AXES = {a.name: a for a in (
          0.1, CONFIG, _at(_task1, "f_push"), apply=_set_cfg("f_push"),
          why="the contact gate needs more than 2 N, and 4 back rotors that also carry half the weight push "
              "at most this much"),
-    Axis("m_tool", "kg", "the tool's mass at the end effector (the arm controller knows it)", (0.01, 0.5), 1e-3,
+    Axis("m_tool", "kg", "the tool's mass at the end effector (the arm controller knows it; m_S is kept, so "
+         "the plate is lighter by as much)", (0.01, 0.5), 1e-3,
          MODEL, _at(_params, "m_tool"), apply=_set_arm("m_tool")),
     Axis("arm_L1", "m", "the arm's first beam (the arm controller knows it)", (0.01, 0.5), 1e-3, MODEL,
          _at(_variant, "arm_L1"), apply=_set_arm("L1")),
@@ -324,10 +327,15 @@ def apply(batch, values: dict):
 
 
 def markdown() -> str:
-    """The README's table of the rows."""
-    lines = ["| quantity | unit | meaning | nominal | bounds | acts on | tasks | FD step |",
-             "|---|---|---|---|---|---|---|---|"]
+    """The README's table of the rows, with each study task's nominal."""
+    from aerobull_jax.tasks import study_task
+
+    own = study_task("task2").nominal()
+    lines = ["| quantity | unit | meaning | nominal (Task 1) | nominal (Task 2 study) | bounds | acts on | tasks "
+             "| FD step |", "|---|---|---|---|---|---|---|---|---|"]
     for a in AXES.values():
-        lines.append(f"| `{a.name}` | {a.unit} | {a.doc} | {a.nominal:g} | [{a.lo:g}, {a.hi:g}] | {a.where} "
+        t1 = f"{a.nominal:g}" if a.acts_in("task1") else "-"
+        t2 = f"{own.get(a.name, a.nominal):.4g}" if a.acts_in("task2") else "-"
+        lines.append(f"| `{a.name}` | {a.unit} | {a.doc} | {t1} | {t2} | [{a.lo:g}, {a.hi:g}] | {a.where} "
                      f"| {', '.join(a.tasks) if a.tasks else 'all'} | {a.step:g} |")
     return "\n".join(lines)

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 from aerobull_jax._mjx import mjx
 
+from aerobull_jax import axes
 from aerobull_jax.params import Params, concrete_values
 
 #: Rotor number -> (front?, side y sign, top layer?, spin sigma: +1 CCW).
@@ -97,11 +98,9 @@ class Variant:
             raise ValueError(f"Variant.extra_mass must be >= {MIN_BASE_MASS - _DEFAULT_BASE_MASS:g} kg "
                              f"(a base of {MIN_BASE_MASS} kg), got {self.extra_mass}")
         for name in ("arm_L1", "arm_L2"):
-            if not 0.01 <= vals[name] <= 0.5:
-                raise ValueError(f"Variant.{name} must be within [0.01, 0.5] m, got {vals[name]}")
+            axes.AXES[name].check(vals[name], f"Variant.{name}")
         for name in ("com_offset_x", "com_offset_y"):
-            if abs(vals[name]) > 0.05:
-                raise ValueError(f"Variant.{name} must be within +-0.05 m, got {vals[name]}")
+            axes.AXES[name].check(vals[name], f"Variant.{name}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -47,6 +47,7 @@ import jax.numpy as jp
 import mujoco
 import numpy as np
 
+from aerobull_jax import axes as table  # the quantities' bounds (this module's axes() is vmap's)
 from aerobull_jax import model as model_mod
 from aerobull_jax import setconst
 from aerobull_jax._mjx import mjx
@@ -103,14 +104,14 @@ def check_values(params: Params, values: dict, n: int) -> dict:
               "> 0 s (0 is a rotor without lag: a model of its own)"),
              ("m_tool", (q["m_tool"] > 0) & (m_arm < params.m_S), f"in (0, m_S - 2 m_link) = (0, "
               f"{params.m_S - 2 * params.m_link:g}) kg"),
-             ("com_offset_x", np.abs(q["com_offset_x"]) <= 0.05, "within +-0.05 m"),
-             ("com_offset_y", np.abs(q["com_offset_y"]) <= 0.05, "within +-0.05 m"),
+             *((k, (q[k] >= table.AXES[k].lo) & (q[k] <= table.AXES[k].hi),
+                f"within [{table.AXES[k].lo:g}, {table.AXES[k].hi:g}] m") for k in ("com_offset_x", "com_offset_y")),
              ("extra_mass", params.m_base + q["extra_mass"] >= model_mod.MIN_BASE_MASS,
               f">= {model_mod.MIN_BASE_MASS - params.m_base:g} kg (a base of {model_mod.MIN_BASE_MASS} kg)"),
              ("plate_mass_error", params.m_S - m_arm + q["plate_mass_error"] > 0,
               "> -(m_S - m_arm) kg (a plate of positive mass)"),
-             ("arm_L1", (q["arm_L1"] >= 0.01) & (q["arm_L1"] <= 0.5), "within [0.01, 0.5] m"),
-             ("arm_L2", (q["arm_L2"] >= 0.01) & (q["arm_L2"] <= 0.5), "within [0.01, 0.5] m"))
+             *((k, (q[k] >= table.AXES[k].lo) & (q[k] <= table.AXES[k].hi),
+                f"within [{table.AXES[k].lo:g}, {table.AXES[k].hi:g}] m") for k in ("arm_L1", "arm_L2")))
     for k, ok, what in rules:
         if not ok.all():
             bad = q[k][~ok][0]

@@ -25,6 +25,7 @@ from aerobull_jax.control.observer import ObserverState
 from aerobull_jax.control.self_displacement import SelfDisplacementState
 from aerobull_jax.params import G, Params
 from aerobull_jax.tasks import task1
+from aerobull_jax.tasks.base import PolicyParams
 
 
 class NumpyTask1:
@@ -243,7 +244,7 @@ def check_against_jax(n: int = 200, seed: int = 0, params: Params = IDEAL) -> fl
                                                l_ref=jp.asarray(st_np["l_ref"])),
                 obs=ObserverState.zero(), thrust_prev=jp.zeros(8)))
         meas = sim.measure(built.idx, jp.asarray(qpos), jp.asarray(qvel), jp.asarray(f_tip), jp.zeros(3))
-        ctrl_jx, _, _ = pol_jx((gains, cfg, arm), params, jp.asarray(t), meas, st_jx)
+        ctrl_jx, _, _ = pol_jx(PolicyParams(gains, cfg, arm), params, jp.asarray(t), meas, st_jx)
         worst = max(worst, float(np.max(np.abs(ctrl_np - np.asarray(ctrl_jx)))))
     return worst
 

@@ -49,7 +49,7 @@ def _in_git() -> bool:
 
 def _bytes(rel) -> bytes:
     if _in_git():
-        blob = _git("show", f":{rel}")
+        blob = _git("show", f":./{rel}")
         if blob is None:
             raise FileNotFoundError(f"{rel} is not in git's index")
         return blob

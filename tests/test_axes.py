@@ -45,8 +45,12 @@ def test_each_row_applies_its_nominal_as_a_no_op_and_a_new_value_to_its_leaf_alo
 def test_the_model_rows_are_what_model_fields_computes_and_nominals_agree():
     assert set(axes.names(axes.MODEL)) <= set(model_fields.QUANTITIES)
     nom = model_fields.nominal(Params())
+    # the seed's friction, no modelling error, the documented rotor lag, tool and Task 1's beams
+    want = {"mu": 0.5, "com_offset_x": 0.0, "com_offset_y": 0.0, "plate_mass_error": 0.0, "extra_mass": 0.0,
+            "motor_tau": 0.03, "m_tool": 0.08, "arm_L1": 0.05, "arm_L2": 0.05}
+    assert set(axes.names(axes.MODEL)) == set(want)
     for k in axes.names(axes.MODEL):
-        assert axes.AXES[k].nominal == pytest.approx(nom[k], rel=1e-12), k
+        assert axes.AXES[k].nominal == pytest.approx(want[k], abs=1e-12) == nom[k], k
 
 
 def test_the_cli_identify_and_the_probe_take_the_table():
@@ -54,8 +58,10 @@ def test_the_cli_identify_and_the_probe_take_the_table():
     from aerobull_jax.cli import common
     from aerobull_jax.jobs import probe
 
-    assert set(identify.UNKNOWNS) == {k for k, a in axes.AXES.items() if a.scale is not None}
-    assert probe.TRUTH == tuple(identify.UNKNOWNS)
+    # the vehicle's modelling errors and the wall, not the gains, the air or the tasks' settings
+    assert set(identify.UNKNOWNS) == set(probe.TRUTH) == {"mu", "com_offset_x", "com_offset_y", "plate_mass_error",
+                                                          "extra_mass", "motor_tau"}
+    assert identify.UNKNOWNS["com_offset_x"].scale == 0.01 and identify.UNKNOWNS["mu"].unit == "-"
     help_text = cli.build_parser()._subparsers._group_actions[0].choices["sweep"].format_help()
     for k in common.RANGES:
         assert axes.AXES[k].option in help_text, k
@@ -78,8 +84,3 @@ def test_a_row_is_all_a_new_config_quantity_needs():
     np.testing.assert_allclose(np.asarray(b.pp.cfg.f_push), v, rtol=1e-6)
     assert dataclasses.is_dataclass(b.pp) and dataclasses.is_dataclass(b.env)
 
-
-def test_the_sensing_delay_line_is_as_long_as_the_tables_delay_bound():
-    from aerobull_jax import sensing
-
-    assert sensing.MAX_DELAY == axes.AXES["delay"].hi

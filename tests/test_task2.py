@@ -194,6 +194,8 @@ def test_the_task2_studys_samples_are_scenario_b_with_its_noise():
     ref_pp = PolicyParams(Gains(), cfg, common.arm_model(P, v))
     ref_env = sim.Env.make(0)
     ref_q = common.initial_qpos(model.build(P, v), cfg.flight, P)
+    assert len(jax.tree.leaves(mx)) == len(jax.tree.leaves(ref_mx))  # zip below drops no leaf
+    assert len(jax.tree.leaves(pp)) == len(jax.tree.leaves(ref_pp))
     for i in (0, 1):
         got = sweeps.take(mx, sw.mx_axes, i)
         for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(got), jax.tree.leaves(ref_mx)):

@@ -26,14 +26,15 @@ def add(sub):
                    help="gain ranges: " + "; ".join(f"{k} ({axes.AXES[k].doc}, {axes.AXES[k].unit})"
                                                     for k in GAIN_NAMES))
     p.add_argument("--samples", type=integer, default=64, help="number of random samples (default 64)")
-    p.add_argument("--grid", default=None, metavar="NAME=N,...",
+    p.add_argument("--grid", default=None, action="append", metavar="NAME=N,...",
                    help="sample these ranges on a grid of N points each instead (with --samples random "
                         "draws of the other ranges at each grid point)")
     p.add_argument("--seed", type=integer, default=0, help="random seed, >= 0 (default 0)")
     p.add_argument("--chunk", type=integer, default=None,
                    help="samples per vmapped chunk (default: 64 per CPU device, 65536 per GPU)")
     p.add_argument("--duration", type=finite_float, default=None,
-                   help="simulated time per sample in s (default: up to the end of Zone 2, 19 s)")
+                   help="simulated time per sample in s (default: the task's scored run: Task 1 up to the end "
+                        "of Zone 2, 19 s; Task 2 to the end of the push, about 22 s)")
     p.add_argument("--resume", action="store_true",
                    help="keep the chunks of this same sweep already in OUT/chunks (refused if they "
                         "come from another spec, Params, options or code)")
@@ -52,8 +53,15 @@ def _pairs(text, what):
         if "=" not in item:
             raise UserError(f"{what}: expected name=value items, got {item!r}")
         k, v = item.split("=", 1)
-        out[k.strip().replace("-", "_")] = v.strip()
+        out[_name(k.strip())] = v.strip()
     return out
+
+
+def _name(text: str) -> str:
+    """A quantity's name from what a user writes: ``arm-l1``, ``arm_L1`` or ``--arm-l1``."""
+    by_option = {a.option[2:]: k for k, a in axes.AXES.items()}
+    key = text.lstrip("-").replace("_", "-").lower()
+    return by_option.get(key, text.replace("-", "_"))
 
 
 def ranges_of(args) -> dict:
@@ -75,7 +83,7 @@ def main(args) -> int:
 
     ranges = ranges_of(args)
     grid = {}
-    for k, v in _pairs(args.grid or "", "--grid").items():
+    for k, v in _pairs(",".join(args.grid or []), "--grid").items():
         try:
             grid[k] = int(v)
         except ValueError:

@@ -81,14 +81,15 @@ def scored_duration(d: float | None, name: str = "--duration") -> float | None:
     return float(d)
 
 
-def task2_duration(d: float | None, name: str = "--duration") -> float | None:
-    """A duration long enough for Task 2's study to push with the arm for 1 s or more."""
+def task2_duration(d: float | None, t_displace: float, name: str = "--duration") -> float | None:
+    """A duration long enough for Task 2's study to push with the arm for 1 s or more, with the
+    plate given ``t_displace`` s (the longest the study draws)."""
     if d is None:
         return None
     positive(name, d)
     from aerobull_jax.tasks import task2
 
-    start = SD_START_S + task2.T_DISPLACE_S + task2.T_EXTEND_S  # no array made: nothing compiles
+    start = SD_START_S + t_displace + task2.T_EXTEND_S  # no array made: nothing compiles
     if d < start + 1.0:
         raise ValueError(f"{name} must be at least {start + 1.0:g} s for Task 2: its push starts at about "
                          f"{start:g} s and is scored for 1 s or more; got {d:g}")

@@ -17,7 +17,10 @@ def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: i
     checks.count("--samples", samples)
     checks.seed(seed)
     if task == "task2":
-        checks.task2_duration(duration)
+        from aerobull_jax.tasks import task2_study
+
+        own = task2_study.nominal()
+        checks.task2_duration(duration, max(ranges["t_displace"]) if "t_displace" in ranges else own["t_displace"])
     else:
         checks.scored_duration(duration)
     for k in ranges:
@@ -26,6 +29,11 @@ def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: i
             raise ValueError(f"{a.option} does not act in {task} (it acts in {', '.join(a.tasks)})")
     if task == "task2":
         reach(ranges)
+        # the alignment frame carries what the vehicle pushes beyond the arm: f_C2 = f_h - f_C1 > 0
+        from aerobull_jax.tasks import task1, task2  # their constants: no array is made
+
+        f_arm = max(ranges["f_arm"]) if "f_arm" in ranges else task2.F_ARM_N
+        checks.arm_force(f_arm, min(ranges["f_push"]) if "f_push" in ranges else task1.F_PUSH_N, name="--f-arm")
     if "mu" in ranges:
         for x in ranges["mu"]:
             checks.mu(x)

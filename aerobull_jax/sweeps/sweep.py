@@ -128,7 +128,7 @@ class Sweep:
         self.metric_names = task.columns + ((*sens_columns(), *(f"smooth_{m}" for m in task1.SENS_METRICS))
                                             if self.sensitivities else ())
         self.cfg = task.config()
-        duration = task.duration(self.cfg) if spec.duration is None else spec.duration
+        duration = task.duration(self.cfg, self.samples) if spec.duration is None else spec.duration
         self.ticks, self.n_trace = sim.sampling(params, duration, sample_hz)
         self.steps_per_env = self.n_trace * self.ticks * params.substeps
         # trace samples whose ticks all come before frozen_s (see sim.make_rollout)

@@ -73,9 +73,10 @@ class Task:
       config: a function returning the default configuration (a pytree dataclass).
       state0: a function returning the policy's initial state.
       make_policy: ``(model.Index, nu) -> policy``.
-      policy_params: ``(params, gains, cfg, arm_L1, arm_L2) -> PolicyParams``.
+      policy_params: ``(params, gains=None, cfg=None) -> PolicyParams`` at the task's nominals.
       initial_qpos: ``(built, cfg, params) -> (nq,)`` the start configuration.
-      duration: ``cfg -> s``, the run a study scores by default.
+      duration: ``(cfg, samples) -> s``, the run a study scores by default (``samples``: the
+        study's draws, name -> (n,) array, for a task whose timeline they move).
       metric_fields: the trace fields ``metrics`` reads.
       metrics: ``(trace, params) -> dict`` of JAX scalars, jittable and vmappable.
       columns: the metric names a study's table keeps.
@@ -97,7 +98,7 @@ class Task:
     make_policy: Callable
     policy_params: Callable
     initial_qpos: Callable
-    duration: Callable[[Any], float]
+    duration: Callable[[Any, dict], float]
     metric_fields: tuple
     metrics: Callable
     columns: tuple

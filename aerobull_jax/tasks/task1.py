@@ -366,5 +366,5 @@ def study_config() -> Task1Config:
 
 
 TASK = Task(name="task1", config=study_config, state0=Task1State.zero, make_policy=make_policy,
-            policy_params=policy_params, initial_qpos=initial_qpos, duration=lambda cfg: cfg.duration,
+            policy_params=policy_params, initial_qpos=initial_qpos, duration=lambda cfg, samples: cfg.duration,
             metric_fields=METRIC_FIELDS, metrics=metrics_jax, columns=COLUMNS, summary=study_summary)

@@ -37,6 +37,7 @@ SCENARIOS = ("a", "b")
 STEADY_S = 2.0  # s, the end of PUSH over which steady values are averaged
 T_DISPLACE_S = 9.0  # s, the default time for the plate to reach its target and settle
 T_EXTEND_S = 2.0  # s, the arm's unfolding
+F_ARM_N = 5.0  # N, the end effector's push (seed: 5 N)
 EE_GAP_M = 0.01  # m, the end effector's pre-contact stand-off from the wall
 
 
@@ -54,7 +55,7 @@ class Task2Config:
     t_extend: jax.Array = _f(T_EXTEND_S)  # s, arm unfolding
     t_ramp: jax.Array = _f(1.0)  # s, force ramp
     t_push: jax.Array = _f(6.0)  # s, pushing
-    f_arm: jax.Array = _f(5.0)  # N, normal force of the end effector (seed: 5 N)
+    f_arm: jax.Array = _f(F_ARM_N)  # N, normal force of the end effector (seed: 5 N)
     ee_gap: jax.Array = _f(EE_GAP_M)  # m, pre-contact stand-off of the end effector
     l_C: jax.Array = _f(0.05)  # m, EE contact height above the frame tip's (seed: 0.05 m in Task 2)
     T_back_max: jax.Array = _f(NO_CAP)  # N, cap on the back group's thrust (the Fig. 8 study: T2)

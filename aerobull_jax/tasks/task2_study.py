@@ -46,6 +46,14 @@ def policy_params(params: Params = Params(), gains: Gains | None = None, cfg=Non
                         arm=common.arm_model(params, model.Variant(arm_L1=v.arm_L1, arm_L2=v.arm_L2)))
 
 
+def duration(cfg: task2.Task2Config, samples: dict) -> float:
+    """s, the study's run: scenario (b)'s, longer by as much as the longest ``t_displace`` drawn
+    exceeds the configuration's, so that every sample pushes for the whole ``t_push``."""
+    t = samples.get("t_displace")
+    extra = max(0.0, float(np.max(t)) - float(cfg.t_displace)) if t is not None else 0.0
+    return cfg.duration + extra
+
+
 def initial_qpos(built, cfg: task2.Task2Config, params: Params = Params()) -> np.ndarray:
     return common.initial_qpos(built, cfg.flight, params)
 
@@ -96,6 +104,6 @@ def study_summary(table: dict, ok) -> dict:
 
 
 TASK = Task(name="task2", config=study_config, state0=task2.Task2State.zero, make_policy=task2.make_policy,
-            policy_params=policy_params, initial_qpos=initial_qpos, duration=lambda cfg: cfg.duration,
+            policy_params=policy_params, initial_qpos=initial_qpos, duration=duration,
             metric_fields=METRIC_FIELDS, metrics=metrics_jax, columns=COLUMNS, summary=study_summary,
             start=lambda cfg: cfg.flight.p0, nominal=nominal, sample_hz=SAMPLE_HZ, common_noise=True)
