@@ -120,12 +120,17 @@ def test_the_fingerprint_covers_every_source_file_of_the_package(tmp_path, monke
     root = os.path.dirname(os.path.dirname(resume.__file__))
     on_disk = sorted(os.path.relpath(os.path.join(d, f), root) for d, _, fs in os.walk(root)
                      for f in fs if f.endswith(".py") and "__pycache__" not in d)
-    assert resume.source_files() == on_disk  # no hand-kept list: a new module is hashed too
+    # no hand-kept list: a new module is hashed too; only an installed package's mjcf/__init__.py
+    # (the MJCF's folder, mapped in by the install; the MJCF is hashed on its own) is not code
+    assert resume.source_files() == [f for f in on_disk if not f.startswith("mjcf" + os.sep)]
+    assert len(on_disk) >= 80
     # a copy of the package with one byte changed in one file hashes differently
     import shutil
 
     copy = tmp_path / "aerobull_jax"
     shutil.copytree(root, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    (copy / "mjcf").mkdir(exist_ok=True)
+    (copy / "mjcf" / "__init__.py").write_text("")  # as an install lays it out: the same code
     a = resume.code_hash()
     monkeypatch.setattr(resume, "_package_root", lambda: str(copy))
     resume.code_hash.cache_clear()

@@ -26,12 +26,18 @@ def _package_root() -> str:
     return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+#: Folders of the package that hold no code of its own: an installed package maps the MJCF's
+#: folder in as ``aerobull_jax/mjcf`` (with an ``__init__.py``), a source checkout does not, and
+#: the MJCF is hashed on its own; so the same code hashes the same installed or not.
+_NOT_CODE = ("__pycache__", "mjcf")
+
+
 def source_files() -> list:
     """Every Python source of the package, relative to its folder, sorted (what ``code_hash`` reads)."""
     root = _package_root()
     out = []
     for d, dirs, files in os.walk(root):
-        dirs[:] = sorted(x for x in dirs if x != "__pycache__")
+        dirs[:] = sorted(x for x in dirs if x not in _NOT_CODE)
         out += [os.path.relpath(os.path.join(d, f), root) for f in files if f.endswith(".py")]
     return sorted(out)
 
