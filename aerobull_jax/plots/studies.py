@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from aerobull_jax.plots._common import _save, plt
+from aerobull_jax.plots._common import _label, _save, plt
 
 
 def energy_push(out_dir, rows, push_force):
@@ -21,14 +21,9 @@ def energy_push(out_dir, rows, push_force):
         bad = [r["l_m"] for r in rows if r["mu"] == mu and not r["held"]]
         if bad:
             a1.plot(bad, [a1.get_ylim()[0]] * len(bad), "x", color=a1.lines[-1].get_color())
-    a1.set_xlabel("plate position $l$ [m]")
-    a1.set_ylabel("rotors' electrical power [W]")
     a1.set_title(f"pushing {push_force:g} N")
-    a2.set_xlabel("plate position $l$ [m]")
-    a2.set_ylabel("weight carried by tip friction [%]")
-    for a in (a1, a2):
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+    _label(a1, "plate position $l$ [m]", "rotors' electrical power [W]")
+    _label(a2, "plate position $l$ [m]", "weight carried by tip friction [%]")
     return _save(fig, os.path.join(out_dir, "energy_push.png"))
 
 
@@ -41,13 +36,8 @@ def gate_noise(out_dir, rows):
         a1.plot(s, [np.nan if r["gate_delay_s_median"] is None else r["gate_delay_s_median"] for r in rs], "o-",
                 label=gate)
         a2.plot(s, [r["false_gate_s_mean"] for r in rs], "o-", label=gate)
-    a1.set_xlabel("sensor noise scale S")
-    a1.set_ylabel("decision time, median [s]")
-    a2.set_xlabel("sensor noise scale S")
-    a2.set_ylabel("false-trigger time per run, mean [s]")
-    for a in (a1, a2):
-        a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+    _label(a1, "sensor noise scale S", "decision time, median [s]")
+    _label(a2, "sensor noise scale S", "false-trigger time per run, mean [s]")
     return _save(fig, os.path.join(out_dir, "gate.png"))
 
 
