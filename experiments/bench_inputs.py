@@ -79,7 +79,7 @@ def old_path(params, draw: dict) -> float:
                           plate_mass_error=float(draw["plate_mass_error"][i]), motor_tau=float(draw["motor_tau"][i]))
         m = model.build_spec(params, v).compile()
         for f in cols:
-            cols[f].append(np.asarray(getattr(m.stat, f[5:]) if f.startswith("stat.") else getattr(m, f)))
+            cols[f].append(np.asarray(model_fields.get_field(m, f)))
     jax.block_until_ready({f: jp.asarray(np.stack(c)) for f, c in cols.items()})
     return time.perf_counter() - t0
 

@@ -49,7 +49,7 @@ def shift_model(mx, tangents, z):
     """``mx`` with each field ``f`` of ``tangents`` moved by ``z @ tangents[f]`` (a tangent map)."""
     top, stat = {}, {}
     for f, t in tangents.items():
-        ref = getattr(mx.stat, f[5:]) if f.startswith("stat.") else getattr(mx, f)
+        ref = model_fields.get_field(mx, f)
         val = ref + jp.tensordot(z.astype(t.dtype), t, axes=1).astype(ref.dtype)
         (stat if f.startswith("stat.") else top)[f[5:] if f.startswith("stat.") else f] = val
     out = mx.replace(**top)
@@ -215,7 +215,7 @@ class Sweep:
             mlo, _ = inputs.model(self.base, self.params, {**values, q: lo}, n, self.ideal)
             mhi, _ = inputs.model(self.base, self.params, {**values, q: hi}, n, self.ideal)
             for f in self.fields:
-                ga, gb = (np.asarray(_field(m, f), np.float64) for m in (mlo, mhi))
+                ga, gb = (np.asarray(model_fields.get_field(m, f), np.float64) for m in (mlo, mhi))
                 cols[f].append((gb - ga) / (hi - lo).reshape((-1,) + (1,) * (ga.ndim - 1)))
         return {f: jp.asarray(np.stack(c, axis=1), dtype=float) for f, c in cols.items()}
 
@@ -350,6 +350,3 @@ class Sweep:
         }
         return {**out, **self.task.summary(table, ok)}
 
-
-def _field(mx, f):
-    return getattr(mx.stat, f[5:]) if f.startswith("stat.") else getattr(mx, f)
