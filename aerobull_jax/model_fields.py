@@ -2,7 +2,8 @@
 
 ``model.build_spec`` + ``MjSpec.compile`` costs about 3 ms a variant. Here the
 fields that a variant's quantities (QUANTITIES) move are computed for N samples
-at once, in one jitted float64 program, then cast to the nominal model's dtypes:
+at once, in a jitted float64 program (blocks of a fixed size: one program for every
+N), then cast to the nominal model's dtypes:
 
 * closed forms of what ``build_spec`` writes and the compiler copies (masses, CoM
   positions, inertias, rotor lag, the arm's geometry) and of the subtree masses
@@ -64,8 +65,10 @@ FIELDS = ("pair_friction", "actuator_dynprm", "body_pos", "body_ipos", "body_mas
           "body_subtreemass", "geom_pos", "geom_size", "geom_rbound", "geom_aabb", "dof_M0",
           "body_invweight0", "dof_invweight0", "actuator_acc0", "cam_poscom0", "light_poscom0",
           "stat.meaninertia", "stat.meanmass", "stat.meansize", "stat.extent", "stat.center")
-#: samples per chunk of the compiled program
+#: samples per block of the compiled program: a sweep of at most SMALL samples runs one block of
+#: SMALL, any other one blocks of CHUNK (padded), so two programs serve every sample count
 CHUNK = 1024
+SMALL = 8
 #: m, MuJoCo's kSameFrameEps: a CoM this close to its body frame makes the body "sameframe"
 _SAMEFRAME_EPS = 1e-6
 _BEAMS = ("arm_link1", "arm_link2")
@@ -238,18 +241,13 @@ def _closed_forms(mx, lay: _Layout, c: dict, n: int) -> dict:
     return out
 
 
-@functools.partial(jax.jit, static_argnums=(1, 3))
-def _fields(mx, lay: _Layout, cols: dict, n: int) -> dict:
-    """Every field of FIELDS but pair_friction, for the chunks of cols ((k, chunk) each)."""
+@functools.partial(jax.jit, static_argnums=(1,))
+def _fields(mx, lay: _Layout, cols: dict) -> dict:
+    """Every field of FIELDS but pair_friction, for one block of samples (cols: (block,) each)."""
     d0 = mjx.make_data(mx)  # at qpos0; made while tracing (make_data costs 0.1 s a call)
-
-    def chunk(c):
-        f = _closed_forms(mx, lay, c, c["tau"].shape[0])
-        f.update(setconst.batched(mx, lay.const, d0, {k: f[k] for k in setconst.INPUTS}))
-        return {k: f[k].astype(dt) for k, dt in lay.dtypes}
-
-    out = jax.lax.map(chunk, cols)
-    return {k: v.reshape((-1,) + v.shape[2:])[:n] for k, v in out.items()}
+    f = _closed_forms(mx, lay, cols, cols["tau"].shape[0])
+    f.update(setconst.batched(mx, lay.const, d0, {k: f[k] for k in setconst.INPUTS}))
+    return {k: f[k].astype(dt) for k, dt in lay.dtypes}
 
 
 def axes(mx) -> object:
@@ -279,13 +277,16 @@ def batched_model(built: model_mod.Built, params: Params, values: dict, n: int):
     _check_beams(kin, lay, cols)
     mx = built.mjx_model
     with jax.enable_x64(True):  # float64 throughout, then the model's own dtypes
-        # chunks of CHUNK samples: the temporaries stay small (the page faults of fresh
-        # gigabyte buffers cost a third of the time); the last chunk is padded with its edge
-        chunk = min(n, CHUNK)
-        k = -(-n // chunk)
-        padded = {c: jp.asarray(np.pad(v, (0, k * chunk - n), mode="edge").reshape(k, chunk))
-                  for c, v in cols.items()}
-        out = _fields(mjx.put_model(kin), lay, padded, n)
+        # blocks of CHUNK samples (SMALL for a small sweep): the temporaries stay small (the page
+        # faults of fresh gigabyte buffers cost a third of the time), and the compiled program
+        # does not depend on n; the last block is padded with its edge
+        block = SMALL if n <= SMALL else CHUNK
+        k = -(-n // block)
+        padded = {c: np.pad(v, (0, k * block - n), mode="edge") for c, v in cols.items()}
+        km = mjx.put_model(kin)
+        parts = [_fields(km, lay, {c: jp.asarray(v[i * block:(i + 1) * block]) for c, v in padded.items()})
+                 for i in range(k)]
+        out = {f: (parts[0][f] if k == 1 else jp.concatenate([p[f] for p in parts]))[:n] for f in parts[0]}
         out["pair_friction"] = jp.asarray(_friction(built.mj_model, q), dtype=mx.pair_friction.dtype)
     top = {k: v for k, v in out.items() if not k.startswith("stat.")}
     stat = mx.stat.replace(**{k[5:]: v for k, v in out.items() if k.startswith("stat.")})
