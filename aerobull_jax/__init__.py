@@ -16,7 +16,7 @@ JAX and MuJoCo MJX. The modules, one concept each:
 package imports nothing heavy until it is used, so ``aerobull --help`` stays fast.
 """
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 
 def __getattr__(name):

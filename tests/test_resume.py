@@ -142,3 +142,21 @@ def test_the_fingerprint_covers_every_source_file_of_the_package(tmp_path, monke
         assert resume.code_hash() != a
     finally:
         resume.code_hash.cache_clear()
+
+
+def test_two_sweeps_into_one_folder_the_second_is_refused_naming_the_first(tmp_path, capsys):
+    from aerobull_jax import cli, outdir
+
+    p = _sweep(tmp_path, wait=False)
+    t0 = time.time()
+    while not (tmp_path / outdir.LOCK).exists():
+        assert p.poll() is None and time.time() - t0 < 120, p.stderr.read()[-2000:]
+        time.sleep(0.02)
+    capsys.readouterr()
+    assert cli.main([*ARGS, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"in use by `aerobull sweep` (pid {p.pid}" in err[0]
+    stdout, stderr = p.communicate(timeout=300)
+    assert p.returncode == 0, stderr[-2000:]
+    s = outdir.check_whole(str(tmp_path))  # the first run's files, whole
+    assert s["command"] == "sweep" and "sweep.npz" in s["sha256"] and not (tmp_path / outdir.LOCK).exists()

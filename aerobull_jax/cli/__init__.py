@@ -29,6 +29,10 @@ def build_parser() -> Parser:
     sub.required = True
     for cmd in COMMANDS:
         cmd.add(sub)
+    for p in sub.choices.values():  # every command that writes an output folder
+        if any("--out" in a.option_strings for a in p._actions):
+            p.add_argument("--force", action="store_true",
+                           help="write into OUT even if it holds another command's results (replacing them)")
     return parser
 
 
@@ -55,22 +59,29 @@ def _join_negative_values(argv):
 
 
 def main(argv=None) -> int:
-    from aerobull_jax import devices, render
+    from aerobull_jax import devices, outdir, render
 
     render.choose_backend()  # before anything imports mujoco
     devices.expose_cpu_cores()  # before JAX starts: a CPU sweep shards over every core
     parser = build_parser()
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    args = None
     try:
         args = parser.parse_args(argv)
         devices.use_compile_cache(not args.no_compile_cache)  # before JAX starts
-        return args.func(args)
+        rc = args.func(args)
+        if rc == 0 and getattr(args, "claim", None) is not None:
+            outdir.publish(args.claim)  # the run's files appear in --out as a whole
+        return rc
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if getattr(args, "claim", None) is not None:
+            outdir.release(args.claim)
 
 
 if __name__ == "__main__":

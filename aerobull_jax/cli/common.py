@@ -57,6 +57,19 @@ def note(msg):
     print(msg, file=sys.stderr, flush=True)
 
 
+def claim_out(args, command: str) -> str:
+    """Hold ``args.out`` for ``command`` (``outdir.claim``; one line if it is refused) and return
+    the staging folder the command writes into; ``cli.main`` publishes it once the command
+    succeeds, and releases the folder either way."""
+    from aerobull_jax import outdir
+
+    c = checked(outdir.claim, args.out, command, bool(getattr(args, "force", False)))
+    for line in c.notes:
+        note(line)
+    args.claim = c
+    return c.stage
+
+
 #: The quantities of ``axes.AXES`` with a --name LO:HI option of their own: all but the gains,
 #: which ``--gains NAME=LO:HI`` takes.
 RANGES = tuple(k for k, a in axes.AXES.items() if a.where != axes.GAINS)

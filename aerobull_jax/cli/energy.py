@@ -1,6 +1,6 @@
 """``aerobull energy``: parse, check, call ``jobs.energy.run``, print."""
 
-from aerobull_jax.cli.common import add_vehicle_options, checked, env_opts, finite_float
+from aerobull_jax.cli.common import claim_out, add_vehicle_options, checked, env_opts, finite_float
 
 
 def add(sub):
@@ -16,7 +16,7 @@ def add(sub):
 
 
 def main(args) -> int:
-    from aerobull_jax.jobs import checks, common
+    from aerobull_jax.jobs import checks
     from aerobull_jax.jobs import energy as job
     from aerobull_jax.params import Params
 
@@ -24,8 +24,8 @@ def main(args) -> int:
     opts = env_opts(args)
     checked(checks.seed, opts["seed"])
     checked(checks.env, **{k: v for k, v in opts.items() if k != "seed"})
-    checked(common.prepare_out, args.out)
-    s = job.run(args.out, push_force=args.push_force, ideal=args.ideal, env_opts=opts)
+    out = claim_out(args, "energy")
+    s = job.run(out, push_force=args.push_force, ideal=args.ideal, env_opts=opts)
     print(f"hover: {s['hover_power_W']:.0f} W; pushing {s['push_force_N']:g} N:")
     for mu, r in s["per_mu"].items():
         print(f"  mu {mu}: {r['power_at_l0_W']:.0f} W at l = 0, {r['power_at_l_star_W']:.0f} W at l* = "

@@ -1,6 +1,6 @@
 """``aerobull gate``: parse, check, call ``jobs.gate.run``, print."""
 
-from aerobull_jax.cli.common import checked, integer
+from aerobull_jax.cli.common import claim_out, checked, integer
 
 
 def add(sub):
@@ -15,13 +15,13 @@ def add(sub):
 
 
 def main(args) -> int:
-    from aerobull_jax.jobs import checks, common
+    from aerobull_jax.jobs import checks
     from aerobull_jax.jobs import gate as job
 
     checked(checks.count, "--samples", args.samples)
     checked(checks.seed, args.seed)
-    checked(common.prepare_out, args.out)
-    s = job.run(args.out, samples=args.samples, seed=args.seed)
+    out = claim_out(args, "gate")
+    s = job.run(out, samples=args.samples, seed=args.seed)
     print(f"{'noise S':>8}{'gate':>11}{'decision s':>12}{'false triggers':>16}{'flips':>7}")
     for r in s["rows"]:
         d = "-" if r["gate_delay_s_median"] is None else f"{r['gate_delay_s_median']:.2f}"

@@ -1,6 +1,6 @@
 """``aerobull identify``: parse, check, call ``jobs.identify.run``, print."""
 
-from aerobull_jax.cli.common import checked
+from aerobull_jax.cli.common import claim_out, checked
 
 
 def add(sub):
@@ -21,14 +21,13 @@ def add(sub):
 
 def main(args) -> int:
     from aerobull_jax import identify
-    from aerobull_jax.jobs import common
     from aerobull_jax.jobs import identify as job
 
     names = identify.DEFAULT_UNKNOWNS if args.params is None else tuple(
         x.strip() for x in args.params.split(",") if x.strip())
     loaded = checked(job.check, args.trace, names)
-    checked(common.prepare_out, args.out)
-    s = job.run(args.trace, args.out, loaded[2], loaded=loaded)
+    out = claim_out(args, "identify")
+    s = job.run(args.trace, out, loaded[2], loaded=loaded)
     print(f"{'parameter':<18}{'estimate':>12}{'95% interval':>26}  identifiable")
     for k in loaded[2]:
         e, iv = s["estimates"][k], s["interval_95"][k]

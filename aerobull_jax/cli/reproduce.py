@@ -2,7 +2,7 @@
 
 import os
 
-from aerobull_jax.cli.common import checked
+from aerobull_jax.cli.common import claim_out
 
 
 def add(sub):
@@ -18,11 +18,10 @@ def add(sub):
 
 def main(args) -> int:
     from aerobull_jax import report
-    from aerobull_jax.jobs import common
     from aerobull_jax.jobs import reproduce as job
 
-    checked(common.prepare_out, args.out)
-    s = job.reproduce(args.out)
+    out = claim_out(args, "reproduce")
+    s = job.reproduce(out)
     rows = [report.Row(**r) for r in s["report"]]
     print()
     print(report.table(rows))

@@ -3,7 +3,7 @@
 import os
 import sys
 
-from aerobull_jax.cli.common import checked, integer
+from aerobull_jax.cli.common import claim_out, checked, integer
 
 
 def add(sub):
@@ -15,6 +15,7 @@ def add(sub):
     p.add_argument("--samples", type=integer, default=4096, help="samples (default 4096)")
     p.add_argument("--seed", type=integer, default=0, help="seed (default 0)")
     p.add_argument("--resume", action="store_true", help="keep the chunks of this same study in OUT/chunks")
+    p.add_argument("--fresh", action="store_true", help="delete the finished chunks in OUT/chunks and start over")
     p.add_argument("--out", default="figures/robust", help="output folder (default: figures/robust)")
     p.set_defaults(func=main)
 
@@ -22,12 +23,14 @@ def add(sub):
 def main(args) -> int:
     from aerobull_jax.jobs import checks, common
     from aerobull_jax.jobs import robust as job
+    from aerobull_jax.jobs import sweep as sweep_job
 
     checked(checks.count, "--samples", args.samples)
     checked(checks.seed, args.seed)
-    checked(common.prepare_out, args.out)
+    checked(sweep_job.check_chunks, args.out, args.resume, args.fresh)
+    out = claim_out(args, "robust")
     try:
-        s = checked(job.run, args.out, args.samples, args.seed, resume=args.resume,
+        s = checked(job.run, out, args.samples, args.seed, resume=args.resume, store=args.out,
                     progress=common.progress_bar("chunks"))
     except KeyboardInterrupt:
         print(f"\nerror: interrupted; the finished chunks are kept in {os.path.join(args.out, 'chunks')}; "

@@ -4,7 +4,8 @@ import os
 import sys
 
 from aerobull_jax import axes
-from aerobull_jax.cli.common import (RANGES, UserError, add_range_options, checked, finite_float, integer, note,
+from aerobull_jax.cli.common import (RANGES, UserError, add_range_options, checked, claim_out, finite_float, integer,
+                                     note,
                                      value_range)
 
 GAIN_NAMES = axes.names(axes.GAINS)
@@ -38,6 +39,9 @@ def add(sub):
     p.add_argument("--resume", action="store_true",
                    help="keep the chunks of this same sweep already in OUT/chunks (refused if they "
                         "come from another spec, Params, options or code)")
+    p.add_argument("--fresh", action="store_true",
+                   help="delete the finished chunks in OUT/chunks and start over (without --resume or --fresh, "
+                        "a sweep refuses to run where finished chunks are)")
     p.add_argument("--ideal", action="store_true",
                    help="the idealized vehicle (no rotor lag or actuator limits, exact sensing, a load cell)")
     p.add_argument("--sensitivities", action="store_true",
@@ -94,7 +98,8 @@ def main(args) -> int:
     if args.chunk is not None and args.chunk > spec.n:
         note(f"note: --chunk {args.chunk} is more than the sweep's samples ({spec.n}); the chunk is capped "
              f"at {spec.n}")
-    checked(common.prepare_out, args.out)
+    checked(job.check_chunks, args.out, args.resume, args.fresh)
+    out = claim_out(args, "sweep")
     params = Params()
 
     def started(sw):
@@ -104,7 +109,7 @@ def main(args) -> int:
         started.sweep = sw
 
     try:
-        s = checked(job.run, args.out, spec, params, args.chunk, args.resume,
+        s = checked(job.run, out, spec, params, args.chunk, args.resume, store=args.out,
                     progress=common.progress_bar("chunks"), on_start=started, ideal=args.ideal,
                     sensitivities=args.sensitivities, task=args.task)
     except KeyboardInterrupt:

@@ -1,6 +1,6 @@
 """``aerobull task1``: parse, check, call ``jobs.task1.run``, print."""
 
-from aerobull_jax.cli.common import add_vehicle_options, checked, env_opts, finite_float
+from aerobull_jax.cli.common import claim_out, add_vehicle_options, checked, env_opts, finite_float
 
 
 def add(sub):
@@ -38,8 +38,8 @@ def main(args) -> int:
     opts = env_opts(args)
     checked(checks.seed, opts.pop("seed"))
     checked(checks.env, **opts)
-    checked(common.prepare_out, args.out)
-    s = job.run(args.out, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
+    out = claim_out(args, "task1")
+    s = job.run(out, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
                 args.engine, args.sample_hz, args.video, progress=common.progress_bar("simulating"),
                 ideal=args.ideal, env_opts=env_opts(args))
     rows = [("l at alpha = 89 deg [m]", "l_at_alpha90_m", "0.25"), ("l* (mean l in Zone 2) [m]", "l_star_m", "0.281"),

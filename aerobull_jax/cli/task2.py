@@ -1,6 +1,6 @@
 """``aerobull task2``: parse, check, call ``jobs.task2.run``, print."""
 
-from aerobull_jax.cli.common import add_vehicle_options, checked, env_opts, finite_float
+from aerobull_jax.cli.common import claim_out, add_vehicle_options, checked, env_opts, finite_float
 
 
 def add(sub):
@@ -10,7 +10,7 @@ def add(sub):
                                    "plate at 0, 0.2 m beams; both in one vmapped rollout. Writes "
                                    "task2_joint_torques.png (seed Fig. 10b), task2_trace.npz, task2_frame.png "
                                    "and summary.json (with each scenario's moment budget).")
-    p.add_argument("--force", type=finite_float, default=5.0, help="normal force of the arm in N (seed: 5)")
+    p.add_argument("--f-arm", type=finite_float, default=5.0, help="normal force of the arm in N (seed: 5)")
     p.add_argument("--l-star", type=finite_float, default=None,
                    help="plate position of scenario (a) in m (default: identify it with Task 1)")
     p.add_argument("--mu", type=finite_float, default=0.5, help="wall friction (seed: 0.5)")
@@ -22,17 +22,17 @@ def add(sub):
 
 
 def main(args) -> int:
-    from aerobull_jax.jobs import checks, common
+    from aerobull_jax.jobs import checks
     from aerobull_jax.jobs import task2 as job
     from aerobull_jax.params import Params
 
     params = Params()
-    checked(job.check, params, args.l_star, args.force, args.mu, args.sample_hz)
+    checked(job.check, params, args.l_star, args.f_arm, args.mu, args.sample_hz)
     opts = env_opts(args)
     checked(checks.seed, opts.pop("seed"))
     checked(checks.env, **opts)
-    checked(common.prepare_out, args.out)
-    s = checked(job.run, args.out, params, args.l_star, args.force, args.mu, args.sample_hz, args.video,
+    out = claim_out(args, "task2")
+    s = checked(job.run, out, params, args.l_star, args.f_arm, args.mu, args.sample_hz, args.video,
                 args.ideal, env_opts(args))
     print_summary(s)
     print(f"compile {s['compile_s']:.1f} s, run {s['run_s']:.2f} s; wrote {', '.join(s['files'])}, "

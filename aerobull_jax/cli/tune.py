@@ -2,7 +2,7 @@
 
 import argparse
 
-from aerobull_jax.cli.common import TRAIN_RANGES, add_range_options, checked, finite_float, integer
+from aerobull_jax.cli.common import claim_out, TRAIN_RANGES, add_range_options, checked, finite_float, integer
 
 
 def _dist(text):
@@ -64,7 +64,6 @@ def add(sub):
 
 
 def main(args) -> int:
-    from aerobull_jax.jobs import common
     from aerobull_jax.jobs import tune as job
 
     ranges = {"mu": args.mu_dist}
@@ -76,7 +75,7 @@ def main(args) -> int:
                          seed=args.seed, duration=args.duration, fd_h=args.fd_h, l_rate=args.l_rate, x64=args.x64,
                          ideal=args.ideal)
     checked(cfg.check)
-    checked(common.prepare_out, args.out)
+    out = claim_out(args, "tune")
     if args.x64:  # before any array exists
         import jax
 
@@ -86,7 +85,7 @@ def main(args) -> int:
         print(f"step {step:3d}  loss {loss:.5f}  k_alpha {gains['k_alpha']:.4f}  k_alpha_i {gains['k_alpha_i']:.4f}"
               f"  |grad| {gn:.3g}" + (f"  failed samples {failed}" if failed else ""), flush=True)
 
-    s = job.run(args.out, cfg, progress=show)
+    s = job.run(out, cfg, progress=show)
     i, t = s["initial_gains"], s["tuned_gains"]
     print(f"loss {s['initial_loss']:.5f} -> {s['final_loss']:.5f} ({100 * s['loss_reduction']:.0f}% lower); gains "
           f"k_alpha {i['k_alpha']:.4f} -> {t['k_alpha']:.4f}, k_alpha_i {i['k_alpha_i']:.4f} -> {t['k_alpha_i']:.4f}")

@@ -112,7 +112,7 @@ def push_force(f: float, p: Params = Params(), name: str = "--push-force") -> fl
     return float(f)
 
 
-def arm_force(f: float, f_push: float = 10.0, name: str = "--force") -> float:
+def arm_force(f: float, f_push: float = 10.0, name: str = "--f-arm") -> float:
     positive(name, f)
     if not f < f_push:
         raise ValueError(f"{name} must be below the vehicle's {f_push:g} N push: the alignment frame "

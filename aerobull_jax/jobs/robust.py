@@ -38,15 +38,16 @@ def first_order(x, y, bins=BINS) -> float:
 
 
 def run(out: str = "figures/robust", samples: int = 4096, seed: int = 0, params: Params = Params(),
-        resume: bool = False, progress=None, ranges: dict | None = None) -> dict:
+        resume: bool = False, progress=None, ranges: dict | None = None, store: str | None = None) -> dict:
     """Run the study and write its sweep files, robust_flip_map.png, robust_slide_map.png,
-    robust_factors.png and summary.json (with ``factor_effects`` and ``most_important``)."""
+    robust_factors.png and summary.json (with ``factor_effects`` and ``most_important``); the
+    finished chunks go to ``store``/chunks (default ``out``: see ``jobs.sweep.run``)."""
     from aerobull_jax import plots
     from aerobull_jax.jobs import sweep as sweep_job
 
     ranges = dict(RANGES if ranges is None else ranges)
     spec = sweep_job.make_spec(ranges, samples, None, seed, None)
-    s = sweep_job.run(out, spec, params, resume=resume, progress=progress)
+    s = sweep_job.run(out, spec, params, resume=resume, progress=progress, store=store)
     with np.load(os.path.join(out, "sweep.npz")) as z:
         table = {k: z[k] for k in z.files}
     effects = {k: {"l_star": first_order(table[k], np.where(table["flipped"], np.nan, table["l_star_m"])),

@@ -57,8 +57,22 @@ def reach(ranges: dict, params: Params = Params()):
                          f"give longer --arm-l1/--arm-l2 or a larger --l-target")
 
 
+def check_chunks(out: str, resume: bool, fresh: bool):
+    """A sweep into ``out`` without --resume would delete the finished chunks there: refused
+    (``ValueError``, one line) unless ``fresh`` says to. Cheap: nothing is read but names."""
+    from aerobull_jax import sweeps
+
+    if resume and fresh:
+        raise ValueError("--resume keeps the finished chunks and --fresh deletes them: give one of them")
+    n = sweeps.finished_chunks(out)
+    if n and not resume and not fresh:
+        raise ValueError(f"{os.path.join(out, 'chunks')} holds {n} finished chunk(s): add --resume to keep them "
+                         f"(if they are this sweep's), or --fresh to delete them and start over")
+
+
 def run(out: str, spec, params: Params = Params(), chunk: int | None = None, resume: bool = False,
-        progress=None, on_start=None, ideal: bool = False, sensitivities: bool = False, task: str = "task1") -> dict:
+        progress=None, on_start=None, ideal: bool = False, sensitivities: bool = False, task: str = "task1",
+        store: str | None = None) -> dict:
     """Run a sweep of ``task`` and write sweep.npz, sweep.csv, its figures and summary.json to ``out``.
 
     Task 1: l* against friction, the flip map and l*'s histogram. Task 2 (``task2_study``):
@@ -68,7 +82,8 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
     over-displacement by friction and the CoM offsets to every sample
     (``sweeps.sens_columns``), and a fourth figure of them against mu.
 
-    Every finished chunk is kept in ``out/chunks`` (atomically); ``resume=True``
+    Every finished chunk is kept in ``store/chunks`` (atomically; ``store`` defaults to
+    ``out``: the CLI writes the rest into a staging folder, ``outdir``); ``resume=True``
     keeps those of this very sweep and refuses chunks of another
     (``sweeps.StaleChunks``). ``on_start(sweep)`` is called once the batch is
     built, before the compile. Returns the summary, with ``compile_s``,
@@ -80,13 +95,14 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
         checks.count("--chunk", chunk)
     record = tasks.study_task(task)
     common.prepare_out(out)
+    store = out if store is None else store
     sw = sweeps.Sweep(spec, params, chunk=chunk, ideal=ideal, sensitivities=sensitivities, task=record)
     params = sw.params  # the ideal vehicle's, with ideal=True
     if resume:
-        sw.check_resume(out)  # StaleChunks before anything is compiled or printed
+        sw.check_resume(store)  # StaleChunks before anything is compiled or printed
     if on_start is not None:
         on_start(sw)
-    res = sw.run(out, resume=resume, progress=progress)
+    res = sw.run(store, resume=resume, progress=progress)
     t0 = time.perf_counter()
     sweeps.write_table(os.path.join(out, "sweep.npz"), os.path.join(out, "sweep.csv"), res.table)
     if task == "task1":

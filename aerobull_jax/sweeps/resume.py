@@ -1,11 +1,14 @@
 """Resume that cannot lie: what a chunk's results depend on, and the chunk files on disk.
 
 A sweep's ``manifest`` is one hash per part its numbers depend on (the spec, Params,
-the options, the sampling, the chunk size, the platform, the versions, the code).
+the options, the sampling, the chunk size, the platform, the numerics (JAX's precision
+and the XLA flags), the versions, the code).
 The code part hashes every source file of the package and the MJCF (``code_hash``):
 a module the rollout uses cannot be left off a list, because there is no list.
 Chunks are written to a temporary file and renamed, so a killed run leaves whole
-chunks only; a resume keeps them only if every part matches.
+chunks only; each names the samples it holds and carries a checksum of its arrays. A
+resume keeps them only if every part matches and each chunk is whole, holds the samples
+its place says, and matches its checksum.
 """
 
 from __future__ import annotations
@@ -71,6 +74,15 @@ def versions() -> dict:
     return out
 
 
+def numerics() -> dict:
+    """The JAX and XLA settings that change a result's rounding: float64 or not, the matmul
+    precision, and the XLA flags."""
+    import jax
+
+    return {"x64": bool(jax.config.jax_enable_x64), "matmul_precision": str(jax.config.jax_default_matmul_precision),
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}
+
+
 def short_hash(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -83,11 +95,52 @@ def chunk_path(cdir: str, c: int) -> str:
     return os.path.join(cdir, f"chunk_{c:05d}.npz")
 
 
-def kept_chunks(out_dir: str, manifest: dict, n_chunks: int) -> dict:
+def finished_chunks(out_dir: str) -> int:
+    """How many chunk files ``out_dir/chunks`` holds (by name only)."""
+    cdir = os.path.join(out_dir, "chunks")
+    if not os.path.isdir(cdir):
+        return 0
+    return sum(f.startswith("chunk_") and f.endswith(".npz") for f in os.listdir(cdir))
+
+
+def checksum(results: dict) -> str:
+    """sha256 of a chunk's arrays (names, dtypes, shapes and bytes), 16 hex digits."""
+    h = hashlib.sha256()
+    for k in sorted(results):
+        a = np.ascontiguousarray(results[k])
+        h.update(f"{k}\0{a.dtype.str}\0{a.shape}\0".encode() + a.tobytes())
+    return h.hexdigest()[:16]
+
+
+def _check_chunk(path: str, fp: str, idx) -> None:
+    """A chunk on disk is this sweep's, holds the samples ``idx`` and matches its checksum."""
+    try:
+        with np.load(path) as z:
+            files = set(z.files)
+            if not {"fingerprint", "samples", "checksum"} <= files:
+                raise StaleChunks(f"{path} is not a chunk of this version (no sample indices or checksum); "
+                                  f"run with --fresh to start over")
+            if str(z["fingerprint"]) != fp:
+                raise StaleChunks(f"{path} is not from this sweep; run with --fresh to start over")
+            if not np.array_equal(z["samples"], idx):
+                raise StaleChunks(f"{path} holds samples {int(z['samples'][0])}..{int(z['samples'][-1])}, not its "
+                                  f"place's {int(idx[0])}..{int(idx[-1])}; delete it or run with --fresh")
+            results = {k: z[k] for k in files - {"fingerprint", "chunk", "samples", "checksum"}}
+            if str(z["checksum"]) != checksum(results):
+                raise StaleChunks(f"{path} is damaged (its arrays do not match its checksum); delete it or run "
+                                  f"with --fresh")
+    except StaleChunks:
+        raise
+    except Exception:  # noqa: BLE001 - a truncated or foreign file, named in one line
+        raise StaleChunks(f"{path} is damaged (not a whole chunk); delete it or run with --fresh") from None
+
+
+def kept_chunks(out_dir: str, manifest: dict, chunks: list) -> dict:
     """The chunks in ``out_dir/chunks`` that a resume keeps: {chunk index: path}.
 
-    Raises ``StaleChunks``, naming what differs, if any chunk there comes from another
-    sweep. Cheap: nothing is compiled.
+    ``chunks`` lists each chunk's sample indices. Raises ``StaleChunks``, naming what
+    differs, if any chunk there comes from another sweep, holds other samples, or is
+    damaged. Cheap: nothing is compiled.
     """
     cdir = os.path.join(out_dir, "chunks")
     if not os.path.isdir(cdir):
@@ -102,24 +155,26 @@ def kept_chunks(out_dir: str, manifest: dict, n_chunks: int) -> dict:
             with open(mpath) as f:
                 old = json.load(f)
         except (OSError, ValueError):
-            raise StaleChunks(f"{mpath} is damaged (not JSON); run without --resume to start afresh") from None
+            raise StaleChunks(f"{mpath} is damaged (not JSON); run with --fresh to start over") from None
+        if not isinstance(old, dict):
+            raise StaleChunks(f"{mpath} is damaged (not a manifest); run with --fresh to start over")
+    else:
+        raise StaleChunks(f"{cdir} holds {len(on_disk)} chunk(s) but no manifest.json: it cannot be told whose "
+                          f"they are; run with --fresh to start over")
     differ = [k for k in manifest if old.get(k) != manifest[k]]
     if differ:
         raise StaleChunks(f"{cdir} holds {len(on_disk)} chunk(s) of a different sweep (it differs in: "
-                          f"{', '.join(differ)}); run without --resume to start afresh, or give another --out")
+                          f"{', '.join(differ)}); run with --fresh to start over, or give another --out")
     fp, kept = fingerprint(manifest), {}
-    for c in range(n_chunks):
+    for c, idx in enumerate(chunks):
         path = chunk_path(cdir, c)
         if os.path.exists(path):
-            try:
-                with np.load(path) as z:
-                    ok = str(z["fingerprint"]) == fp
-            except Exception:  # noqa: BLE001 - a truncated or foreign file, named in one line
-                raise StaleChunks(f"{path} is damaged (not a whole chunk); delete it or run without "
-                                  f"--resume") from None
-            if not ok:
-                raise StaleChunks(f"{path} is not from this sweep; run without --resume")
+            _check_chunk(path, fp, np.asarray(idx))
             kept[c] = path
+    extra = sorted(set(on_disk) - {os.path.basename(chunk_path(cdir, c)) for c in range(len(chunks))})
+    if extra:
+        raise StaleChunks(f"{os.path.join(cdir, extra[0])} has no place in this sweep of {len(chunks)} chunk(s); "
+                          f"run with --fresh to start over")
     return kept
 
 
@@ -132,10 +187,12 @@ def write_manifest(cdir: str, manifest: dict):
     os.replace(tmp, mpath)
 
 
-def write_chunk(cdir: str, c: int, fp: str, chunk: int, results: dict):
-    """One finished chunk, atomically (a temporary file, then a rename)."""
+def write_chunk(cdir: str, c: int, fp: str, chunk: int, results: dict, samples):
+    """One finished chunk, atomically (a temporary file, then a rename), with the indices of
+    the samples it holds and a checksum of its arrays."""
     tmp = os.path.join(cdir, f".chunk_{c:05d}.tmp.npz")
-    np.savez(tmp, fingerprint=fp, chunk=chunk, **results)
+    np.savez(tmp, fingerprint=fp, chunk=chunk, samples=np.asarray(samples, np.int64),
+             checksum=checksum(results), **results)
     os.replace(tmp, chunk_path(cdir, c))
 
 

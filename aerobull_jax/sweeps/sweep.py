@@ -262,6 +262,7 @@ class Sweep:
 
         The spec; Params; the task, the solver and model options; the trace rate
         and the duration; the chunk size; the platform (a GPU rounds differently);
+        JAX's precision and the XLA flags (``store.numerics``);
         the versions of this package, JAX, MuJoCo and MJX; and every source file of
         the package with the MJCF (``store.code_hash``).
         """
@@ -276,6 +277,7 @@ class Sweep:
             "sampling": h({"ticks_per_sample": self.ticks, "n_trace": self.n_trace}),
             "chunk": str(self.chunk),
             "platform": self.devices[0].platform,
+            "numerics": h(store.numerics()),
             "versions": h(store.versions()),
             "code": store.code_hash(),
         }
@@ -289,7 +291,9 @@ class Sweep:
         Raises ``StaleChunks``, naming what differs, if any chunk there comes from
         another sweep (``manifest``). Cheap: nothing is compiled.
         """
-        return store.kept_chunks(out_dir, self.manifest(), -(-self.spec.n // self.chunk))
+        n = self.spec.n
+        return store.kept_chunks(out_dir, self.manifest(), [np.arange(i, min(i + self.chunk, n))
+                                                             for i in range(0, n, self.chunk)])
 
     def run(self, out_dir: str | None = None, resume: bool = False, progress=None) -> SweepResult:
         """Run every chunk; with ``out_dir``, keep each finished chunk on disk.
@@ -324,7 +328,7 @@ class Sweep:
             results[c] = self.finish_chunk(started)
             started = following
             if cdir:
-                store.write_chunk(cdir, c, fp, self.chunk, results[c])
+                store.write_chunk(cdir, c, fp, self.chunk, results[c], chunks[c])
             self.kept_chunks = done0 + j + 1
             if progress is not None:
                 progress(done0 + j + 1, len(chunks))
