@@ -248,7 +248,7 @@ AXES = {a.name: a for a in (
          _at(_variant, "plate_mass_error"), scale=0.1),
     Axis("extra_mass", "kg", "unmodelled payload at the base CoM (< 0: a lighter base)", (-0.5, 1.0), 1e-2, MODEL,
          _at(_variant, "extra_mass"), scale=0.1),
-    Axis("k_alpha", "m/rad", "proportional gain of eq. (5)", (0.0, 1.0), 1e-3, GAINS, _at(_gains, "sd.k_alpha"),
+    Axis("k_alpha", "m/rad", "proportional gain of eq. (5)", (1e-4, 1.0), 1e-3, GAINS, _at(_gains, "sd.k_alpha"),
          apply=_set_gain("sd", "k_alpha")),
     Axis("k_alpha_i", "m/(rad s)", "integral gain of eq. (5)", (1e-4, 1.0), 1e-3, GAINS, _at(_gains, "sd.k_alpha_i"),
          apply=_set_gain("sd", "k_alpha_i")),

@@ -79,3 +79,31 @@ def use_compile_cache(enabled: bool = True) -> str | None:
     # programs that compile in under a second are cheaper to compile than to load
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
     return path
+
+
+#: MuJoCo's rendering backends (its ``MUJOCO_GL``); another value stops ``import mujoco``
+GL_BACKENDS = ("egl", "glfw", "osmesa")
+
+
+def check_gl():
+    """``MUJOCO_GL`` set to what ``import mujoco`` refuses, as one ``ValueError`` line (call it
+    before anything imports mujoco)."""
+    gl = os.environ.get("MUJOCO_GL")
+    if gl is not None and gl.lower() not in GL_BACKENDS:
+        raise ValueError(f"MUJOCO_GL={gl!r} is not one of MuJoCo's rendering backends ({', '.join(GL_BACKENDS)}): "
+                         f"unset it or pick one")
+
+
+def check_platforms():
+    """``JAX_PLATFORMS`` naming a platform this machine lacks, as one ``ValueError`` line. It
+    starts JAX's backend: call it after ``use_compile_cache`` and ``expose_cpu_cores``."""
+    plats = os.environ.get("JAX_PLATFORMS", "").strip().lower()
+    if plats and plats != "cpu":  # every machine has a CPU; another platform may be missing
+        import jax
+
+        try:
+            jax.devices()
+        except Exception as e:  # noqa: BLE001 - JAX raises RuntimeError, or AssertionError for some platforms
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ValueError(f"JAX_PLATFORMS={plats!r}: JAX cannot start it on this machine ({first[:160]}); "
+                             f"unset it or name a platform this machine has (cpu)") from None

@@ -281,9 +281,13 @@ class Tuner:
             e = np.zeros_like(theta)
             e[i] = h
             g_fd[i] = (self.loss(theta + e) - self.loss(theta - e)) / (2 * h)
-        den = max(float(np.linalg.norm(g_fd)), 1e-30)
+        if float(np.linalg.norm(g_fd)) == 0.0:
+            # both sides zero (the gains cannot act in this run): a 0/0, not a passed check
+            return {"grad": g.tolist(), "grad_fd": g_fd.tolist(), "h": h, "rel_err": None, "rel_err_each": None,
+                    "no_effect": True}
+        den = float(np.linalg.norm(g_fd))
         each = np.abs(g - g_fd) / den
-        return {"grad": g.tolist(), "grad_fd": g_fd.tolist(), "h": h,
+        return {"grad": g.tolist(), "grad_fd": g_fd.tolist(), "h": h, "no_effect": False,
                 "rel_err": float(np.linalg.norm(g - g_fd)) / den, "rel_err_each": each.tolist()}
 
     def optimize(self, theta0, steps: int = 50, lr: float = 0.05, clip: float = 1.0, progress=None,

@@ -12,7 +12,7 @@ import sys
 
 from aerobull_jax.cli import energy, gate, identify, probe, reproduce, robust, statics, sweep, task1, task2, tune
 from aerobull_jax import axes
-from aerobull_jax.cli.common import EXIT_USAGE, RANGES, Parser, UserError
+from aerobull_jax.cli.common import EXIT_USAGE, RANGES, Parser, UserError, checked
 
 COMMANDS = (statics, task1, task2, sweep, tune, energy, gate, robust, probe, identify, reproduce)
 
@@ -61,14 +61,20 @@ def _join_negative_values(argv):
 def main(argv=None) -> int:
     from aerobull_jax import devices, outdir, render
 
-    render.choose_backend()  # before anything imports mujoco
     devices.expose_cpu_cores()  # before JAX starts: a CPU sweep shards over every core
+    try:
+        devices.check_gl()  # one line, not mujoco's import traceback
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    render.choose_backend()  # before anything imports mujoco
     parser = build_parser()
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     args = None
     try:
         args = parser.parse_args(argv)
         devices.use_compile_cache(not args.no_compile_cache)  # before JAX starts
+        checked(devices.check_platforms)  # JAX_PLATFORMS naming a missing GPU: one line
         rc = args.func(args)
         if rc == 0 and getattr(args, "claim", None) is not None:
             outdir.publish(args.claim)  # the run's files appear in --out as a whole

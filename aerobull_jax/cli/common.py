@@ -45,6 +45,15 @@ def value_range(text):
     return vals * 2 if len(vals) == 1 else vals
 
 
+def gust(text):
+    """'SIGMA[:TAU]' -> (sigma N, tau s); TAU defaults to 1 s (not to SIGMA, as a range would)."""
+    parts = text.split(":")
+    if len(parts) not in (1, 2):
+        raise argparse.ArgumentTypeError(f"a gust is SIGMA or SIGMA:TAU, got {text!r}")
+    vals = tuple(finite_float(x) for x in parts)
+    return (vals[0], 1.0) if len(vals) == 1 else vals
+
+
 def checked(fn, *a, **kw):
     """Call a library check or constructor; its ValueError (a bad value) becomes a UserError."""
     try:
@@ -86,8 +95,9 @@ def add_vehicle_options(p):
     p.add_argument("--sensor-noise", type=finite_float, default=1.0, metavar="S",
                    help="scale on the documented sensor noise (1, the default: realistic; 0: none)")
     p.add_argument("--delay", type=integer, default=0, help="measurement delay in control ticks (default 0)")
-    p.add_argument("--gust", type=value_range, default=(0.0, 1.0), metavar="SIGMA[:TAU]",
-                   help="gusts: N of each force component's std, and their correlation time in s (default 0:1)")
+    p.add_argument("--gust", type=gust, default=(0.0, 1.0), metavar="SIGMA[:TAU]",
+                   help="gusts: N of each force component's std, and their correlation time in s (TAU "
+                        "defaults to 1; default 0:1)")
     p.add_argument("--wind-x", type=finite_float, default=0.0, help="mean wind force toward the wall, N")
     p.add_argument("--seed", type=integer, default=0, help="seed of the noise and the gusts (default 0)")
 

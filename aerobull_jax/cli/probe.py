@@ -29,9 +29,9 @@ def main(args) -> int:
     from aerobull_jax.jobs import probe as job
 
     truth = {k: getattr(args, k) for k in job.TRUTH if getattr(args, k) is not None}
-    checked(job.check, truth, args.engine, args.sensor_noise, args.seed)
+    checked(job.check, truth, args.engine, args.sensor_noise, args.seed, args.ideal)
     out = claim_out(args, "probe")
-    s = job.run(out, truth, args.engine, args.sensor_noise, args.seed, args.ideal)
+    s = checked(job.run, out, truth, args.engine, args.sensor_noise, args.seed, args.ideal)
     print(f"probe: {s['duration_s']:g} s, {s['samples']} samples on {s['engine']}; largest tip force "
           f"{s['max_tip_force_N']:.2f} N (free flight)")
     print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")

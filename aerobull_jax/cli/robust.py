@@ -37,7 +37,12 @@ def main(args) -> int:
               f"run the same command with --resume to go on", file=sys.stderr)
         return 130
     print(f"{s['count']} samples: flip probability {s['flip_probability']:.3f}, slip probability "
-          f"{s['slip_probability']:.3f}; the factor that matters most: {s['most_important']}")
+          f"{s['slip_probability']:.3f}")
+    if s["most_important"] is None:
+        print(f"too few samples for variance shares ({s['count']} < {s['shares_min_samples']}): no factor is named")
+        print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
+        return 0
+    print(f"the factor that matters most (first-order variance shares over n = {s['count']}): {s['most_important']}")
     for k, e in s["factor_effects"].items():
         print(f"  {k:<14} l* {100 * e['l_star']:5.1f}%  flips {100 * e['flipped']:5.1f}%  slide {100 * e['slide']:5.1f}%")
     print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")

@@ -103,9 +103,13 @@ def main(args) -> int:
     params = Params()
 
     def started(sw):
+        n_chunks = -(-spec.n // sw.chunk)
+        todo = ("every chunk is on disk: nothing to compile or run" if sw.kept_chunks == n_chunks else
+                f"{sw.kept_chunks} on disk; compiling (tens of seconds on a CPU)..." if sw.kept_chunks else
+                "compiling (tens of seconds on a CPU)...")
         note(f"sweep: {spec.n} samples over {', '.join(ranges) or 'nothing (all defaults)'}; "
-             f"{-(-spec.n // sw.chunk)} chunk(s) of {sw.chunk} on {len(sw.devices)} {sw.devices[0].platform} "
-             f"device(s); {sw.steps_per_env} physics steps each; compiling (tens of seconds on a CPU)...")
+             f"{n_chunks} chunk(s) of {sw.chunk} on {len(sw.devices)} {sw.devices[0].platform} "
+             f"device(s); {sw.steps_per_env} physics steps each; {todo}")
         started.sweep = sw
 
     try:

@@ -96,7 +96,9 @@ def main(args) -> int:
           f"median max d - L {num(s['over_displacement_before_m'], 1e3)} -> "
           f"{num(s['over_displacement_after_m'], 1e3)} mm")
     fd = s["grad_fd"]
-    print(f"gradient vs finite differences: relative error {fd['rel_err']:.2e}; one gradient "
+    check = ("no effect at this duration (the gradient and the finite differences are both zero: no check)"
+             if fd.get("no_effect") else f"relative error {fd['rel_err']:.2e}")
+    print(f"gradient vs finite differences: {check}; one gradient "
           f"{s['grad_eval_s']:.2f} s = {s['grad_over_forward']:.2f} x one forward rollout")
     v = s.get("implicit_validity")
     if v:

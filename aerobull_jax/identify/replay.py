@@ -73,3 +73,13 @@ def config_record(cfg) -> dict:
 
 def params_of(meta: dict) -> Params:
     return Params().ideal() if meta.get("ideal") else Params()
+
+
+def expected_samples(meta: dict) -> int:
+    """The trace samples a replay of ``meta`` makes (what the trace must hold); nothing is built."""
+    params = params_of(meta)
+    if meta["task"] == "probe":
+        duration = probe.ProbeConfig().replace(**meta["config"]).duration(params)
+    else:
+        duration = meta["duration"]
+    return sim.sampling(params, duration, meta["sample_hz"])[1]

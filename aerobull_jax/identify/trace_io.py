@@ -21,6 +21,9 @@ CHANNELS = (
     ("thrust", "thrust", 8, 0.1, "N"),
 )
 CHANNEL_NAMES = tuple(f"{m}[{j}]" if n > 1 else m for m, _, n, _, _ in CHANNELS for j in range(n))
+#: The largest magnitude a measured channel can physically hold (SI): a value past it is a glitch
+#: of the log, which the fit would otherwise answer by weighting its whole channel away.
+CHANNEL_BOUNDS = {"meas_p": 100.0, "meas_rpy": 4.0, "meas_l": 1.0, "meas_alpha": 4.0, "thrust": 1000.0}
 
 
 def save_trace(path: str, trace: dict, meta: dict) -> str:
@@ -33,35 +36,121 @@ def save_trace(path: str, trace: dict, meta: dict) -> str:
     return path
 
 
-def load_trace(path: str) -> tuple[dict, dict]:
-    """(trace, meta) of a trace file; ``ValueError`` with one line if it cannot be identified from."""
+def _read(path: str) -> tuple:
+    """(arrays, meta or None) of an npz, or ``ValueError`` with one line whatever is wrong with it."""
+    import os
+    import zipfile
+
+    if not os.path.exists(path):
+        raise ValueError(f"no such trace file: {path}")
+    if os.path.isdir(path):
+        raise ValueError(f"{path} is a folder, not a trace file (*.npz)")
     try:
-        with np.load(path, allow_pickle=False) as z:
+        z = np.load(path, allow_pickle=False)
+        if not hasattr(z, "files"):
+            raise ValueError("it holds one bare array, not the arrays of a trace")
+        with z:
             trace = {k: z[k] for k in z.files if k != "meta"}
-            meta = json.loads(str(z["meta"])) if "meta" in z.files else None
-    except FileNotFoundError:
-        raise ValueError(f"no such trace file: {path}") from None
-    except (OSError, ValueError) as e:
-        raise ValueError(f"{path} is not a trace file (*.npz): {e}") from None
+            meta = str(z["meta"]) if "meta" in z.files else None
+    except ValueError as e:
+        why = "it holds Python objects (pickled), not arrays" if "pickle" in str(e) else str(e).split("\n")[0]
+        raise ValueError(f"{path} is not a trace file (*.npz written by aerobull): {why}") from None
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as e:
+        raise ValueError(f"{path} is not a trace file (*.npz written by aerobull): it is empty, truncated or "
+                         f"damaged ({type(e).__name__})") from None
+    except Exception as e:  # noqa: BLE001 - zlib and friends on a damaged member: one line
+        raise ValueError(f"{path} is not a whole trace file: {type(e).__name__}") from None
     if meta is None:
         raise ValueError(f"{path} has no 'meta' record: write it with 'aerobull probe' or 'aerobull task1'")
-    if meta.get("task") not in REPLAYS:
-        raise ValueError(f"{path}: identify replays tasks {', '.join(REPLAYS)}, not {meta.get('task')!r}")
-    task = REPLAYS[meta["task"]]
+    try:
+        meta = json.loads(meta)
+    except ValueError:
+        raise ValueError(f"{path}: its meta record is not JSON") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: its meta record is not a JSON object (a {type(meta).__name__})")
+    return trace, meta
+
+
+def _number(path: str, meta: dict, key: str, positive: bool = True) -> float:
+    import math
+
+    x = meta.get(key)
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or (positive and x <= 0):
+        raise ValueError(f"{path}: its meta's {key} must be a finite{' positive' if positive else ''} number, "
+                         f"got {x!r}")
+    return float(x)
+
+
+def _check_meta(path: str, meta: dict, task) -> None:
+    """Every meta field the replay reads has its type and range (one line otherwise)."""
+    from aerobull_jax.jobs import checks
+
     lacks = [k for k in task.meta_keys if k not in meta]
     if lacks:
         raise ValueError(f"{path}: its meta lacks {', '.join(lacks)} (a trace from an older version?)")
     fields = {f.name for f in dataclasses.fields(task.config)}
-    bad = sorted(set(meta["config"]) - fields) if isinstance(meta["config"], dict) else ["(not a map)"]
+    cfg = meta["config"]
+    bad = sorted(set(cfg) - fields) if isinstance(cfg, dict) else ["(not a map)"]
     if bad:
         raise ValueError(f"{path}: its meta's config has unknown fields {', '.join(bad)}")
+    for k, v in cfg.items():
+        flat = np.asarray(v, dtype=object).ravel() if isinstance(v, list) else [v]
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in flat):
+            raise ValueError(f"{path}: its meta's config {k} must be a finite number or a list of them, got {v!r}")
+    try:
+        hz = checks.sample_hz(_number(path, meta, "sample_hz"), name=f"{path}: its meta's sample_hz")
+        if "duration" in meta:
+            checks.duration(_number(path, meta, "duration"), name=f"{path}: its meta's duration")
+        if "gains" in meta:
+            g = meta["gains"]
+            if not isinstance(g, dict) or set(g) != {"k_alpha", "k_alpha_i"}:
+                raise ValueError(f"{path}: its meta's gains must be {{k_alpha, k_alpha_i}}, got {g!r}")
+            for k in g:
+                _number(path, g, k)
+        if "env" in meta:
+            e = meta["env"]
+            if not isinstance(e, dict):
+                raise ValueError(f"{path}: its meta's env must be a map, got {e!r}")
+            known = {"seed", "sensor_noise", "delay", "gust_sigma", "gust_tau", "wind_x"}
+            if set(e) - known:
+                raise ValueError(f"{path}: its meta's env has unknown fields {', '.join(sorted(set(e) - known))}")
+            checks.env(**{k: v for k, v in e.items() if k != "seed"})
+    except TypeError as e:
+        raise ValueError(f"{path}: its meta holds a value of the wrong type ({e})") from None
+    meta["sample_hz"] = hz
+
+
+def load_trace(path: str) -> tuple[dict, dict]:
+    """(trace, meta) of a trace file; ``ValueError`` with one line if it cannot be identified from:
+    not a whole npz, a meta of the wrong shape or types, channels missing, of another type or
+    length, not finite, or past what they can physically hold."""
+    trace, meta = _read(path)
+    if meta.get("task") not in REPLAYS:
+        raise ValueError(f"{path}: identify replays tasks {', '.join(REPLAYS)}, not {meta.get('task')!r}")
+    task = REPLAYS[meta["task"]]
+    _check_meta(path, meta, task)
     need = {"t", *(m for m, *_ in CHANNELS)}
     missing = sorted(need - set(trace))
     if missing:
         raise ValueError(f"{path} lacks the fields {', '.join(missing)} (a trace from an older version?)")
+    t = trace["t"]
+    if t.ndim != 1 or len(t) < 2 or not np.issubdtype(t.dtype, np.floating):
+        raise ValueError(f"{path}: its t must be a 1-D float array of 2 or more samples, got {t.dtype} {t.shape}")
+    if not np.allclose(np.diff(t), 1.0 / meta["sample_hz"], rtol=1e-3, atol=1e-6):
+        raise ValueError(f"{path}: its t is not sampled every {1.0 / meta['sample_hz']:g} s, as its meta's "
+                         f"sample_hz says")
+    for m, _, n, _, _ in CHANNELS:
+        a = trace[m]
+        if not np.issubdtype(a.dtype, np.number) or a.shape not in ((len(t), n), (len(t),) * (n == 1)):
+            raise ValueError(f"{path}: its {m} must be numeric of shape ({len(t)}, {n}) like t, got {a.dtype} {a.shape}")
     if not all(np.all(np.isfinite(trace[k])) for k in need):
         raise ValueError(f"{path}: the measured channels hold NaN or inf")
-    if bool(np.asarray(trace.get("flipped", [False]))[-1]):
+    for m, bound in CHANNEL_BOUNDS.items():
+        big = np.flatnonzero(np.any(np.abs(np.reshape(trace[m], (len(t), -1))) > bound, axis=1))
+        if big.size:
+            raise ValueError(f"{path}: {m} holds {np.max(np.abs(trace[m])):.3g} at t = {float(t[big[0]]):g} s, past "
+                             f"the {bound:g} it can physically reach (a glitch of the log; {big.size} sample(s))")
+    if bool(np.asarray(trace.get("flipped", [False])).ravel()[-1:].any()):
         raise ValueError(f"{path}: the vehicle flipped in this trace; identify needs a trace that stays healthy")
     return trace, meta
 

@@ -23,6 +23,17 @@ PUSH_MIN = 2.5
 #: and stable contact (0.5 s); a scored run must hold at least 1 s of it.
 SD_START_S = 4.5
 SCORED_MIN_S = SD_START_S + 1.0
+#: s, the longest simulated run: an hour, four times what a battery of such a vehicle lasts
+#: (past it a run only costs time, and sample counts overflow long before float time does)
+DURATION_MAX_S = 3600.0
+#: seeds are taken as 32-bit integers by JAX's PRNG: a larger one would alias a smaller one
+SEED_MAX = 2 ** 32 - 1
+#: bytes a sweep keeps per sample on the host (its drawn inputs and its table: about 90 float64
+#: columns); a sweep must fit in half the machine's memory
+BYTES_PER_SAMPLE = 720
+#: N, the rotor-group forces the statics accept: 1 cN to 1 kN (an aerial vehicle's, and far
+#: from where float ratios lose their digits)
+STATICS_N = (0.01, 1000.0)
 
 
 def finite(name: str, x: float) -> float:
@@ -46,8 +57,9 @@ def mu(x: float, name: str = "--mu") -> float:
 
 
 def seed(x: int, name: str = "--seed") -> int:
-    if not isinstance(x, int) or x < 0:
-        raise ValueError(f"{name} must be an integer >= 0, got {x}")
+    if not isinstance(x, int) or not 0 <= x <= SEED_MAX:
+        raise ValueError(f"{name} must be an integer in [0, 2^32 - 1] (JAX's random keys take 32 bits, so a "
+                         f"larger seed would repeat a smaller one's draws), got {x}")
     return x
 
 
@@ -57,10 +69,42 @@ def count(name: str, x: int, lo: int = 1) -> int:
     return x
 
 
+def memory_bytes() -> int:
+    """This machine's physical memory (bytes), or 16 GiB where it cannot be read."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 16 << 30
+
+
+def samples(n: int, name: str = "--samples") -> int:
+    """A sample count whose inputs and table fit in half of this machine's memory."""
+    count(name, n)
+    cap = memory_bytes() // 2 // BYTES_PER_SAMPLE
+    if n > cap:
+        raise ValueError(f"{name} {n} would need {n * BYTES_PER_SAMPLE / 2**30:.0f} GiB of host memory for the "
+                         f"inputs and the table; this machine holds at most {cap:,} samples (half its memory)")
+    return n
+
+
+def duration(d: float, name: str = "--duration") -> float:
+    positive(name, d)
+    if d > DURATION_MAX_S:
+        raise ValueError(f"{name} must be at most {DURATION_MAX_S:g} s (an hour of flight), got {d:g}")
+    return float(d)
+
+
 def sample_hz(hz: float, duration: float | None = None, p: Params = Params(),
               name: str = "--sample-hz") -> float:
     """A trace rate whose period is a whole number of control ticks (exact rational arithmetic)."""
     positive(name, hz)
+    if hz > p.control_hz:
+        raise ValueError(f"{name} must be at most the {p.control_hz} Hz control rate (a trace samples the "
+                         f"controller's ticks), got {hz:g}")
+    if hz < 1.0 / DURATION_MAX_S:
+        raise ValueError(f"{name} must be at least one sample in {DURATION_MAX_S:g} s (the longest run), got {hz:g}")
     ticks = Fraction(p.control_hz) / Fraction(str(hz))
     if ticks.denominator != 1:
         raise ValueError(f"{name} must divide the {p.control_hz} Hz control rate into whole ticks "
@@ -74,7 +118,7 @@ def scored_duration(d: float | None, name: str = "--duration") -> float | None:
     """A duration long enough for the self-displacement phase the command scores."""
     if d is None:
         return None
-    positive(name, d)
+    duration(d, name)
     if d < SCORED_MIN_S:
         raise ValueError(f"{name} must be at least {SCORED_MIN_S:g} s: self-displacement starts "
                          f"at {SD_START_S:g} s at the earliest and is scored for 1 s or more; got {d:g}")
@@ -86,7 +130,7 @@ def task2_duration(d: float | None, t_displace: float, name: str = "--duration")
     plate given ``t_displace`` s (the longest the study draws)."""
     if d is None:
         return None
-    positive(name, d)
+    duration(d, name)
     from aerobull_jax.tasks import task2
 
     start = SD_START_S + t_displace + task2.T_EXTEND_S  # no array made: nothing compiles
@@ -121,8 +165,12 @@ def arm_force(f: float, f_push: float = 10.0, name: str = "--f-arm") -> float:
 
 
 def statics(G0: float, T2: float):
-    positive("--G0", G0)
-    positive("--T2", T2)
+    lo, hi = STATICS_N
+    for name, x in (("--G0", G0), ("--T2", T2)):
+        finite(name, x)
+        if not lo <= x <= hi:
+            raise ValueError(f"{name} must be within [{lo:g}, {hi:g}] N (a rotor group of an aerial vehicle), "
+                             f"got {x:g}")
     if T2 > G0:
         raise ValueError(f"--T2 must not exceed --G0: the r_l where f_c = 0 is T2/G0 = {T2 / G0:.3g}, "
                          f"outside the rotor span r_l in [0, 1]")

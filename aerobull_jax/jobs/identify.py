@@ -11,8 +11,17 @@ def check(trace_path: str, names):
     """(trace, meta, names) of a trace that identify can read; ``ValueError`` otherwise."""
     from aerobull_jax import identify
 
+    from aerobull_jax.identify.replay import expected_samples, params_of
+
     names = identify.check_names(names)
     trace, meta = identify.load_trace(trace_path)
+    n = expected_samples(meta)
+    if len(trace["t"]) != n:
+        raise ValueError(f"{trace_path}: its meta ({meta['sample_hz']:g} Hz over the run) makes {n} samples, but "
+                         f"it holds {len(trace['t'])} (a trimmed trace, or a meta that is not its own)")
+    if params_of(meta).is_ideal and set(names) <= {"motor_tau"}:
+        raise ValueError("nothing is left to estimate: the trace was flown by the ideal vehicle, whose rotors "
+                         "have no lag (motor_tau); give --params with other parameters")
     return trace, meta, names
 
 
@@ -33,6 +42,8 @@ def run(trace_path: str, out: str = "figures/identify", names=None, loaded=None)
     if unmodelled:
         common.log("note: the trace was flown with " + ", ".join(f"{k} = {v:g}" for k, v in unmodelled.items())
                    + "; the re-run has exact sensing in still air, so its estimates absorb them")
+    if meta.get("ideal") and "motor_tau" in names:
+        common.log("note: motor_tau is left out: the trace was flown by the ideal vehicle, whose rotors have no lag")
     idf = identify.Identifier(meta, names)
     res = idf.identify(trace)
     fig = plots.identify_fit(out, res)

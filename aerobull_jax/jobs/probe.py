@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 import os
 
 from aerobull_jax import axes
@@ -13,7 +15,10 @@ ENGINES = ("mjx", "c")
 TRUTH = tuple(axes.identifiable())
 
 
-def check(truth: dict, engine: str = "mjx", sensor_noise: float = 1.0, seed: int = 0):
+def check(truth: dict, engine: str = "mjx", sensor_noise: float = 1.0, seed: int = 0, ideal: bool = False):
+    if ideal and "motor_tau" in truth:
+        raise ValueError("--motor-tau cannot be hidden in the ideal vehicle: its rotors have no lag (drop --ideal "
+                         "or --motor-tau)")
     for k, v in truth.items():
         if k not in TRUTH:
             raise ValueError(f"unknown vehicle parameter {k!r} (known: {', '.join(TRUTH)})")
@@ -50,8 +55,9 @@ def run(out: str = "figures/probe", truth: dict | None = None, engine: str = "mj
     common.log(f"probe on {engine}: {cfg.duration(params):g} s of free flight, sensor noise x{sensor_noise:g}")
     res = probe.run(params, model.Variant(**truth), cfg, engine=engine, env=env)
     if bool(res.trace["flipped"][-1]) or bool(res.trace["nonfinite"][-1]):
-        raise RuntimeError("the vehicle was lost during the probe: its hidden parameters are outside what "
-                           "the controller holds")
+        when = float(res.trace["t"][int(np.argmax(res.trace["flipped"] | res.trace["nonfinite"]))])
+        raise ValueError(f"the vehicle was lost {when:.2f} s into the probe: these hidden parameters are outside what "
+                         f"its controller holds (nothing is written)")
     path = identify.save_trace(os.path.join(out, "probe_trace.npz"), res.trace,
                                meta(cfg, 100.0, ideal, engine, sensor_noise if not ideal else 0.0, seed))
     fig = plots.probe_trace(out, res.trace)

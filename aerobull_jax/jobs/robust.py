@@ -12,6 +12,7 @@ sampling noise). The factor with the largest share is the one that matters most.
 from __future__ import annotations
 
 import os
+import warnings
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from aerobull_jax.params import Params
 RANGES = {"mu": (0.15, 0.9), "com_offset_x": (-0.01, 0.01), "motor_tau": (0.01, 0.08),
           "sensor_noise": (0.0, 3.0), "delay": (0.0, 3.0), "gust_sigma": (0.0, 1.5)}
 BINS = 8
+#: the fewest samples whose variance shares are reported (8 per bin of 8 bins); below it the
+#: study says there are too few instead of naming a factor
+MIN_SHARE_SAMPLES = 64
 
 
 def first_order(x, y, bins=BINS) -> float:
@@ -53,15 +57,21 @@ def run(out: str = "figures/robust", samples: int = 4096, seed: int = 0, params:
     effects = {k: {"l_star": first_order(table[k], np.where(table["flipped"], np.nan, table["l_star_m"])),
                    "flipped": first_order(table[k], table["flipped"].astype(float)),
                    "slide": first_order(table[k], table["slide_mm"])} for k in ranges}
-    most = max(effects, key=lambda k: effects[k]["flipped"] + effects[k]["l_star"])
+    n = len(table["flipped"])
+    if n >= MIN_SHARE_SAMPLES:
+        most = max(effects, key=lambda k: effects[k]["flipped"] + effects[k]["l_star"])
+    else:  # shares of a handful of samples are noise (or 0 by construction): no winner is named
+        most = None
     spread = {}
     for k in ranges:  # l* quartiles in the lowest and the highest quarter of each factor
         lo, hi = np.quantile(table[k], [0.25, 0.75])
         ok = ~table["flipped"] & np.isfinite(table["l_star_m"])
-        spread[k] = {"l_star_low_quarter_m": float(np.median(table["l_star_m"][ok & (table[k] <= lo)])),
-                     "l_star_high_quarter_m": float(np.median(table["l_star_m"][ok & (table[k] >= hi)])),
-                     "flip_low_quarter": float(np.mean(table["flipped"][table[k] <= lo])),
-                     "flip_high_quarter": float(np.mean(table["flipped"][table[k] >= hi]))}
+        with warnings.catch_warnings():  # an empty quarter of a tiny study is NaN (null), not a warning
+            warnings.simplefilter("ignore", RuntimeWarning)
+            spread[k] = {"l_star_low_quarter_m": float(np.median(table["l_star_m"][ok & (table[k] <= lo)])),
+                         "l_star_high_quarter_m": float(np.median(table["l_star_m"][ok & (table[k] >= hi)])),
+                         "flip_low_quarter": float(np.mean(table["flipped"][table[k] <= lo])),
+                         "flip_high_quarter": float(np.mean(table["flipped"][table[k] >= hi]))}
     files = list(s["files"]) + [
         os.path.basename(plots.factor_map(out, table, "mu", "com_offset_x", "flipped", "robust_flip_map.png",
                                           "flip probability")),
@@ -69,7 +79,8 @@ def run(out: str = "figures/robust", samples: int = 4096, seed: int = 0, params:
                                           "mean tip slide [mm]")),
         os.path.basename(plots.factor_spread(out, effects))]
     summary = dict(s, study_ranges={k: list(v) for k, v in ranges.items()}, factor_effects=effects,
-                   most_important=most, spread_by_factor=spread, files=files)
+                   most_important=most, spread_by_factor=spread, files=files,
+                   shares_sample_size=n, shares_min_samples=MIN_SHARE_SAMPLES)
     summary = common.jsonable(summary)
     common.write_summary(out, summary)
     return summary

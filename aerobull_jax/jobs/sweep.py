@@ -14,7 +14,7 @@ def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: i
     """A checked ``SweepSpec`` of ``task`` (``ValueError`` with one line on bad input)."""
     from aerobull_jax import axes, sweeps
 
-    checks.count("--samples", samples)
+    checks.samples(samples)
     checks.seed(seed)
     if task == "task2":
         from aerobull_jax.tasks import task2_study
@@ -37,8 +37,11 @@ def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: i
     if "mu" in ranges:
         for x in ranges["mu"]:
             checks.mu(x)
-    return sweeps.SweepSpec(ranges=ranges, samples=samples, grid=dict(grid or {}), seed=seed,
+    spec = sweeps.SweepSpec(ranges=ranges, samples=samples, grid=dict(grid or {}), seed=seed,
                             duration=duration)
+    if spec.n != samples:
+        checks.samples(spec.n, "--samples times the --grid points")
+    return spec
 
 
 def reach(ranges: dict, params: Params = Params()):
@@ -99,7 +102,7 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
     sw = sweeps.Sweep(spec, params, chunk=chunk, ideal=ideal, sensitivities=sensitivities, task=record)
     params = sw.params  # the ideal vehicle's, with ideal=True
     if resume:
-        sw.check_resume(store)  # StaleChunks before anything is compiled or printed
+        sw.kept_chunks = len(sw.check_resume(store))  # StaleChunks before anything is compiled or printed
     if on_start is not None:
         on_start(sw)
     res = sw.run(store, resume=resume, progress=progress)

@@ -18,10 +18,12 @@ def check(params: Params, mu=0.5, k_alpha=0.05, k_alpha_i=0.085, push_force=10.0
     checks.positive("--k-alpha-i", k_alpha_i)
     checks.push_force(push_force, params)
     if duration is not None:
-        checks.positive("--duration", duration)
+        checks.duration(duration)
     if engine not in ENGINES:
         raise ValueError(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    checks.sample_hz(sample_hz, duration)
+    from aerobull_jax.tasks import task1  # its constants: no array is made
+
+    checks.sample_hz(sample_hz, task1.DURATION_S if duration is None else duration)
 
 
 def meta(cfg, gains_of: tuple, duration: float, sample_hz: float, ideal: bool, engine: str,

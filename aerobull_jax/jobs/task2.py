@@ -15,7 +15,7 @@ def check(params: Params, l_star=None, force=5.0, mu=0.5, sample_hz=50.0):
     if mu == 0:
         raise ValueError("--mu 0: Task 2 needs friction at the wall to hold the displaced CoM")
     checks.arm_force(force, task1.F_PUSH_N)
-    checks.sample_hz(sample_hz)
+    checks.sample_hz(sample_hz, task2.DURATION_S)
     if l_star is not None:
         checks.finite("--l-star", l_star)
         lo = task2.min_l_star(params)

@@ -88,6 +88,8 @@ class Sweep:
             params = params.ideal()
             if "motor_tau" in spec.varied:
                 raise ValueError("motor_tau cannot be swept on the ideal vehicle (its rotors have no lag)")
+            if "sensor_noise" in spec.varied:
+                raise ValueError("sensor_noise cannot be swept on the ideal vehicle (it measures exactly)")
         if sensitivities and task.name != "task1":
             raise ValueError("sensitivities are Task 1's (l*, l at 89 deg, the over-displacement)")
         idle = [k for k in spec.varied if not axes.get(k).acts_in(task.name)]
@@ -237,11 +239,12 @@ class Sweep:
         idx = np.asarray(idx)
         pad = self.chunk - len(idx)
         full = np.concatenate([idx, np.repeat(idx[-1:], pad)]) if pad > 0 else idx
+        t0 = time.perf_counter()
         args = self.inputs(full)
         if pp_map is not None:
             args = (args[0], pp_map(args[1]), *args[2:])
         if self.compile_s is None:
-            t0 = time.perf_counter()
+            # the first chunk's inputs compile model_fields' program too: counted as compile, not run
             self._compiled = self._fn.lower(*args).compile()
             self.compile_s = time.perf_counter() - t0
         return self._compiled(*args), len(idx)

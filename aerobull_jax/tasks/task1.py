@@ -36,6 +36,10 @@ minjerk = common.minjerk
 
 APPROACH, PRESS, SELF_DISPLACE, RETURN = 0, 1, 2, 3
 F_PUSH_N = 10.0  # N, the default push: the set-point's penetration times K_x
+#: s, the default phase lengths: approach, press, stable contact, Zones 1 and 2, Zone 3
+T_APPROACH_S, T_PRESS_S, T_STABLE_S, T_SD_S, T_RETURN_S = 3.0, 1.0, 0.5, 14.0, 7.0
+#: s, the default run (``Task1Config().duration``), without making an array (a check reads it)
+DURATION_S = T_APPROACH_S + T_PRESS_S + T_STABLE_S + T_SD_S + T_RETURN_S + 0.5
 ALPHA_REACHED_DEG = 89.0  # the seed's "alpha ~ 90 deg"; l_at_alpha90 is read here
 
 
@@ -50,12 +54,12 @@ class Task1Config:
 
     p0: jax.Array = _f([0.0, 0.0, 1.0])  # m, start (hover)
     gap: jax.Array = _f(0.05)  # m, tip stand-off at the end of the approach
-    t_approach: jax.Array = _f(3.0)  # s
-    t_press: jax.Array = _f(1.0)  # s, ramp of the set-point into the wall
-    t_stable: jax.Array = _f(0.5)  # s, stable contact needed before self-displacement
+    t_approach: jax.Array = _f(T_APPROACH_S)  # s
+    t_press: jax.Array = _f(T_PRESS_S)  # s, ramp of the set-point into the wall
+    t_stable: jax.Array = _f(T_STABLE_S)  # s, stable contact needed before self-displacement
     f_push: jax.Array = _f(F_PUSH_N)  # N, set-point penetration times K_x
-    t_sd: jax.Array = _f(14.0)  # s, Zones 1 and 2
-    t_return: jax.Array = _f(7.0)  # s, Zone 3
+    t_sd: jax.Array = _f(T_SD_S)  # s, Zones 1 and 2
+    t_return: jax.Array = _f(T_RETURN_S)  # s, Zone 3
     yaw: jax.Array = _f(0.0)  # rad
     l_fixed: jax.Array = _f(-1.0)  # m, drive the plate to this l instead of eq. (5); < 0: eq. (5)
     l_limit: jax.Array = _f(-1.0)  # m, eq. (5)'s plate limit (a safe limit from identify); < 0: the stroke's
@@ -67,12 +71,13 @@ class Task1Config:
     def t_sd_earliest(self) -> float:
         """s, the earliest self-displacement can start (``contact_started`` needs the press
         done), so eq. (5)'s gains cannot act on anything before it."""
-        return float(self.t_approach + self.t_press)
+        return float(self.t_approach) + float(self.t_press)
 
     @property
     def duration(self) -> float:
-        """s, a run long enough for every phase."""
-        return float(self.t_approach + self.t_press + self.t_stable + self.t_sd + self.t_return + 0.5)
+        """s, a run long enough for every phase (summed as Python floats: a check reads it, and
+        an array sum would compile)."""
+        return sum(float(x) for x in (self.t_approach, self.t_press, self.t_stable, self.t_sd, self.t_return)) + 0.5
 
 
 @jax.tree_util.register_dataclass

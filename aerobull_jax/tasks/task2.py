@@ -37,6 +37,9 @@ SCENARIOS = ("a", "b")
 STEADY_S = 2.0  # s, the end of PUSH over which steady values are averaged
 T_DISPLACE_S = 9.0  # s, the default time for the plate to reach its target and settle
 T_EXTEND_S = 2.0  # s, the arm's unfolding
+T_PUSH_S = 6.0  # s, the push
+#: s, the default run (``Task2Config().duration``), without making an array (a check reads it)
+DURATION_S = task1.T_APPROACH_S + task1.T_PRESS_S + task1.T_STABLE_S + T_DISPLACE_S + T_EXTEND_S + T_PUSH_S + 0.3
 F_ARM_N = 5.0  # N, the end effector's push (seed: 5 N)
 EE_GAP_M = 0.01  # m, the end effector's pre-contact stand-off from the wall
 
@@ -54,7 +57,7 @@ class Task2Config:
     t_displace: jax.Array = _f(T_DISPLACE_S)  # s, allowed for the plate to reach l_target and settle
     t_extend: jax.Array = _f(T_EXTEND_S)  # s, arm unfolding
     t_ramp: jax.Array = _f(1.0)  # s, force ramp
-    t_push: jax.Array = _f(6.0)  # s, pushing
+    t_push: jax.Array = _f(T_PUSH_S)  # s, pushing
     f_arm: jax.Array = _f(F_ARM_N)  # N, normal force of the end effector (seed: 5 N)
     ee_gap: jax.Array = _f(EE_GAP_M)  # m, pre-contact stand-off of the end effector
     l_C: jax.Array = _f(0.05)  # m, EE contact height above the frame tip's (seed: 0.05 m in Task 2)
@@ -68,9 +71,9 @@ class Task2Config:
 
     @property
     def duration(self) -> float:
-        f = self.flight
-        return float(f.t_approach + f.t_press + f.t_stable + self.t_displace + self.t_extend
-                     + self.t_push + 0.3)
+        f = self.flight  # Python floats: a check reads it, and an array sum would compile
+        return sum(float(x) for x in (f.t_approach, f.t_press, f.t_stable, self.t_displace, self.t_extend,
+                                      self.t_push)) + 0.3
 
 
 @jax.tree_util.register_dataclass
