@@ -47,6 +47,7 @@ class Claim:
     command: str
     stage: str
     notes: tuple = ()
+    created: bool = False  # the claim made ``out``: a run that publishes nothing removes it again
 
 
 def _holder(path: str):
@@ -115,6 +116,7 @@ def owner(out: str):
 def claim(out: str, command: str, force: bool = False) -> Claim:
     """Create ``out`` if needed and hold it for ``command`` (``FolderInUse``, ``ValueError``
     with one line). Call ``release`` when the command ends, after ``publish`` or not."""
+    created = not os.path.exists(out)
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
@@ -132,7 +134,7 @@ def claim(out: str, command: str, force: bool = False) -> Claim:
     stage = os.path.join(out, STAGE)
     shutil.rmtree(stage, ignore_errors=True)  # a dead run's: ours now, under the lock
     os.makedirs(stage)
-    return Claim(out=out, command=command, stage=stage, notes=notes)
+    return Claim(out=out, command=command, stage=stage, notes=notes, created=created)
 
 
 def release(c: Claim):
@@ -143,6 +145,9 @@ def release(c: Claim):
     if rec is not None and rec.get("pid") == os.getpid() and rec.get("host") == socket.gethostname():
         with contextlib.suppress(FileNotFoundError):
             os.remove(path)
+    if c.created:  # a refused or failed run leaves no folder it made (only an empty one goes)
+        with contextlib.suppress(OSError):
+            os.rmdir(c.out)
 
 
 def sha256(path: str) -> str:

@@ -231,3 +231,55 @@ def test_a_zip_member_damaged_after_its_header_is_named(tmp_path):
     open(path, "wb").write(bytes(raw))
     with pytest.raises(resume.StaleChunks, match="damaged"):
         resume.kept_chunks(str(tmp_path), manifest, [np.arange(2)])
+
+
+def _numeric_options():
+    """(command, option) of every number-typed option of every command (argparse's own table)."""
+    from aerobull_jax.cli.common import finite_float, gust, integer, value_range
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "cmd")
+    out = []
+    for name, p in sorted(sub.choices.items()):
+        for a in p._actions:
+            if a.option_strings and a.type in (finite_float, integer, value_range, gust):
+                out.append((name, a.option_strings[0]))
+    return out
+
+
+NUMERIC = _numeric_options()
+BAD_TOKENS = ["nan", "inf", "-inf", "1e999", "abc", "", "0x10", "1,5", "--", "NaN:1", "1:inf"]
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(opt=st.sampled_from(NUMERIC), token=st.one_of(st.sampled_from(BAD_TOKENS), st.text(max_size=6).filter(
+    lambda s: s.strip() and not any(c in "0123456789" for c in s))))
+def test_a_generated_bad_number_for_any_option_of_any_command_is_one_line_exit_2(opt, token, tmp_path_factory,
+                                                                                    capsys):
+    cmd, option = opt
+    out = tmp_path_factory.mktemp("o") / "out"
+    argv = [cmd, f"{option}={token}"] + ([] if cmd == "identify" else ["--out", str(out)])
+    if cmd == "identify":
+        argv += ["/nonexistent.npz", "--out", str(out)]
+    rc = cli.main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("error:"), (argv, err)
+    assert not out.exists()
+
+
+def test_every_command_has_numeric_options_in_the_generated_test():
+    assert {c for c, _ in NUMERIC} >= {"statics", "task1", "task2", "sweep", "tune", "energy", "gate", "robust",
+                                       "probe"}
+
+
+@pytest.mark.parametrize("env, words", [({"MUJOCO_GL": "bogus"}, "MUJOCO_GL='bogus' is not one of"),
+                                        ({"JAX_PLATFORMS": "cuda"}, "JAX_PLATFORMS='cuda'")])
+def test_an_environment_that_breaks_imports_is_one_line(env, words, tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "aerobull_jax.cli", "statics", "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=dict(os.environ, **env), timeout=120)
+    err = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(err) == 1 and words in err[0], r.stderr[-2000:]
+    assert not (tmp_path / "o").exists()

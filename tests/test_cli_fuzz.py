@@ -112,6 +112,7 @@ BAD = [
     (["task1", "--sample-hz", "1e-300"], "at least one sample in 3600 s"),
     (["task1", "--sample-hz", "1000"], "at most the 100 Hz control rate"),
     (["task1", "--sample-hz", "0.05"], "fewer than 2 samples"),  # the default run is 26 s long
+    (["task1", "--sample-hz", "0.2"], "fewer than 2 samples in the 7 s of Zone 3"),
     (["task2", "--sample-hz", "0.01"], "fewer than 2 samples"),
     (["sweep", "--samples", "2000000000"], "of host memory"),
     (["sweep", "--samples", "100000000", "--grid", "mu=100", "--mu", "0.2:0.4"], "of host memory"),

@@ -24,6 +24,10 @@ def check(params: Params, mu=0.5, k_alpha=0.05, k_alpha_i=0.085, push_force=10.0
     from aerobull_jax.tasks import task1  # its constants: no array is made
 
     checks.sample_hz(sample_hz, task1.DURATION_S if duration is None else duration)
+    zone = min(task1.T_SD_S, task1.T_RETURN_S)  # the shortest phase the metrics read (Zone 3)
+    if 2.0 / sample_hz > zone:
+        raise ValueError(f"--sample-hz {sample_hz:g} gives fewer than 2 samples in the {zone:g} s of Zone 3, "
+                         f"which the metrics read: give at least {2.0 / zone:.2g} Hz")
 
 
 def meta(cfg, gains_of: tuple, duration: float, sample_hz: float, ideal: bool, engine: str,
