@@ -85,12 +85,14 @@ def full_table(doc):
 
 
 def short_table(doc):
-    out = [f"Card: {_card(doc)}; {doc['seconds']:g} s of Task 1 per environment, compile once, warm-up, then timed",
+    """Issue 14's table (4 s episodes), as its results file has it."""
+    out = [f"Card: {doc['device_kind']} (jax {doc['jax']}); {doc['seconds']:g} s of Task 1 per environment, "
+           "compile once, warm-up, then timed" + (f"; XLA_FLAGS `{doc['xla_flags']}`" if doc["xla_flags"] else ""),
            "", "| variant | B | env-steps/s | run s | compile s | XLA program GiB | peak GiB | flipped |",
            "|---|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:
         if "error" in r or "skipped" in r:
-            out.append(f"| {r['variant']} {r.get('tag', '')} | {r['B']} | {(r.get('error') or r.get('skipped'))[:80]} "
+            out.append(f"| {r['variant']} {r.get('tag', '')} | {r['B']} | failed: {(r.get('error') or r.get('skipped'))[:80]} "
                        "| | | | | |")
             continue
         out.append(f"| {r['variant']} {r.get('tag', '')} | {r['B']} | {r['env_steps_per_s']:,.0f} | {r['run_s']:.2f} | "
@@ -177,17 +179,30 @@ def sweep_part(d):
 
 
 def old_sweep_part(d):
-    """Issue 14's 65,536-sample sweep (four calls, logs gpu_sweep*.log)."""
+    """Issue 14's 65,536-sample sweep (four calls, logs gpu_sweep*.log), as its results file has it."""
     s = _load(os.path.join(d, "gpu_sweep_summary.json"))
     walls, stopped = [], False
-    for path in sorted(glob.glob(os.path.join(d, "gpu_sweep*.log"))):
+    for path in sorted(glob.glob(os.path.join(d, "gpu_sweep*.log"))):  # in the order they ran
         for line in _lines(path):
             if "non-zero status 124" in line:
                 stopped = True
             elif line.split(" wall ")[0] in ("sweep", "resume", "resume1", "resume2"):
                 walls.append(line + (" (stopped by its time limit)" if stopped else ""))
                 stopped = False
-    return (f"**65,536-sample sweep** (issue 14): {'; '.join(walls)}; flip probability {s['flip_probability']:.3f}.")
+    if s.get("env_steps_per_s") is None:  # the summary of a resume that ran nothing: the CLI's
+        # own line of the run that ran chunks ("compile X s, run Y s, write Z s, N env-steps/s")
+        m = [re.match(r"compile ([\d.]+) s, run ([\d.]+) s, write ([\d.]+) s, ([\d,]+) env-steps/s", ln)
+             for path in sorted(glob.glob(os.path.join(d, "gpu_sweep*.log"))) for ln in _lines(path)]
+        m = [x for x in m if x][-1]
+        s = dict(s, compile_s=float(m[1]), run_s=float(m[2]), write_s=float(m[3]),
+                 env_steps_per_s=float(m[4].replace(",", "")))
+    return (f"**65,536-sample sweep** (`aerobull sweep --mu 0.1:1.0 --com-offset-x -0.01:0.01 "
+            f"--samples 65536 --chunk 16384`): compile {s['compile_s']:.0f} s, run {s['run_s']:.0f} s, "
+            f"write {s['write_s']:.0f} s ({s['env_steps_per_s']:,.0f} env-steps/s, {s['chunks']} chunks on "
+            f"{s['devices']} {s['platform']} device); {'; '.join(walls)}; flip probability "
+            f"{s['flip_probability']:.3f}, slip probability {s['slip_probability']:.3f}. The compile, "
+            f"run and write times are the run that finished the sweep (it resumed the chunks that "
+            f"the stopped run had kept).")
 
 
 def main(dirs):
