@@ -81,24 +81,26 @@ def use_compile_cache(enabled: bool = True) -> str | None:
     return path
 
 
-#: MuJoCo's rendering backends (its ``MUJOCO_GL``); another value stops ``import mujoco``
-GL_BACKENDS = ("egl", "glfw", "osmesa")
+#: The values of ``MUJOCO_GL`` that MuJoCo accepts on Linux (``mujoco/rendering/classic/gl_context.py``);
+#: another value stops ``import mujoco``
+GL_BACKENDS = ("egl", "glfw", "osmesa", "glx", "", "enable", "enabled", "on", "true", "1", "disable", "disabled",
+               "off", "false", "0")
 
 
 def check_gl():
     """``MUJOCO_GL`` set to what ``import mujoco`` refuses, as one ``ValueError`` line (call it
     before anything imports mujoco)."""
     gl = os.environ.get("MUJOCO_GL")
-    if gl is not None and gl.lower() not in GL_BACKENDS:
-        raise ValueError(f"MUJOCO_GL={gl!r} is not one of MuJoCo's rendering backends ({', '.join(GL_BACKENDS)}): "
-                         f"unset it or pick one")
+    if gl is not None and gl.lower().strip() not in GL_BACKENDS:
+        raise ValueError(f"MUJOCO_GL={gl!r} is not one of MuJoCo's rendering backends (egl, glfw, osmesa, glx, or "
+                         f"disable): unset it or pick one")
 
 
 def check_platforms():
     """``JAX_PLATFORMS`` naming a platform this machine lacks, as one ``ValueError`` line. It
     starts JAX's backend: call it after ``use_compile_cache`` and ``expose_cpu_cores``."""
-    plats = os.environ.get("JAX_PLATFORMS", "").strip().lower()
-    if plats and plats != "cpu":  # every machine has a CPU; another platform may be missing
+    plats = os.environ.get("JAX_PLATFORMS", "")
+    if plats:
         import jax
 
         try:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import fcntl
 import hashlib
 import json
 import os
@@ -47,60 +48,66 @@ class Claim:
     command: str
     stage: str
     notes: tuple = ()
+    fd: int = -1  # the lock's file descriptor (the kernel's lock lives as long as it is open)
     created: bool = False  # the claim made ``out``: a run that publishes nothing removes it again
 
 
-def _holder(path: str):
-    """The lock's record, or None if it cannot be read (a lock cut short by a kill)."""
+def _holder(fd: int):
+    """The lock's record (what its holder wrote), or None if there is none yet or it is unreadable."""
     try:
-        with open(path) as f:
-            rec = json.load(f)
-        return rec if isinstance(rec, dict) and isinstance(rec.get("pid"), int) else None
-    except (OSError, ValueError):
+        os.lseek(fd, 0, os.SEEK_SET)
+        rec = json.loads(os.read(fd, 4096).decode() or "null")
+    except (OSError, ValueError, UnicodeDecodeError):
         return None
+    return rec if isinstance(rec, dict) else None
 
 
-def _alive(rec: dict) -> bool:
-    """Whether the lock's process may still run (on another host it cannot be told: yes)."""
-    if rec.get("host") != socket.gethostname():
-        return True
-    try:
-        os.kill(rec["pid"], 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's live process
-        return True
-    return True
-
-
-def _describe(rec: dict) -> str:
+def _describe(rec) -> str:
+    if not rec:
+        return "another aerobull command (starting)"
     return f"`aerobull {rec.get('command')}` (pid {rec.get('pid')} on {rec.get('host')}, since {rec.get('since')})"
 
 
 def _lock(out: str, command: str) -> tuple:
-    """Take the folder's lock; the notes to print (a stale lock taken over)."""
+    """Take the folder's lock: (its file descriptor, the notes to print).
+
+    The lock is the kernel's (``flock`` on ``LOCK``), so it ends with its process, however that
+    ends: no pid can be reused to fake a live holder, and no two runs can both take a lock that
+    a dead run left. The file names the holder, for the message a second command prints.
+    """
     path = os.path.join(out, LOCK)
-    me = {"pid": os.getpid(), "host": socket.gethostname(), "command": command,
-          "since": time.strftime("%Y-%m-%d %H:%M:%S")}
-    notes = []
-    for _ in range(3):
+    if os.path.isdir(path) and not os.path.islink(path):
+        raise FolderInUse(f"{path} is a folder, not a lock file: remove it")
+    for _ in range(5):
         try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            rec = _holder(path)
-            if rec is not None and _alive(rec):
-                where = "" if rec.get("host") == me["host"] else f"; if it is gone, delete {path}"
-                raise FolderInUse(f"{out} is in use by {_describe(rec)}: wait for it to end or give another "
-                                  f"--out{where}") from None
-            notes.append(f"note: {out} was locked by {_describe(rec) if rec else 'a run'} that is gone; "
-                         f"taking the folder over")
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(path)
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as e:
+            raise ValueError(f"cannot write to output folder {out!r}: its lock {LOCK}: {e.strerror or e}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            rec = _holder(fd)
+            os.close(fd)
+            raise FolderInUse(f"{out} is in use by {_describe(rec)}: wait for it to end or give another --out "
+                              f"(its lock: {path})") from None
+        # the file may have been removed by the holder that just released it: lock the one on disk
+        try:
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if not same:
+            os.close(fd)
             continue
-        with os.fdopen(fd, "w") as f:
-            json.dump(me, f)
-        return tuple(notes)
-    raise FolderInUse(f"{out}: could not take its lock {path}; another command keeps taking it")
+        old = _holder(fd)
+        notes = () if not old else (f"note: {out} was left locked by {_describe(old)}, which ended without "
+                                    f"releasing it; taking the folder over",)
+        me = {"pid": os.getpid(), "host": socket.gethostname(), "command": command,
+              "since": time.strftime("%Y-%m-%d %H:%M:%S")}
+        os.ftruncate(fd, 0)
+        os.lseek(fd, 0, os.SEEK_SET)
+        os.write(fd, json.dumps(me).encode())
+        return fd, notes
+    raise FolderInUse(f"{out}: could not take its lock {path}; other commands keep taking it")
 
 
 def owner(out: str):
@@ -113,7 +120,31 @@ def owner(out: str):
     return rec.get("command") if isinstance(rec, dict) else None
 
 
-def claim(out: str, command: str, force: bool = False) -> Claim:
+def _check_nested(out: str, command: str, force: bool, nested: tuple):
+    """The subfolders a command publishes into (``reproduce``'s task1, task2, ...) must not be
+    held by a running command, nor hold another command's results unless ``force``."""
+    for sub in nested:
+        d = os.path.join(out, sub)
+        if not os.path.isdir(d):
+            continue
+        other = owner(d)
+        if other is not None and other != command and not force:
+            raise FolderInUse(f"{d} holds the results of `aerobull {other}`, which `aerobull {command}` would "
+                              f"replace: give another --out, or --force to replace them")
+        lock = os.path.join(d, LOCK)
+        if os.path.isfile(lock):
+            fd = os.open(lock, os.O_RDWR)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                rec = _holder(fd)
+                raise FolderInUse(f"{d} is in use by {_describe(rec)}: wait for it to end or give another "
+                                  f"--out") from None
+            finally:
+                os.close(fd)
+
+
+def claim(out: str, command: str, force: bool = False, nested: tuple = ()) -> Claim:
     """Create ``out`` if needed and hold it for ``command`` (``FolderInUse``, ``ValueError``
     with one line). Call ``release`` when the command ends, after ``publish`` or not."""
     created = not os.path.exists(out)
@@ -127,24 +158,31 @@ def claim(out: str, command: str, force: bool = False) -> Claim:
     if other is not None and other != command and not force:
         raise FolderInUse(f"{out} holds the results of `aerobull {other}`: give another --out, or --force to "
                           f"replace them")
-    try:
-        notes = _lock(out, command)
-    except OSError as e:
-        raise ValueError(f"cannot write to output folder {out!r}: {e.strerror or e}") from None
+    spath = os.path.join(out, SUMMARY)
+    if os.path.lexists(spath) and not os.path.isfile(spath):
+        raise FolderInUse(f"{spath} is not a file: remove it or give another --out")
+    _check_nested(out, command, force, nested)
+    fd, notes = _lock(out, command)
     stage = os.path.join(out, STAGE)
-    shutil.rmtree(stage, ignore_errors=True)  # a dead run's: ours now, under the lock
-    os.makedirs(stage)
-    return Claim(out=out, command=command, stage=stage, notes=notes, created=created)
+    try:  # a dead run's staging (a folder, or a file or link in its place): ours now, under the lock
+        if os.path.islink(stage) or os.path.isfile(stage):
+            os.remove(stage)
+        shutil.rmtree(stage, ignore_errors=True)
+        os.makedirs(stage)
+    except OSError as e:
+        os.close(fd)
+        raise ValueError(f"cannot write to output folder {out!r}: its staging folder: {e.strerror or e}") from None
+    return Claim(out=out, command=command, stage=stage, notes=notes, fd=fd, created=created)
 
 
 def release(c: Claim):
     """Drop the staging folder (what was not published) and the lock, if it is still ours."""
     shutil.rmtree(c.stage, ignore_errors=True)
-    path = os.path.join(c.out, LOCK)
-    rec = _holder(path)
-    if rec is not None and rec.get("pid") == os.getpid() and rec.get("host") == socket.gethostname():
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(path)
+    if c.fd >= 0:
+        with contextlib.suppress(OSError):  # removed while still held: a waiting run re-checks the inode
+            os.remove(os.path.join(c.out, LOCK))
+        with contextlib.suppress(OSError):
+            os.close(c.fd)
     if c.created:  # a refused or failed run leaves no folder it made (only an empty one goes)
         with contextlib.suppress(OSError):
             os.rmdir(c.out)
@@ -184,16 +222,27 @@ def staged_files(c: Claim) -> list:
 
 
 def _listed(out: str) -> set:
-    """The files the previous run in ``out`` listed in its summary (inside ``out`` only)."""
+    """The files the previous run in ``out`` published (its summary's ``sha256``, written by
+    ``publish``: a summary without ``command`` is not ours, and lists nothing we may remove):
+    plain relative paths to regular files inside ``out``, never the lock or the staging folder."""
     try:
         with open(os.path.join(out, SUMMARY)) as f:
             rec = json.load(f)
-        names = rec.get("sha256", {}) if isinstance(rec, dict) else {}
     except (OSError, ValueError):
         return set()
+    if not isinstance(rec, dict) or not isinstance(rec.get("command"), str) or not isinstance(rec.get("sha256"), dict):
+        return set()
     root = os.path.realpath(out)
-    return {r for r in names if isinstance(r, str)
-            and os.path.realpath(os.path.join(out, r)).startswith(root + os.sep)}
+    keep = set()
+    for r in rec["sha256"]:
+        if not isinstance(r, str) or not r or os.path.isabs(r) or os.path.normpath(r) != r or r.startswith(".."):
+            continue
+        if r == SUMMARY or r == LOCK or r.split(os.sep)[0] == STAGE:
+            continue
+        full = os.path.join(out, r)
+        if os.path.realpath(full).startswith(root + os.sep) and os.path.isfile(full) and not os.path.islink(full):
+            keep.add(r)
+    return keep
 
 
 def publish(c: Claim) -> list:
@@ -235,8 +284,14 @@ def check_whole(out: str) -> dict:
             summary = json.load(f)
     except (OSError, ValueError):
         raise ValueError(f"{out} holds no finished run (no readable {SUMMARY})") from None
-    for r, digest in summary.get("sha256", {}).items():
-        p = os.path.join(out, r)
-        if not os.path.exists(p) or sha256(p) != digest:
-            raise ValueError(f"{p} is not the file its run wrote (missing or changed)")
+    listed = summary.get("sha256") if isinstance(summary, dict) else None
+    if not isinstance(listed, dict) or not isinstance(summary.get("command"), str):
+        raise ValueError(f"{os.path.join(out, SUMMARY)} was not written by a finished aerobull run (no command "
+                         f"and checksums)")
+    root = os.path.realpath(out)
+    for r, digest in listed.items():
+        p = os.path.join(out, str(r))
+        inside = os.path.realpath(p).startswith(root + os.sep)
+        if not inside or not os.path.isfile(p) or sha256(p) != digest:
+            raise ValueError(f"{p} is not the file its run wrote (missing, changed or outside {out})")
     return summary

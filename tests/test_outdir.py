@@ -55,24 +55,64 @@ def test_a_folder_of_another_commands_results_needs_force(tmp_path):
     assert outdir.check_whole(str(tmp_path))["command"] == "statics"
 
 
+_HOLDER = textwrap.dedent("""
+    import sys, time
+    from aerobull_jax import outdir
+    c = outdir.claim(sys.argv[1], "sweep")
+    print("held", flush=True)
+    time.sleep(float(sys.argv[2]))
+    outdir.publish(c) if sys.argv[3] == "publish" else None
+    outdir.release(c)
+""")
+
+
 def test_a_held_folder_is_refused_naming_its_holder_and_a_dead_holders_lock_is_taken_over(tmp_path):
-    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    holder = subprocess.Popen([sys.executable, "-c", _HOLDER, str(tmp_path), "60", "-"], stdout=subprocess.PIPE,
+                              text=True)
     try:
-        lock = {"pid": holder.pid, "host": os.uname().nodename, "command": "sweep", "since": "then"}
-        (tmp_path / outdir.LOCK).write_text(json.dumps(lock))
+        assert holder.stdout.readline().strip() == "held"
         with pytest.raises(outdir.FolderInUse, match=rf"in use by `aerobull sweep` \(pid {holder.pid}"):
-            outdir.claim(str(tmp_path), "sweep")
+            outdir.claim(str(tmp_path), "statics")
     finally:
-        holder.kill()
+        holder.kill()  # it dies holding the lock: the kernel's lock ends with it
         holder.wait()
-    c = outdir.claim(str(tmp_path), "sweep")  # its process is gone: taken over, with a note
-    assert len(c.notes) == 1 and "that is gone" in c.notes[0]
-    assert json.loads((tmp_path / outdir.LOCK).read_text())["pid"] == os.getpid()
+    c = outdir.claim(str(tmp_path), "sweep")  # taken over, with a note naming the run that died
+    assert len(c.notes) == 1 and f"pid {holder.pid}" in c.notes[0] and "ended without releasing" in c.notes[0]
     outdir.release(c)
     assert not (tmp_path / outdir.LOCK).exists()
-    # a lock cut short by a kill (not JSON) is a dead run's too
-    (tmp_path / outdir.LOCK).write_text('{"pid": 12')
+    # a lock file that names a live pid but is not held (a reused pid, a copied folder) is not a holder
+    (tmp_path / outdir.LOCK).write_text(json.dumps({"pid": os.getpid(), "host": "x", "command": "sweep"}))
     outdir.release(outdir.claim(str(tmp_path), "sweep"))
+    (tmp_path / outdir.LOCK).write_text('{"pid": 12')  # cut short by a kill
+    outdir.release(outdir.claim(str(tmp_path), "sweep"))
+
+
+_RACER = textwrap.dedent("""
+    import sys
+    from aerobull_jax import outdir
+    try:
+        c = outdir.claim(sys.argv[1], "statics")
+    except outdir.FolderInUse:
+        print("refused", flush=True)
+        sys.exit(0)
+    print("held", flush=True)
+    sys.stdin.readline()  # hold until told
+    outdir.release(c)
+""")
+
+
+def test_of_six_runs_that_claim_one_folder_at_once_exactly_one_holds_it(tmp_path):
+    for trial in range(3):
+        out = tmp_path / f"t{trial}"
+        if trial == 2:  # a lock left by a run that died
+            out.mkdir()
+            (out / outdir.LOCK).write_text(json.dumps({"pid": 1, "host": "gone", "command": "sweep"}))
+        ps = [subprocess.Popen([sys.executable, "-c", _RACER, str(out)], stdin=subprocess.PIPE,
+                               stdout=subprocess.PIPE, text=True) for _ in range(6)]
+        said = [p.stdout.readline().strip() for p in ps]
+        for p in ps:
+            p.communicate("\n", timeout=60)
+        assert sorted(said) == ["held"] + ["refused"] * 5, said
 
 
 def test_ctrl_c_during_the_publish_is_held_until_it_ends(tmp_path, monkeypatch):
@@ -211,3 +251,46 @@ def test_a_sweep_without_resume_refuses_to_delete_finished_chunks(tmp_path, caps
     assert cli.main(argv + ["--resume", "--fresh"]) == 2
     assert "give one of them" in capsys.readouterr().err
     assert sorted(os.listdir(tmp_path)) == ["chunks"]  # nothing written, the chunk kept
+
+
+def test_a_summary_not_written_by_publish_lists_nothing_that_a_run_may_remove(tmp_path):
+    # a user's folder whose summary.json is not ours, or whose entries reach outside, a folder or
+    # the staging area: the next run removes none of them
+    (tmp_path / "data.csv").write_text("keep")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "x").write_text("keep")
+    for summary in ({"dataset": 1, "sha256": {"data.csv": "0"}},
+                    {"command": "statics", "sha256": "data.csv"},
+                    {"command": "statics", "sha256": {"../outside": "0", "/etc/passwd": "0", "sub": "0",
+                                                      ".aerobull-staging/a.txt": "0", "./data.csv": "0"}}):
+        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        _run(tmp_path, "statics", {"a.txt": "new"}, force=True)
+        assert (tmp_path / "data.csv").read_text() == "keep" and (tmp_path / "sub" / "x").read_text() == "keep"
+        assert (tmp_path / "a.txt").read_text() == "new"
+        outdir.check_whole(str(tmp_path))
+
+
+def test_a_reproduce_with_a_failing_check_is_published_and_its_subfolders_are_owned(tmp_path, monkeypatch, capsys):
+    from aerobull_jax import cli
+    from aerobull_jax.jobs import reproduce as job
+
+    def fake(out):
+        os.makedirs(os.path.join(out, "task1"))
+        with open(os.path.join(out, "task1", "task1_alpha_l.png"), "w") as f:
+            f.write("png")
+        with open(os.path.join(out, "REPORT.md"), "w") as f:
+            f.write("one check failed")
+        with open(os.path.join(out, "summary.json"), "w") as f:
+            json.dump({"all_pass": False}, f)
+        return {"report": [], "wall_s": 1.0, "errors": {}, "all_pass": False}
+
+    monkeypatch.setattr(job, "reproduce", fake)
+    assert cli.main(["reproduce", "--out", str(tmp_path / "a")]) == 1
+    assert (tmp_path / "a" / "REPORT.md").read_text() == "one check failed"  # kept: a failed check is a result
+    assert outdir.check_whole(str(tmp_path / "a"))["command"] == "reproduce"
+    # a subfolder that holds another command's results is not replaced without --force
+    _run(tmp_path / "b" / "task1", "task1", {"task1_trace.npz": "mine"})
+    capsys.readouterr()
+    assert cli.main(["reproduce", "--out", str(tmp_path / "b")]) == 2
+    assert "task1 holds the results of `aerobull task1`" in capsys.readouterr().err
+    assert (tmp_path / "b" / "task1" / "task1_trace.npz").read_text() == "mine"

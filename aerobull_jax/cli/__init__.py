@@ -76,8 +76,13 @@ def main(argv=None) -> int:
         devices.use_compile_cache(not args.no_compile_cache)  # before JAX starts
         checked(devices.check_platforms)  # JAX_PLATFORMS naming a missing GPU: one line
         rc = args.func(args)
-        if rc == 0 and getattr(args, "claim", None) is not None:
-            outdir.publish(args.claim)  # the run's files appear in --out as a whole
+        if rc in getattr(args, "publish_codes", (0,)) and getattr(args, "claim", None) is not None:
+            try:
+                outdir.publish(args.claim)  # the run's files appear in --out as a whole
+            except KeyboardInterrupt:  # held until the publish ended
+                print(f"error: interrupted after the run's results were published whole to {args.out}",
+                      file=sys.stderr)
+                return 130
         return rc
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -66,13 +66,13 @@ def note(msg):
     print(msg, file=sys.stderr, flush=True)
 
 
-def claim_out(args, command: str) -> str:
+def claim_out(args, command: str, nested: tuple = ()) -> str:
     """Hold ``args.out`` for ``command`` (``outdir.claim``; one line if it is refused) and return
     the staging folder the command writes into; ``cli.main`` publishes it once the command
     succeeds, and releases the folder either way."""
     from aerobull_jax import outdir
 
-    c = checked(outdir.claim, args.out, command, bool(getattr(args, "force", False)))
+    c = checked(outdir.claim, args.out, command, bool(getattr(args, "force", False)), nested)
     for line in c.notes:
         note(line)
     args.claim = c

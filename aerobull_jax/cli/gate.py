@@ -18,7 +18,7 @@ def main(args) -> int:
     from aerobull_jax.jobs import checks
     from aerobull_jax.jobs import gate as job
 
-    checked(checks.count, "--samples", args.samples)
+    checked(checks.samples, args.samples)
     checked(checks.seed, args.seed)
     out = claim_out(args, "gate")
     s = job.run(out, samples=args.samples, seed=args.seed)

@@ -20,7 +20,8 @@ def main(args) -> int:
     from aerobull_jax import report
     from aerobull_jax.jobs import reproduce as job
 
-    out = claim_out(args, "reproduce")
+    out = claim_out(args, "reproduce", nested=("task1", "task2", "statics_sim"))
+    args.publish_codes = (0, 1)  # a failed check is a finished run: its REPORT.md says which failed
     s = job.reproduce(out)
     rows = [report.Row(**r) for r in s["report"]]
     print()

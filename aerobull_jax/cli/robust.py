@@ -25,7 +25,7 @@ def main(args) -> int:
     from aerobull_jax.jobs import robust as job
     from aerobull_jax.jobs import sweep as sweep_job
 
-    checked(checks.count, "--samples", args.samples)
+    checked(checks.samples, args.samples)
     checked(checks.seed, args.seed)
     checked(sweep_job.check_chunks, args.out, args.resume, args.fresh)
     out = claim_out(args, "robust")

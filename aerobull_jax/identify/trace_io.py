@@ -75,7 +75,11 @@ def _number(path: str, meta: dict, key: str, positive: bool = True) -> float:
     import math
 
     x = meta.get(key)
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or (positive and x <= 0):
+    try:
+        ok = not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(float(x))
+    except OverflowError:  # a JSON integer past any float
+        ok = False
+    if not ok or (positive and x <= 0):
         raise ValueError(f"{path}: its meta's {key} must be a finite{' positive' if positive else ''} number, "
                          f"got {x!r}")
     return float(x)
@@ -93,10 +97,17 @@ def _check_meta(path: str, meta: dict, task) -> None:
     bad = sorted(set(cfg) - fields) if isinstance(cfg, dict) else ["(not a map)"]
     if bad:
         raise ValueError(f"{path}: its meta's config has unknown fields {', '.join(bad)}")
+    defaults = task.config()
     for k, v in cfg.items():
-        flat = np.asarray(v, dtype=object).ravel() if isinstance(v, list) else [v]
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in flat):
-            raise ValueError(f"{path}: its meta's config {k} must be a finite number or a list of them, got {v!r}")
+        want = np.shape(getattr(defaults, k))
+        try:
+            a = np.asarray(v, dtype=np.float64)
+            ok = a.shape == want and bool(np.all(np.isfinite(a))) and not isinstance(v, bool)
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        if not ok:
+            raise ValueError(f"{path}: its meta's config {k} must be {'a finite number' if not want else f'{want[0]} finite numbers'}, "
+                             f"got {v!r}")
     try:
         hz = checks.sample_hz(_number(path, meta, "sample_hz"), name=f"{path}: its meta's sample_hz")
         if "duration" in meta:
@@ -117,6 +128,15 @@ def _check_meta(path: str, meta: dict, task) -> None:
             checks.env(**{k: v for k, v in e.items() if k != "seed"})
     except TypeError as e:
         raise ValueError(f"{path}: its meta holds a value of the wrong type ({e})") from None
+    if "ideal" in meta and not isinstance(meta["ideal"], bool):
+        raise ValueError(f"{path}: its meta's ideal must be true or false, got {meta['ideal']!r}")
+    for k in ("seed",):
+        if k in meta and (isinstance(meta[k], bool) or not isinstance(meta[k], int)):
+            raise ValueError(f"{path}: its meta's {k} must be an integer, got {meta[k]!r}")
+    if "engine" in meta and not isinstance(meta["engine"], str):
+        raise ValueError(f"{path}: its meta's engine must be a name, got {meta['engine']!r}")
+    if "env" in meta and any(isinstance(v, bool) for v in meta["env"].values()):
+        raise ValueError(f"{path}: its meta's env holds true/false where numbers belong")
     meta["sample_hz"] = hz
 
 
@@ -141,7 +161,8 @@ def load_trace(path: str) -> tuple[dict, dict]:
                          f"sample_hz says")
     for m, _, n, _, _ in CHANNELS:
         a = trace[m]
-        if not np.issubdtype(a.dtype, np.number) or a.shape not in ((len(t), n), (len(t),) * (n == 1)):
+        real = np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)
+        if not real or a.shape not in ((len(t), n), (len(t),) * (n == 1)):
             raise ValueError(f"{path}: its {m} must be numeric of shape ({len(t)}, {n}) like t, got {a.dtype} {a.shape}")
     if not all(np.all(np.isfinite(trace[k])) for k in need):
         raise ValueError(f"{path}: the measured channels hold NaN or inf")
@@ -150,7 +171,10 @@ def load_trace(path: str) -> tuple[dict, dict]:
         if big.size:
             raise ValueError(f"{path}: {m} holds {np.max(np.abs(trace[m])):.3g} at t = {float(t[big[0]]):g} s, past "
                              f"the {bound:g} it can physically reach (a glitch of the log; {big.size} sample(s))")
-    if bool(np.asarray(trace.get("flipped", [False])).ravel()[-1:].any()):
+    flipped = np.asarray(trace.get("flipped", [False]))
+    if flipped.dtype != bool:
+        raise ValueError(f"{path}: its flipped must be true/false per sample, got {flipped.dtype}")
+    if bool(flipped.ravel()[-1:].any()):
         raise ValueError(f"{path}: the vehicle flipped in this trace; identify needs a trace that stays healthy")
     return trace, meta
 

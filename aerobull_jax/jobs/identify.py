@@ -15,7 +15,13 @@ def check(trace_path: str, names):
 
     names = identify.check_names(names)
     trace, meta = identify.load_trace(trace_path)
-    n = expected_samples(meta)
+    from aerobull_jax.jobs import checks
+
+    try:
+        n = expected_samples(meta)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{trace_path}: its meta's config does not make a run (a schedule of the wrong shape)") from None
+    checks.duration(n / meta["sample_hz"], f"{trace_path}: its meta's run")
     if len(trace["t"]) != n:
         raise ValueError(f"{trace_path}: its meta ({meta['sample_hz']:g} Hz over the run) makes {n} samples, but "
                          f"it holds {len(trace['t'])} (a trimmed trace, or a meta that is not its own)")

@@ -67,6 +67,9 @@ def check_chunks(out: str, resume: bool, fresh: bool):
 
     if resume and fresh:
         raise ValueError("--resume keeps the finished chunks and --fresh deletes them: give one of them")
+    cdir = os.path.join(out, "chunks")
+    if os.path.lexists(cdir) and not os.path.isdir(cdir):
+        raise ValueError(f"{cdir} is not a folder: remove it or give another --out")
     n = sweeps.finished_chunks(out)
     if n and not resume and not fresh:
         raise ValueError(f"{os.path.join(out, 'chunks')} holds {n} finished chunk(s): add --resume to keep them "

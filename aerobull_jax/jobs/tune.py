@@ -34,9 +34,11 @@ class TuneConfig:
     ideal: bool = False  # the idealized vehicle (Params.ideal(), exact sensing, a load cell)
 
     def check(self):
-        checks.count("--samples", self.samples)
-        checks.count("--eval-samples", self.eval_samples)
+        checks.samples(self.samples)
+        checks.samples(self.eval_samples, "--eval-samples")
         checks.count("--steps", self.steps, lo=0)
+        if self.steps > 100000:
+            raise ValueError(f"--steps must be at most 100000 (each is a gradient of the whole batch), got {self.steps}")
         checks.positive("--lr", self.lr)
         checks.positive("--clip", self.clip)
         checks.positive("--fd-h", self.fd_h)

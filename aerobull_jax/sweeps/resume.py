@@ -112,8 +112,9 @@ def checksum(results: dict) -> str:
     return h.hexdigest()[:16]
 
 
-def _check_chunk(path: str, fp: str, idx) -> None:
-    """A chunk on disk is this sweep's, holds the samples ``idx`` and matches its checksum."""
+def _check_chunk(path: str, fp: str, idx, columns=()) -> None:
+    """A chunk on disk is this sweep's, holds the samples ``idx`` (a row of each of ``columns``
+    for each) and matches its checksum."""
     try:
         with np.load(path) as z:
             files = set(z.files)
@@ -126,6 +127,10 @@ def _check_chunk(path: str, fp: str, idx) -> None:
                 raise StaleChunks(f"{path} holds samples {int(z['samples'][0])}..{int(z['samples'][-1])}, not its "
                                   f"place's {int(idx[0])}..{int(idx[-1])}; delete it or run with --fresh")
             results = {k: z[k] for k in files - {"fingerprint", "chunk", "samples", "checksum"}}
+            short = [k for k in columns if k not in results or np.ndim(results[k]) < 1
+                     or len(results[k]) != len(idx)]
+            if short:
+                raise StaleChunks(f"{path} lacks {len(idx)} rows of {short[0]}; delete it or run with --fresh")
             if str(z["checksum"]) != checksum(results):
                 raise StaleChunks(f"{path} is damaged (its arrays do not match its checksum); delete it or run "
                                   f"with --fresh")
@@ -135,7 +140,7 @@ def _check_chunk(path: str, fp: str, idx) -> None:
         raise StaleChunks(f"{path} is damaged (not a whole chunk); delete it or run with --fresh") from None
 
 
-def kept_chunks(out_dir: str, manifest: dict, chunks: list) -> dict:
+def kept_chunks(out_dir: str, manifest: dict, chunks: list, columns=()) -> dict:
     """The chunks in ``out_dir/chunks`` that a resume keeps: {chunk index: path}.
 
     ``chunks`` lists each chunk's sample indices. Raises ``StaleChunks``, naming what
@@ -169,7 +174,7 @@ def kept_chunks(out_dir: str, manifest: dict, chunks: list) -> dict:
     for c, idx in enumerate(chunks):
         path = chunk_path(cdir, c)
         if os.path.exists(path):
-            _check_chunk(path, fp, np.asarray(idx))
+            _check_chunk(path, fp, np.asarray(idx), columns)
             kept[c] = path
     extra = sorted(set(on_disk) - {os.path.basename(chunk_path(cdir, c)) for c in range(len(chunks))})
     if extra:

@@ -61,7 +61,7 @@ class SweepSpec:
         if self.table:
             return len(next(iter(self.table.values())))
         if self.grid:
-            return int(np.prod([int(k) for k in self.grid.values()])) * (int(self.samples) if self.random_names else 1)
+            return math.prod(int(k) for k in self.grid.values()) * (int(self.samples) if self.random_names else 1)
         return int(self.samples)
 
     @property

@@ -296,7 +296,7 @@ class Sweep:
         """
         n = self.spec.n
         return store.kept_chunks(out_dir, self.manifest(), [np.arange(i, min(i + self.chunk, n))
-                                                             for i in range(0, n, self.chunk)])
+                                                             for i in range(0, n, self.chunk)], self.metric_names)
 
     def run(self, out_dir: str | None = None, resume: bool = False, progress=None) -> SweepResult:
         """Run every chunk; with ``out_dir``, keep each finished chunk on disk.
