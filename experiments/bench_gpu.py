@@ -66,7 +66,6 @@ import sys
 import time
 
 import jax
-import jax.numpy as jp
 import numpy as np
 
 from aerobull_jax import gusts, sim, sweeps, tasks
@@ -326,6 +325,21 @@ def _over(a, rows, role, B, steps, calls):
 _COMPILED = {}
 
 
+def _warm_and_time(compiled, args, reps: int, warm: bool, long_s: float, row: dict, steps: int):
+    """Run ``compiled`` once to warm it (one timed repeat if that alone took over ``long_s``),
+    then time ``reps`` runs into ``row`` (run_s, runs_s, env_steps_per_s for ``steps`` env-steps
+    a run, peak_bytes); returns the last run's output."""
+    if warm:  # decide the repeats from the warm-up itself
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        row["first_s"] = time.perf_counter() - t0
+        if row["first_s"] > long_s:
+            reps = 1
+    t, times, _, out = _time(compiled, args, reps, False)
+    row.update(run_s=t, runs_s=times, env_steps_per_s=steps / t, peak_bytes=_peak_bytes())
+    return out
+
+
 def closed_row(a, variant, B, rows):
     sw, bare = make_sweep(variant, B, a.episode, a.seconds)
     role = "bare" if bare else "closed"
@@ -353,14 +367,7 @@ def closed_row(a, variant, B, rows):
         _COMPILED[key] = (sw, compiled)
     row["compile_s"] = time.perf_counter() - t0
     row["program_bytes"] = _program_bytes(compiled)
-    if warm:  # decide the repeats from the warm-up itself
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        row["first_s"] = time.perf_counter() - t0
-        if row["first_s"] > a.long_s:
-            reps = 1
-    t, times, _, out = _time(compiled, args, reps, False)
-    row.update(run_s=t, runs_s=times, env_steps_per_s=B * sw.steps_per_env / t, peak_bytes=_peak_bytes())
+    out = _warm_and_time(compiled, args, reps, warm, a.long_s, row, B * sw.steps_per_env)
     m = {k: np.asarray(v) for k, v in out.items() if k in KEEP}
     if bare:  # zero commands: the vehicle falls, its flips mean nothing
         row["flipped"], m = int(m["flipped"].sum()), None
@@ -423,14 +430,7 @@ def bare_row(a, sw, row, rows):
     row["compile_s"] = time.perf_counter() - t0
     row["program_bytes"] = _program_bytes(compiled)
     row["input_bytes"] = int(ctrl.nbytes + wind.nbytes)
-    if warm:
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        row["first_s"] = time.perf_counter() - t0
-        if row["first_s"] > a.long_s:
-            reps = 1
-    t, times, _, qpos = _time(compiled, args, reps, False)
-    row.update(run_s=t, runs_s=times, env_steps_per_s=B * sw.steps_per_env / t, peak_bytes=_peak_bytes())
+    qpos = _warm_and_time(compiled, args, reps, warm, a.long_s, row, B * sw.steps_per_env)
     # how closely the replay met the recorded episodes: the final base position, runs that never froze
     q_rec, done = np.load(os.path.join(path, "qpos.npy")), np.load(os.path.join(path, "done.npy"))
     r0 = sw.base.idx.qpos_root
