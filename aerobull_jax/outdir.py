@@ -110,14 +110,27 @@ def _lock(out: str, command: str) -> tuple:
     raise FolderInUse(f"{out}: could not take its lock {path}; other commands keep taking it")
 
 
-def owner(out: str):
-    """The command whose results ``out`` holds (its summary.json's ``command``), or None."""
+def _summary(out: str):
+    """``out``'s summary.json as a dict, or None (missing, unreadable, not JSON, not an object)."""
     try:
         with open(os.path.join(out, SUMMARY)) as f:
             rec = json.load(f)
     except (OSError, ValueError):
         return None
-    return rec.get("command") if isinstance(rec, dict) else None
+    return rec if isinstance(rec, dict) else None
+
+
+def owner(out: str):
+    """The command whose results ``out`` holds (its summary.json's ``command``), or None."""
+    return (_summary(out) or {}).get("command")
+
+
+def _check_owner(folder: str, command: str, force: bool, what: str = ""):
+    """``folder`` must not hold another command's results, unless ``force``."""
+    other = owner(folder)
+    if other is not None and other != command and not force:
+        raise FolderInUse(f"{folder} holds the results of `aerobull {other}`{what}: give another --out, or --force "
+                          f"to replace them")
 
 
 def _check_nested(out: str, command: str, force: bool, nested: tuple):
@@ -127,10 +140,7 @@ def _check_nested(out: str, command: str, force: bool, nested: tuple):
         d = os.path.join(out, sub)
         if not os.path.isdir(d):
             continue
-        other = owner(d)
-        if other is not None and other != command and not force:
-            raise FolderInUse(f"{d} holds the results of `aerobull {other}`, which `aerobull {command}` would "
-                              f"replace: give another --out, or --force to replace them")
+        _check_owner(d, command, force, f", which `aerobull {command}` would replace")
         lock = os.path.join(d, LOCK)
         if os.path.isfile(lock):
             fd = os.open(lock, os.O_RDWR)
@@ -154,10 +164,7 @@ def claim(out: str, command: str, force: bool = False, nested: tuple = ()) -> Cl
         raise ValueError(f"cannot write to output folder {out!r}: {e.strerror or e}") from None
     if not os.access(out, os.W_OK | os.X_OK):
         raise ValueError(f"cannot write to output folder {out!r}: permission denied")
-    other = owner(out)
-    if other is not None and other != command and not force:
-        raise FolderInUse(f"{out} holds the results of `aerobull {other}`: give another --out, or --force to "
-                          f"replace them")
+    _check_owner(out, command, force)
     spath = os.path.join(out, SUMMARY)
     if os.path.lexists(spath) and not os.path.isfile(spath):
         raise FolderInUse(f"{spath} is not a file: remove it or give another --out")
@@ -225,12 +232,8 @@ def _listed(out: str) -> set:
     """The files the previous run in ``out`` published (its summary's ``sha256``, written by
     ``publish``: a summary without ``command`` is not ours, and lists nothing we may remove):
     plain relative paths to regular files inside ``out``, never the lock or the staging folder."""
-    try:
-        with open(os.path.join(out, SUMMARY)) as f:
-            rec = json.load(f)
-    except (OSError, ValueError):
-        return set()
-    if not isinstance(rec, dict) or not isinstance(rec.get("command"), str) or not isinstance(rec.get("sha256"), dict):
+    rec = _summary(out)
+    if rec is None or not isinstance(rec.get("command"), str) or not isinstance(rec.get("sha256"), dict):
         return set()
     root = os.path.realpath(out)
     keep = set()
@@ -279,12 +282,10 @@ def publish(c: Claim) -> list:
 def check_whole(out: str) -> dict:
     """The summary of the finished run in ``out``, after checking every file it lists against
     its sha256 (``ValueError`` naming the first that is missing or differs)."""
-    try:
-        with open(os.path.join(out, SUMMARY)) as f:
-            summary = json.load(f)
-    except (OSError, ValueError):
-        raise ValueError(f"{out} holds no finished run (no readable {SUMMARY})") from None
-    listed = summary.get("sha256") if isinstance(summary, dict) else None
+    summary = _summary(out)
+    if summary is None:
+        raise ValueError(f"{out} holds no finished run (no readable {SUMMARY})")
+    listed = summary.get("sha256")
     if not isinstance(listed, dict) or not isinstance(summary.get("command"), str):
         raise ValueError(f"{os.path.join(out, SUMMARY)} was not written by a finished aerobull run (no command "
                          f"and checksums)")
