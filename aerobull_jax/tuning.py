@@ -1,53 +1,14 @@
 """Gradient-based tuning of the self-displacement gains (k_alpha, k_alpha_i) with optax,
-robust over a distribution of wall friction and mass asymmetry.
-
-The objective scores the self-displacement phase of Task 1 (Zones 1 and 2,
-``Task1Config.t_sd`` long). For one sample, with d = (m_S/m) l the CoM
-displacement the controller believes in, and every integral over that phase
-divided by its length T (so each term is a time average):
-
-    J = w_alpha  1/T int ((alpha_max - alpha) / alpha_max)^2 dt     shape of the approach to 90 deg
-      + w_rise   1/T int sigmoid((alpha_s - alpha) / tau) dt          time before alpha reaches alpha_s
-      + w_over   1/T int ((d - L)^+ / s_d)^2 dt                        CoM past the front rotors
-      + w_safe   1/T int ((d - d_safe)^+ / s_d)^2 dt                   past what friction holds
-      + w_effort 1/T int (l_dot / l_rate)^2 dt                         plate effort
-
-``sigmoid((alpha_s - alpha)/tau)`` is a smooth indicator of "alpha below
-alpha_s = 88 deg" (the threshold of ``task1.metrics_jax``), so the rise
-term is a differentiable rise time divided by T. The squared-error term
-alone would not do: it is dominated by the first seconds, which the
-plate's rate limit fixes whatever the gains, and a slow creep over the last
-few degrees costs it almost nothing.
-
-``d_safe = L + margin * mu f_n L0 / (m g)`` is the quasi-static limit of the
-project notes (tip friction mu f_n holding the moment of d - L about the tip),
-with only ``margin`` of the friction cone spent. mu is the sample's true
-friction: the objective is a training-time score, the controller never sees it.
-
-Weights (``Weights``): reaching 90 deg counts most; a CoM held s_d = 5 mm
-past L for the whole phase costs as much as never reaching it, because past L alpha is
-already at 90 deg, so every millimetre there buys nothing and spends the
-friction margin that keeps the vehicle from flipping (the seed's own run ends
-5 mm past L); past d_safe the cost is ten times that; the squared alpha error
-and the effort only shape the approach. The settle time of ``task1.metrics_jax``
-(alpha at 90 deg and the plate at rest) is not a term of its own: the rise
-term and the over-displacement terms together are what shorten it.
-
-The expected value is the mean over a batch of samples (a ``SweepSpec``). A
-sample that flips or goes non-finite scores ``failure_penalty``, a constant
-above any sample that does not fail can score (the sum of every term's bound,
-plus 1: about 104 at the defaults, where a good run scores under 1), so gains
-that flip a sample always score worse than gains that flip none; its
-gradient is 0, never NaN (``jnp.where`` on the tangents). A sample with a
-physics step whose implicit solver derivative did not converge keeps its
-value but adds no gradient (``implicit.solve``); those steps, and the steps
-whose active set changed, are counted and reported.
+robust over a distribution of wall friction and mass asymmetry. The objective and its
+failure penalty are ``aerobull_jax.objective``'s.
 
 Gains are kept positive by optimizing theta = log(k_alpha, k_alpha_i).
 
 Gradients (``mode``), and how they pass the constraint solver (``solver_grad``):
 - ``mode="fwd"`` (default): ``jax.jacfwd``, one tangent per gain, through the
-  full MJX solver at the MJCF's iterations.
+  full MJX solver at the MJCF's iterations. It is the forward-mode program of a Task 1
+  chunk (``sweeps.derivative``) along the two log-gains: the program that
+  ``sweep --sensitivities`` runs along model quantities.
 - ``mode="rev"``: ``jax.grad``, each control tick rematerialized to bound the tape.
 - ``solver_grad="implicit"`` (default, ``aerobull_jax.implicit``): the solver's
   iterations run on constants and its derivative comes from its optimality
@@ -57,15 +18,17 @@ Gradients (``mode``), and how they pass the constraint solver (``solver_grad``):
   (``mjx.step`` as it is). Reverse mode then needs ``opt.iterations == 1``
   (MJX 3.17's solver is a ``while_loop`` otherwise), so it runs one-iteration
   physics; ``physics_change`` reports how much that changes the rollouts.
-Both modes skip the first ``Task1Config.t_sd_earliest`` seconds (approach and
+Reverse mode runs the first ``Task1Config.t_sd_earliest`` seconds (approach and
 press, before eq. (5) can act) in a scan of their own with the gains under
-``stop_gradient``: the same derivative, with no tangents carried there.
+``stop_gradient``: the same derivative, with no tape kept there. Forward mode carries
+the gains' tangents from the start (they stay zero until eq. (5) acts): one scan body
+to compile, shared with the sensitivities, where a second would cost more compile than
+the zero tangents cost to run.
 """
 
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import time
 
@@ -75,67 +38,13 @@ import numpy as np
 import optax
 
 from aerobull_jax import sim, sweeps
-from aerobull_jax.params import G, Params
+from aerobull_jax.sweeps import derivative
+from aerobull_jax.objective import Weights, failure_penalty, objective_terms  # noqa: F401 (the API)
+from aerobull_jax.params import Params
 from aerobull_jax.tasks import task1
 
 MODES = ("fwd", "rev")
 GAINS = ("k_alpha", "k_alpha_i")
-
-
-@dataclasses.dataclass(frozen=True)
-class Weights:
-    """Weights and scales of the objective's terms (see the module docstring)."""
-
-    alpha: float = 0.1  # -, squared alpha error
-    rise: float = 1.0  # -, soft time fraction with alpha below alpha_s
-    over: float = 1.0  # -, displacement past L
-    safe: float = 10.0  # -, displacement past the friction-supported d_safe
-    effort: float = 0.01  # -, plate speed
-    alpha_s: float = math.radians(task1.SETTLED_DEG)  # rad, rise threshold
-    tau: float = math.radians(0.5)  # rad, width of the soft rise indicator (at 90 deg it reads 0.02)
-    s_d: float = 0.005  # m, scale of the displacement terms
-    margin: float = 0.5  # -, share of the friction cone that d_safe may use
-
-
-def failure_penalty(p: Params, w: Weights = Weights()) -> float:
-    """The objective of a failed sample: 1 more than any sample that does not fail can score.
-
-    Each term is a time average of a bounded integrand: alpha within the tilt stops,
-    the soft rise indicator at most 1, d at most (m_S/m) times the stroke, and the
-    plate's speed at most twice its rate limit (the limiter holds the command to it;
-    the servo's overshoot is far less).
-    """
-    alpha_err = ((p.alpha_max - (p.alpha_min - p.tilt_stop_margin)) / p.alpha_max) ** 2
-    over = (max(p.m_S / p.m * p.stroke - p.L, 0.0) / w.s_d) ** 2
-    bound = w.alpha * alpha_err + w.rise + (w.over + w.safe) * over + w.effort * 4.0
-    return float(math.floor(bound) + 1.0)
-
-
-def objective_terms(trace: dict, p: Params, mu, w: Weights) -> dict:
-    """The objective's weighted terms and their sum (``total``) for one trace; jittable.
-
-    ``trace`` holds ``t``, ``alpha``, ``l``, ``phase`` and ``f_n`` sampled at a
-    fixed rate; ``mu`` is the tip/wall friction of the sample.
-    """
-    sd = trace["phase"] == task1.SELF_DISPLACE
-    t = trace["t"]
-    dt = t[1] - t[0]
-    n_sd = jp.maximum(sd.sum(), 1)
-    tmean = lambda x: jp.sum(jp.where(sd, x, 0.0)) / n_sd  # noqa: E731
-    alpha, l = trace["alpha"], trace["l"]
-    d = p.m_S / p.m * l
-    d_safe = p.L + w.margin * mu * trace["f_n"] * p.L0 / (p.m * G)
-    l_dot = jp.diff(l, prepend=l[:1]) / dt
-    relu = lambda x: jp.maximum(x, 0.0)  # noqa: E731
-    terms = {
-        "alpha": w.alpha * tmean(((p.alpha_max - alpha) / p.alpha_max) ** 2),
-        "rise": w.rise * tmean(jax.nn.sigmoid((w.alpha_s - alpha) / w.tau)),
-        "over": w.over * tmean((relu(d - p.L) / w.s_d) ** 2),
-        "safe": w.safe * tmean((relu(d - d_safe) / w.s_d) ** 2),
-        "effort": w.effort * tmean((l_dot / p.l_rate) ** 2),
-    }
-    terms["total"] = sum(terms.values())
-    return terms
 
 
 def theta_of(k_alpha: float, k_alpha_i: float):
@@ -175,12 +84,19 @@ class Tuner:
         rev = mode == "rev"
         # Only reverse mode through the unrolled solver needs the one-iteration physics.
         self.iterations = 1 if rev and solver_grad == "unrolled" else None
-        self.sweep = sweeps.Sweep(spec, params, chunk=spec.n, sample_hz=sample_hz,
-                                  iterations=self.iterations, remat=rev, solver_grad=solver_grad,
-                                  frozen_s=task1.Task1Config().t_sd_earliest, ideal=ideal)
+        if rev:
+            self.sweep = sweeps.Sweep(spec, params, chunk=spec.n, sample_hz=sample_hz, iterations=self.iterations,
+                                      remat=True, solver_grad=solver_grad, frozen_s=task1.Task1Config().t_sd_earliest,
+                                      ideal=ideal)
+        else:
+            self.sweep = sweeps.Sweep(spec, params, chunk=spec.n, sample_hz=sample_hz, solver_grad=solver_grad,
+                                      ideal=ideal, forward=sweeps.GAINS)
         self.ideal = bool(ideal)
         params = self.sweep.params  # the ideal vehicle's, with ideal=True
-        self.args = self.sweep.inputs(np.arange(spec.n))
+        args = self.sweep.inputs(np.arange(spec.n))
+        #: (model, policy parameters, start data, environment) of the training batch
+        self.args = args[:4]
+        self._dirs = None if rev else args[4]  # the forward program's directions: the two log-gains
         sw, tip = self.sweep, self.sweep.base.idx.tip_pair
         # The objective alone runs the plain MJX step: the same values as the
         # gradient's rollout, without the implicit step's extra solver work.
@@ -207,14 +123,13 @@ class Tuner:
                 return loss, aux
             return batch
 
-        batch, plain_batch = make_batch(sw.rollout), make_batch(plain)
         self.penalty = failure_penalty(params, weights)
+        if weights != Weights() and not rev:
+            raise ValueError("forward mode differentiates the objective at its default weights (sweeps.derivative)")
         # one program for the objective and its aux (metrics, traces): the loss is its first output
-        self._aux = jax.jit(plain_batch)
+        self._aux = jax.jit(make_batch(plain))
         if rev:
-            self._grad = jax.jit(jax.grad(batch, has_aux=True))
-        else:
-            self._grad = jax.jit(jax.jacfwd(batch, has_aux=True))
+            self._rev = jax.jit(jax.grad(make_batch(sw.rollout), has_aux=True))
 
     # the objective and its gradient on the training batch
     def loss(self, theta) -> float:
@@ -259,11 +174,31 @@ class Tuner:
             parts.append(jax.tree.map(lambda x: np.asarray(x)[:len(idx)], (aux["metrics"], aux["trace"])))
         return jax.tree.map(lambda *a: np.concatenate(a), *parts)
 
+    def _grad_outputs(self, theta):
+        """The gradient program's outputs at ``theta`` on the training batch, in flight."""
+        theta = jp.asarray(theta, dtype=float)
+        if self.mode == "rev":
+            return self._rev(theta, *self.args)
+        mx, pp, d0, env = self.args
+        return self.sweep.call((mx, _with_gains(pp, theta), d0, env, self._dirs))
+
     def value_and_grad(self, theta):
         """(loss, gradient (2,) in log-gain space, aux dict)."""
-        g, aux = self._grad(jp.asarray(theta, dtype=float), *self.args)
-        aux = jax.tree.map(np.asarray, aux)
-        return float(aux["loss"]), np.asarray(g), aux
+        out = jax.tree.map(np.asarray, self._grad_outputs(theta))
+        if self.mode == "rev":
+            g, aux = out
+            return float(aux["loss"]), np.asarray(g), aux
+        metrics = {k: v for k, v in out.items() if k not in derivative.OUTPUTS}
+        failed = metrics["flipped"] | metrics["nonfinite"]
+        # a failed sample scores the penalty and a sample with an unconverged solver step keeps
+        # its value, neither with a gradient; where(), not a product: their NaNs stay out
+        total = np.where(failed, self.penalty, out["objective"]["total"])
+        dead = failed | (metrics["solver_unconverged"] > 0)
+        g = np.where(dead[:, None], 0.0, out["d_objective"]).mean(axis=0)
+        loss = float(np.mean(total, dtype=np.float32))
+        aux = {"loss": loss, "terms": out["objective"], "failed": failed, "ok": ~failed, "metrics": metrics,
+               "unconverged": metrics["solver_unconverged"], "active_changes": metrics["solver_active_changes"]}
+        return loss, np.asarray(g), aux
 
     def fd_check(self, theta, h: float = 1e-3, grad=None) -> dict:
         """The gradient against central finite differences of the same objective.
@@ -349,7 +284,7 @@ def time_gradient(tuner: Tuner, theta, repeats: int = 3, warm: bool = True) -> d
     """
     theta = jp.asarray(theta, dtype=float)
     f = lambda: tuner._aux(theta, *tuner.args)  # noqa: E731
-    g = lambda: tuner._grad(theta, *tuner.args)  # noqa: E731
+    g = lambda: tuner._grad_outputs(theta)  # noqa: E731
     if warm:
         jax.block_until_ready(f())
         jax.block_until_ready(g())

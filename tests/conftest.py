@@ -31,13 +31,15 @@ from aerobull_jax.params import Params  # noqa: E402
 
 #: files that run the same compiled program (a one-sample, 6 s sweep) share a group: on one
 #: worker, one after another, the first compiles it and the others load it from the cache
-SHARED_GROUPS = {"test_cli": "sweep_1x6s", "test_resume": "sweep_1x6s", "test_readme": "sweep_1x6s"}
+SHARED_GROUPS = {"test_cli": "sweep_1x6s", "test_resume": "sweep_1x6s", "test_readme": "sweep_1x6s",
+                 # the forward-mode program (``fwd_tuner``): the tuner's gradient and the sensitivities
+                 "test_tuning": "forward", "test_sensitivities": "forward"}
 
 
 #: the longest groups first (about 135, 70, 45, 45, 35 and 30 s on one core of a 2-core
 #: machine): xdist hands groups out in this order, one to each worker as it frees up, so
 #: the short files fill in at the end (longest-first packing)
-LONGEST_FIRST = ("test_sensitivities", "test_tuning", "test_identify", "sweep_1x6s", "test_sweeps", "test_task2", "test_implicit", "test_task1")
+LONGEST_FIRST = ("forward", "test_identify", "sweep_1x6s", "test_sweeps", "test_task2", "test_implicit", "test_task1")
 
 
 def _group(item):
@@ -109,3 +111,21 @@ def task1_c(params, built, task1_setup):
     return sim.rollout_c(built, s["policy"], params, task1.policy_params(params, cfg=s["cfg"]),
                          task1.initial_qpos(built, s["cfg"], params), np.zeros(built.mj_model.nv),
                          task1.Task1State.zero(), s["n"], s["ticks"])
+
+
+#: The forward-mode program's shape in the suite: two frictions, and a horizon long enough for
+#: the gains to matter (4.5 s of approach and press, then the rate-limited ramp of the plate,
+#: then the settling they shape) and for l* to settle.
+FORWARD_SPEC = dict(table={"mu": [0.35, 0.7]}, duration=13.0)
+
+
+@pytest.fixture(scope="session")
+def fwd_tuner():
+    """Forward mode, implicit solver derivative, float32: the objective and gradient that
+    ``aerobull tune`` runs, compiled once (2 samples, 13 s). Its gradient program is the
+    forward-mode program of a Task 1 chunk along two directions (``sweeps.derivative``): the
+    sensitivity check runs it along two model quantities (``Sweep.like``), and the tuning
+    tests run other samples of the same shapes with it (``Tuner.on``)."""
+    from aerobull_jax import sweeps, tuning
+
+    return tuning.Tuner(sweeps.SweepSpec(**FORWARD_SPEC))

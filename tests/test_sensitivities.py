@@ -1,54 +1,75 @@
 """sweep --sensitivities: the forward-mode derivatives of l*, l at 89 deg and the
-over-displacement by mu and the CoM offsets agree with central finite differences of the
-same closed loop, at 3 points, within 2%."""
+over-displacement by mu and the CoM offset along x agree with central finite differences of
+the same closed loop, at 2 points, within 2%.
 
+This is the smaller size of ``experiments/sensitivity_check.py`` (3 points, all three
+quantities of ``sweeps.SENS_PARAMS``, 14 s; its committed result is in the README): here two
+directions on the program that the tuner's gradient runs (conftest's ``fwd_tuner``), so the
+suite compiles it once."""
+
+import jax
+import jax.numpy as jp
 import numpy as np
 import pytest
 
 from aerobull_jax import sweeps
 from aerobull_jax.tasks import task1
 
+NAMES = ("mu", "com_offset_x")
 # (mu, com_offset_x, com_offset_y); a CoM behind O_B would put l* at the plate's end stop,
 # where it is clipped and has no derivative
-POINTS = [(0.35, 0.0, 0.0), (0.6, 0.008, -0.005), (0.9, 0.004, 0.006)]
-H = {"mu": 0.02, "com_offset_x": 0.001, "com_offset_y": 0.001}
-FLOOR = {"mu": 0.05, "com_offset_x": 0.2, "com_offset_y": 0.2}  # m per unit of the parameter
+POINTS = [(0.35, 0.0, 0.0), (0.6, 0.008, -0.005)]
+H = {"mu": 0.02, "com_offset_x": 0.001}
+FLOOR = {"mu": 0.05, "com_offset_x": 0.2}  # m per unit of the parameter
 
 
-@pytest.fixture(scope="module")
-def swept():
-    rows = []
-    for pt in POINTS:
-        base = dict(zip(sweeps.SENS_PARAMS, pt))
-        rows.append(base)
-        for q in sweeps.SENS_PARAMS:
-            for s in (-1, 1):
-                rows.append({**base, q: base[q] + s * H[q]})
-    table = {k: [r[k] for r in rows] for k in sweeps.SENS_PARAMS}
+def _spec(rows):
+    table = {k: [r[k] for r in rows] for k in ("mu", "com_offset_x", "com_offset_y")}
     # without sensor noise: with it, a closed loop this long wanders off along a different
     # noise-driven path for each parameter step, and finite differences measure that
     table["sensor_noise"] = [0.0] * len(rows)
-    sw = sweeps.Sweep(sweeps.SweepSpec(table=table, duration=14.0), sensitivities=True)
-    return sw.run().table
+    return sweeps.SweepSpec(table=table, duration=13.0)
 
 
-def test_sensitivities_match_central_differences_at_3_points(swept):
-    t = swept
-    stride = 1 + 2 * len(sweeps.SENS_PARAMS)
-    assert not np.any(t["flipped"])
+@pytest.fixture(scope="module")
+def checked(fwd_tuner, params):
+    centres = [dict(zip(("mu", "com_offset_x", "com_offset_y"), pt)) for pt in POINTS]
+    sw = fwd_tuner.sweep.like(_spec(centres), forward=NAMES)
+    ad = sw.run().table
+    # the finite differences: the same closed loop on the objective's plain program
+    steps = [{**c, q: c[q] + s * H[q]} for c in centres for q in NAMES for s in (-1, 1)]
+    metrics, traces = fwd_tuner.run_spec(_spec(steps), {"k_alpha": 0.05, "k_alpha_i": 0.085})
+    smooth = np.asarray(jax.vmap(lambda tr: task1.sensitivity_metrics(tr, params))(
+        {k: jp.asarray(traces[k]) for k in ("phase", "l", "alpha")}))
+    return sw, ad, metrics, smooth
+
+
+def test_sensitivities_match_central_differences_at_2_points(checked):
+    sw, ad, metrics, smooth = checked
+    assert sw.forward == NAMES and sw.chunk == 2
+    assert not np.any(ad["flipped"]) and not np.any(metrics["flipped"])
     rows, bad = [], []
     for p in range(len(POINTS)):
-        c = p * stride
-        for b, q in enumerate(sweeps.SENS_PARAMS):
-            lo, hi = c + 1 + 2 * b, c + 2 + 2 * b
-            for m in task1.SENS_METRICS:
-                fd = (t[f"smooth_{m}"][hi] - t[f"smooth_{m}"][lo]) / (2 * H[q])
-                ad = t[f"d_{m}_d_{q}"][c]
+        for b, q in enumerate(NAMES):
+            lo, hi = 2 * (p * len(NAMES) + b), 2 * (p * len(NAMES) + b) + 1
+            for a, m in enumerate(task1.SENS_METRICS):
+                fd = (smooth[hi, a] - smooth[lo, a]) / (2 * H[q])
+                d = ad[f"d_{m}_d_{q}"][p]
                 # 2% of the derivative, or of FLOOR, the least derivative that matters (1 mm of l
-                # per 0.02 of friction, or per 5 mm of CoM offset), below which it is ~0 (by
-                # symmetry, d/d com_offset_y; friction, where the tip sticks)
+                # per 0.02 of friction, or per 5 mm of CoM offset), below which it is ~0 (friction,
+                # where the tip sticks)
                 tol = 0.02 * max(abs(fd), FLOOR[q])
-                rows.append((POINTS[p], q, m, float(ad), float(fd), tol))
-                if not abs(ad - fd) <= tol:
+                rows.append((POINTS[p], q, m, float(d), float(fd), tol))
+                if not abs(d - fd) <= tol:
                     bad.append(rows[-1])
     assert not bad, "\n".join(map(str, rows))
+    # each quantity has a derivative over 3 times its tolerance: a zero tangent would fail
+    for q in NAMES:
+        assert any(abs(r[3]) > 3 * r[5] for r in rows if r[1] == q), q
+
+
+def test_the_smoothed_metrics_are_the_sampled_ones(checked):
+    # the differentiated forms equal the table's metrics to within a sample's plate motion
+    _, ad, _, _ = checked
+    for m in ("l_star_m", "l_at_alpha90_m"):
+        np.testing.assert_allclose(ad[f"smooth_{m}"], ad[m], atol=2e-3, err_msg=m)

@@ -89,9 +89,7 @@ def test_gains_stay_positive_by_parameterization():
         tuning.theta_of(-0.1, 0.085)
 
 
-#: Two frictions, and a horizon long enough for the gains to matter: 4.5 s of approach and
-#: press, then the rate-limited ramp of the plate, then the settling they shape.
-SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)
+SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)  # conftest.FORWARD_SPEC
 #: another point than the default gains (0.05, 0.085), in (k_alpha, k_alpha_i), where the FD
 #: check runs on this module's training batch (the default gains' check is the tuning job's own,
 #: on its draw). Not (0.03, 0.1): there the plate runs 11 mm past L, the tilt saturates, and the
@@ -103,11 +101,10 @@ FD_H = 2e-3
 
 
 @pytest.fixture(scope="module")
-def tuner():
-    """Forward mode, implicit solver derivative, float32: the objective and gradient that
-    ``aerobull tune`` runs, compiled once for the module (2 samples, 13 s): the flip test and
-    the job test run other samples of the same shapes with them (``Tuner.on``)."""
-    return tuning.Tuner(SPEC)
+def tuner(fwd_tuner):
+    """conftest's: the objective and gradient that ``aerobull tune`` runs (2 samples, 13 s)."""
+    assert fwd_tuner.spec.fingerprint() == SPEC.fingerprint()
+    return fwd_tuner
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ neighbours.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
-import itertools
 import math
 import time
 
@@ -24,37 +24,10 @@ from aerobull_jax import axes, model_fields, sim
 from aerobull_jax import model as model_mod
 from aerobull_jax._mjx import mjx
 from aerobull_jax.params import Params
-from aerobull_jax.sweeps import inputs
+from aerobull_jax.sweeps import derivative, inputs
 from aerobull_jax.sweeps import resume as store
 from aerobull_jax.sweeps.plan import BYTES_PER_ENV_FACTOR, auto_chunk, auto_devices, device_bytes_limit, round_up
 from aerobull_jax.sweeps.spec import SweepSpec
-
-#: The quantities ``sensitivities=True`` differentiates the metrics by (forward mode); the
-#: finite-difference step of their model tangents is each row's ``axes`` step.
-SENS_PARAMS = ("mu", "com_offset_x", "com_offset_y")
-
-
-def _task1():
-    from aerobull_jax.tasks import task1
-
-    return task1
-
-
-def sens_columns() -> tuple:
-    """The sensitivity columns: d_<metric>_d_<param> (metric unit per parameter unit)."""
-    return tuple(f"d_{m}_d_{q}" for m in _task1().SENS_METRICS for q in SENS_PARAMS)
-
-
-def shift_model(mx, tangents, z):
-    """``mx`` with each field ``f`` of ``tangents`` moved by ``z @ tangents[f]`` (a tangent map)."""
-    top, stat = {}, {}
-    for f, t in tangents.items():
-        ref = model_fields.get_field(mx, f)
-        val = ref + jp.tensordot(z.astype(t.dtype), t, axes=1).astype(ref.dtype)
-        (stat if f.startswith("stat.") else top)[f[5:] if f.startswith("stat.") else f] = val
-    out = mx.replace(**top)
-    return out.replace(stat=mx.stat.replace(**stat)) if stat else out
-
 
 def take(tree, tree_axes, i):
     """Sample i of a batched pytree with vmap ``tree_axes`` (None: shared)."""
@@ -72,25 +45,33 @@ class Sweep:
 
     ``task`` is a ``tasks.base.Task`` (default Task 1). ``iterations``,
     ``ls_iterations`` and ``floor_contacts`` change the model (speed studies);
-    ``remat``, ``solver_grad`` and ``frozen_s`` only change how the rollout is
+    ``remat``, ``solver_grad`` (None: ``implicit`` with ``forward``, else ``unrolled``) and
+    ``frozen_s`` only change how the rollout is
     differentiated (``sim.make_rollout``; the tuner sets them): the policy
     parameters run under ``stop_gradient`` for the first ``frozen_s`` seconds.
+    ``forward`` names the directions of the forward-mode program (``sweeps.derivative``:
+    model quantities and gains); ``sensitivities=True`` is ``forward=SENS_PARAMS``, and the
+    table then gains a d_<metric>_d_<param> column for each model quantity.
     """
 
     def __init__(self, spec: SweepSpec, params: Params = Params(), chunk: int | None = None,
                  devices=None, sample_hz: float | None = None, iterations: int | None = None,
                  ls_iterations: int | None = None, floor_contacts: bool = False,
-                 remat: bool = False, solver_grad: str = "unrolled", frozen_s: float = 0.0,
+                 remat: bool = False, solver_grad: str | None = None, frozen_s: float = 0.0,
                  tolerance: float | None = None, unroll: int = 1, ideal: bool = False,
-                 sensitivities: bool = False, task=None):
-        task = _task1().TASK if task is None else task
+                 sensitivities: bool = False, task=None, forward: tuple = ()):
+        task = derivative._task1().TASK if task is None else task
         if ideal:
             params = params.ideal()
             if "motor_tau" in spec.varied:
                 raise ValueError("motor_tau cannot be swept on the ideal vehicle (its rotors have no lag)")
             if "sensor_noise" in spec.varied:
                 raise ValueError("sensor_noise cannot be swept on the ideal vehicle (it measures exactly)")
-        if sensitivities and task.name != "task1":
+        forward = derivative.check_names(derivative.SENS_PARAMS if sensitivities else forward)
+        # derivatives pass the contact solver by its implicit derivative unless told otherwise;
+        # a rollout that is not differentiated runs plain mjx.step (the same primal, less work)
+        solver_grad = ("implicit" if forward else "unrolled") if solver_grad is None else solver_grad
+        if forward and task.name != "task1":
             raise ValueError("sensitivities are Task 1's (l*, l at 89 deg, the over-displacement)")
         idle = [k for k in spec.varied if not axes.get(k).acts_in(task.name)]
         if idle:
@@ -118,20 +99,18 @@ class Sweep:
         # a chunk past the samples would only simulate padding; every device gets a whole share
         self.chunk = min(round_up(self.chunk, nd), round_up(spec.n, nd))
         # every quantity that acts in the task; one the spec leaves alone takes the task's own value
-        own = {**task.nominal(), **({"sensor_noise": 0.0} if ideal else {})}  # the ideal vehicle measures exactly
-        self.samples = {k: (np.full(spec.n, float(own[k])) if k in own and k not in spec.varied else v)
-                        for k, v in spec.draw().items() if axes.AXES[k].acts_in(task.name)}
-        model_fields.check_values(params, inputs.model_values(self.samples, self.ideal), spec.n)
+        self.samples = self._draw(spec)
         #: every model field a study can vary, batched whatever this spec varies (one program)
         self.fields = list(model_fields.FIELDS)
-        self.sensitivities = bool(sensitivities)
-        task1 = _task1()
+        self.forward = forward
+        self.sensitivities = any(q in derivative.SENS_PARAMS for q in forward)
         #: the table's metric columns: the task's, and the sensitivities if asked
-        self.metric_names = task.columns + ((*sens_columns(), *(f"smooth_{m}" for m in task1.SENS_METRICS))
+        self.metric_names = task.columns + ((*derivative.sens_columns(forward), *derivative.smooth_columns())
                                             if self.sensitivities else ())
         self.cfg = task.config()
         duration = task.duration(self.cfg, self.samples) if spec.duration is None else spec.duration
         self.ticks, self.n_trace = sim.sampling(params, duration, sample_hz)
+        self.sample_hz = sample_hz
         self.steps_per_env = self.n_trace * self.ticks * params.substeps
         # trace samples whose ticks all come before frozen_s (see sim.make_rollout)
         frozen_samples = min(self.n_trace, math.ceil(frozen_s * params.control_hz - 1e-9) // self.ticks)
@@ -147,30 +126,44 @@ class Sweep:
             trace, _ = rollout(mx, params, pp, d0, state0(), env)
             return task.metrics(trace, params)
 
-        def one_sens(mx, pp, d0, env, tangents):
-            # forward mode: one tangent per parameter, through the model's tangent fields
-            def f(z):
-                trace, _ = rollout(shift_model(mx, tangents, z), params, pp, sim.with_tangent(d0, z),
-                                   sim.with_tangent(state0(), z), env)
-                sm = task1.sensitivity_metrics(trace, params)
-                return sm, (sm, task.metrics(trace, params))
-
-            J, (sm, m) = jax.jacfwd(f, has_aux=True)(jp.zeros(len(SENS_PARAMS)))
-            cols = {c: J[a, b] for (a, b), c in zip(itertools.product(range(J.shape[0]), range(J.shape[1])),
-                                                     sens_columns())}
-            # the differentiated (interpolated) values themselves, for checks against finite differences
-            smooth = {f"smooth_{k}": sm[a] for a, k in enumerate(task1.SENS_METRICS)}
-            return {**m, **cols, **smooth}
-
         self.mx_axes = model_fields.axes(self.base.mjx_model)
         self._qpos0 = task.initial_qpos(self.base, self.cfg, params)
         self._d0 = mjx.make_data(self.base.mjx_model)
-        if self.sensitivities:
-            self._fn = jax.jit(jax.vmap(one_sens, in_axes=(self.mx_axes, 0, 0, 0, 0)))
+        if forward:
+            one_fwd = derivative.make_one(rollout, task, params, self.base.idx.tip_pair)
+            self._fn = jax.jit(jax.vmap(one_fwd, in_axes=(self.mx_axes, 0, 0, 0, 0)))
         else:
             self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0, 0)))
         self.mesh = Mesh(np.array(self.devices), ("batch",))
         self.compile_s = None
+        self._compiled = None
+
+    def _draw(self, spec: SweepSpec) -> dict:
+        # every quantity that acts in the task; one the spec leaves alone takes the task's own value
+        own = {**self.task.nominal(), **({"sensor_noise": 0.0} if self.ideal else {})}  # the ideal vehicle measures exactly
+        samples = {k: (np.full(spec.n, float(own[k])) if k in own and k not in spec.varied else v)
+                   for k, v in spec.draw().items() if axes.AXES[k].acts_in(self.task.name)}
+        model_fields.check_values(self.params, inputs.model_values(samples, self.ideal), spec.n)
+        return samples
+
+    def like(self, spec: SweepSpec, forward: tuple | None = None) -> "Sweep":
+        """A sweep of ``spec`` that runs on this sweep's compiled program: as long, in chunks as
+        large, on the same devices, with as many forward-mode directions (``forward``, default
+        this sweep's). The tuner's gradient and a sensitivity check share one compile this way."""
+        forward = self.forward if forward is None else derivative.check_names(forward)
+        if len(forward) != len(self.forward):
+            raise ValueError(f"the program differentiates along {len(self.forward)} directions, not {len(forward)}")
+        samples = self._draw(spec)
+        duration = self.task.duration(self.cfg, samples) if spec.duration is None else spec.duration
+        if sim.sampling(self.params, duration, self.sample_hz) != (self.ticks, self.n_trace):
+            raise ValueError("the spec must run as long as this sweep's")
+        other = copy.copy(self)
+        other.spec, other.forward, other.kept_chunks = spec, forward, 0
+        other.samples = samples
+        other.sensitivities = any(q in derivative.SENS_PARAMS for q in forward)
+        other.metric_names = self.task.columns + ((*derivative.sens_columns(forward), *derivative.smooth_columns())
+                                                  if other.sensitivities else ())
+        return other
 
     # ------------------------------------------------------------------ a chunk's inputs
     def nominal_pp(self):
@@ -200,26 +193,9 @@ class Sweep:
                                  np.asarray(self.task.start(b.pp.cfg), np.float64))
         d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=self._d0.qpos.dtype))
         args = (self._shard(mx, self.mx_axes), self._shard(b.pp, 0), self._shard(d0, 0), self._shard(b.env, 0))
-        if self.sensitivities:
-            args = args + (self._shard(self.tangents(values, n), 0),)
+        if self.forward:
+            args = args + (self._shard(derivative.directions(self, values, n, self.forward), 0),)
         return args
-
-    def tangents(self, values: dict, n: int) -> dict:
-        """{field: (n, len(SENS_PARAMS), *shape)}: d field / d parameter of each sample's model, by
-        central differences of ``model_fields`` (exact for the linear fields: friction, the CoM
-        position; second-order accurate for the solver's inverse weights)."""
-        cols = {f: [] for f in self.fields}
-        for q in SENS_PARAMS:
-            a, h = axes.AXES[q], axes.AXES[q].step
-            x = values[q]
-            # one-sided at the ends of the quantity's range, where no model exists beyond
-            lo, hi = np.maximum(x - h, a.lo), np.minimum(x + h, a.hi)
-            mlo, _ = inputs.model(self.base, self.params, {**values, q: lo}, n, self.ideal)
-            mhi, _ = inputs.model(self.base, self.params, {**values, q: hi}, n, self.ideal)
-            for f in self.fields:
-                ga, gb = (np.asarray(model_fields.get_field(m, f), np.float64) for m in (mlo, mhi))
-                cols[f].append((gb - ga) / (hi - lo).reshape((-1,) + (1,) * (ga.ndim - 1)))
-        return {f: jp.asarray(np.stack(c, axis=1), dtype=float) for f, c in cols.items()}
 
     def _shard(self, tree, tree_axes):
         batched = NamedSharding(self.mesh, PartitionSpec("batch"))
@@ -243,17 +219,25 @@ class Sweep:
         args = self.inputs(full)
         if pp_map is not None:
             args = (args[0], pp_map(args[1]), *args[2:])
-        if self.compile_s is None:
+        return self.call(args, t0), len(idx)
+
+    def call(self, args, t0=None):
+        """The compiled program on ``args`` (``inputs``' tuple), compiled at its first call;
+        outputs in flight."""
+        if self._compiled is None:
+            t0 = time.perf_counter() if t0 is None else t0
             # the first chunk's inputs compile model_fields' program too: counted as compile, not run
             self._compiled = self._fn.lower(*args).compile()
             self.compile_s = time.perf_counter() - t0
-        return self._compiled(*args), len(idx)
+        return self._compiled(*args)
 
     def finish_chunk(self, started) -> dict:
         """Wait for a chunk of ``start_chunk``: its metrics, dict of (len(idx),) arrays."""
         out, n = started
-        out = jax.block_until_ready(out)
-        return {k: np.asarray(v)[:n] for k, v in out.items() if k in self.metric_names}
+        out = jax.tree.map(lambda x: np.asarray(x)[:n], jax.block_until_ready(out))
+        if self.sensitivities:
+            out = {**out, **derivative.columns(out, self.forward)}
+        return {k: v for k, v in out.items() if k in self.metric_names}
 
     def run_chunk(self, idx, pp_map=None) -> dict:
         """Metrics (dict of (len(idx),) arrays) of the samples ``idx`` (see ``start_chunk``)."""
@@ -275,7 +259,7 @@ class Sweep:
             "params": h(dataclasses.asdict(self.params)),
             "options": h({**self.options, "remat": self._remat, "solver_grad": self._solver_grad,
                           "frozen_s": self._frozen_s, "unroll": self._unroll, "ideal": self.ideal,
-                          **({"sensitivities": True} if self.sensitivities else {}),
+                          **({"forward": list(self.forward)} if self.forward else {}),
                           **({"task": self.task.name} if self.task.name != "task1" else {})}),
             "sampling": h({"ticks_per_sample": self.ticks, "n_trace": self.n_trace}),
             "chunk": str(self.chunk),
