@@ -9,14 +9,14 @@ JAX and MuJoCo MJX. The modules, one concept each:
 - ``sim``: the closed-loop rollout (one ``lax.scan``), health flags, the C oracle
 - ``implicit``: the implicitly differentiated contact solver
 - ``tasks``: the seed's Task 1 and Task 2, and the eqs. (6)-(7) study
-- ``sweeps``, ``tuning``: batch studies and gradient tuning
+- ``sweeps``, ``objective``, ``tuning``: batch studies, the tuning objective, gradient tuning
 - ``jobs``: each ``aerobull`` command as one library call; ``cli``: the command line
 
 ``aerobull_jax.reproduce(out)`` is the main job (``jobs.reproduce.reproduce``). The
 package imports nothing heavy until it is used, so ``aerobull --help`` stays fast.
 """
 
-__version__ = "0.4.0"
+__version__ = "0.5.0"
 
 
 def __getattr__(name):

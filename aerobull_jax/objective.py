@@ -38,7 +38,7 @@ sample that flips or goes non-finite scores ``failure_penalty``, a constant
 above any sample that does not fail can score (the sum of every term's bound,
 plus 1: about 104 at the defaults, where a good run scores under 1), so gains
 that flip a sample always score worse than gains that flip none; its
-gradient is 0, never NaN (``jnp.where`` on the tangents). A sample with a
+gradient is 0, never NaN (a where() drops its tangent; a product with 0 would keep a NaN). A sample with a
 physics step whose implicit solver derivative did not converge keeps its
 value but adds no gradient (``implicit.solve``); those steps, and the steps
 whose active set changed, are counted and reported.

@@ -82,6 +82,8 @@ class Tuner:
         self.sample_hz = sample_hz
         self.solver_grad = solver_grad
         rev = mode == "rev"
+        if weights != Weights() and not rev:
+            raise ValueError("forward mode differentiates the objective at its default weights (sweeps.derivative)")
         # Only reverse mode through the unrolled solver needs the one-iteration physics.
         self.iterations = 1 if rev and solver_grad == "unrolled" else None
         if rev:
@@ -124,8 +126,6 @@ class Tuner:
             return batch
 
         self.penalty = failure_penalty(params, weights)
-        if weights != Weights() and not rev:
-            raise ValueError("forward mode differentiates the objective at its default weights (sweeps.derivative)")
         # one program for the objective and its aux (metrics, traces): the loss is its first output
         self._aux = jax.jit(make_batch(plain))
         if rev:
@@ -180,7 +180,8 @@ class Tuner:
         if self.mode == "rev":
             return self._rev(theta, *self.args)
         mx, pp, d0, env = self.args
-        return self.sweep.call((mx, _with_gains(pp, theta), d0, env, self._dirs))
+        # placed as the program's other inputs are (a compiled program takes no other placement)
+        return self.sweep.call((mx, self.sweep._shard(_with_gains(pp, theta), 0), d0, env, self._dirs))
 
     def value_and_grad(self, theta):
         """(loss, gradient (2,) in log-gain space, aux dict)."""
@@ -195,7 +196,7 @@ class Tuner:
         total = np.where(failed, self.penalty, out["objective"]["total"])
         dead = failed | (metrics["solver_unconverged"] > 0)
         g = np.where(dead[:, None], 0.0, out["d_objective"]).mean(axis=0)
-        loss = float(np.mean(total, dtype=np.float32))
+        loss = float(np.mean(total))
         aux = {"loss": loss, "terms": out["objective"], "failed": failed, "ok": ~failed, "metrics": metrics,
                "unconverged": metrics["solver_unconverged"], "active_changes": metrics["solver_active_changes"]}
         return loss, np.asarray(g), aux

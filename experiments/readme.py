@@ -400,7 +400,18 @@ def sensitivities():
             f"{1e3 * med('d_l_star_m_d_mu', lo):+.1f} mm below (medians; measured, not explained here).")
 
 
-BLOCKS = {"bench_inputs": results("bench_inputs_cpu2.txt"), "axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
+def sensitivity_check():
+    s = _load("experiments/results/sensitivity_check.json")
+    worst = max(s["checks"], key=lambda c: abs(c["ad"] - c["fd"]) / max(abs(c["fd"]), s["floor"][c["param"]]))
+    return (f"`python experiments/sensitivity_check.py` (measured at commit {s['commit']}, {s['machine']}, "
+            f"{s['wall_s']:.0f} s): {s['count'] - s['failed']} of {s['count']} derivatives "
+            f"({len(s['points'])} points x {', '.join(s['params'])} x 3 metrics, {s['duration_s']:.0f} s runs, "
+            f"{s['flipped']} flipped) within 2% of central differences or of the floor; the worst is "
+            f"{100 * s['worst_rel_err']:.2f}% (d {worst['metric']} / d {worst['param']} at {tuple(worst['point'])}: "
+            f"{worst['ad']:.4g} against {worst['fd']:.4g}).")
+
+
+BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench_inputs_cpu2.txt"), "axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
           "bench_cli": results("bench_cli_cpu2.txt"), "identify_peer": results_md("identify_peer.md"),

@@ -73,3 +73,18 @@ def test_the_smoothed_metrics_are_the_sampled_ones(checked):
     _, ad, _, _ = checked
     for m in ("l_star_m", "l_at_alpha90_m"):
         np.testing.assert_allclose(ad[f"smooth_{m}"], ad[m], atol=2e-3, err_msg=m)
+
+
+def test_a_sweep_like_the_program_refuses_what_it_cannot_run(fwd_tuner):
+    sw = fwd_tuner.sweep
+    two = _spec([dict(mu=0.5, com_offset_x=0.0, com_offset_y=0.0)] * 2)
+    with pytest.raises(ValueError, match="along 2 directions, not 3"):
+        sw.like(two, forward=sweeps.SENS_PARAMS)
+    with pytest.raises(ValueError, match="distinct names"):
+        sw.like(two, forward=("mu", "mu"))
+    with pytest.raises(ValueError, match="as long as this sweep's"):
+        sw.like(sweeps.SweepSpec(table={"mu": [0.3, 0.4]}, duration=10.0))
+    with pytest.raises(ValueError, match="does not act in task1"):
+        sw.like(sweeps.SweepSpec(table={"f_arm": [1.0, 2.0]}, duration=13.0))
+    # nothing of the refused ones is kept: the program still runs the tuner's own directions
+    assert sw.forward == sweeps.GAINS

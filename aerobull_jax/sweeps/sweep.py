@@ -34,6 +34,17 @@ def take(tree, tree_axes, i):
     return jax.tree.map(lambda a, x: x if a is None else x[i], tree_axes, tree, is_leaf=lambda a: a is None)
 
 
+def _check_spec(spec: SweepSpec, task, ideal: bool):
+    if ideal:
+        if "motor_tau" in spec.varied:
+            raise ValueError("motor_tau cannot be swept on the ideal vehicle (its rotors have no lag)")
+        if "sensor_noise" in spec.varied:
+            raise ValueError("sensor_noise cannot be swept on the ideal vehicle (it measures exactly)")
+    idle = [k for k in spec.varied if not axes.get(k).acts_in(task.name)]
+    if idle:
+        raise ValueError(f"{idle[0]} does not act in {task.name} (it acts in {', '.join(axes.AXES[idle[0]].tasks)})")
+
+
 @dataclasses.dataclass
 class SweepResult:
     table: dict  # name -> (n,) parameters and metrics
@@ -63,19 +74,13 @@ class Sweep:
         task = derivative._task1().TASK if task is None else task
         if ideal:
             params = params.ideal()
-            if "motor_tau" in spec.varied:
-                raise ValueError("motor_tau cannot be swept on the ideal vehicle (its rotors have no lag)")
-            if "sensor_noise" in spec.varied:
-                raise ValueError("sensor_noise cannot be swept on the ideal vehicle (it measures exactly)")
         forward = derivative.check_names(derivative.SENS_PARAMS if sensitivities else forward)
         # derivatives pass the contact solver by its implicit derivative unless told otherwise;
         # a rollout that is not differentiated runs plain mjx.step (the same primal, less work)
         solver_grad = ("implicit" if forward else "unrolled") if solver_grad is None else solver_grad
         if forward and task.name != "task1":
             raise ValueError("sensitivities are Task 1's (l*, l at 89 deg, the over-displacement)")
-        idle = [k for k in spec.varied if not axes.get(k).acts_in(task.name)]
-        if idle:
-            raise ValueError(f"{idle[0]} does not act in {task.name} (it acts in {', '.join(axes.AXES[idle[0]].tasks)})")
+        _check_spec(spec, task, ideal)
         sample_hz = task.sample_hz if sample_hz is None else sample_hz
         self.task, self.ideal = task, bool(ideal)
         self.spec, self.params = spec, params
@@ -135,8 +140,9 @@ class Sweep:
         else:
             self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0, 0)))
         self.mesh = Mesh(np.array(self.devices), ("batch",))
-        self.compile_s = None
-        self._compiled = None
+        # the compiled program and its compile time, shared with every sweep ``like`` this one
+        self._program = {"compiled": None, "compile_s": None}
+        self._compiled_here = False
 
     def _draw(self, spec: SweepSpec) -> dict:
         # every quantity that acts in the task; one the spec leaves alone takes the task's own value
@@ -153,12 +159,13 @@ class Sweep:
         forward = self.forward if forward is None else derivative.check_names(forward)
         if len(forward) != len(self.forward):
             raise ValueError(f"the program differentiates along {len(self.forward)} directions, not {len(forward)}")
+        _check_spec(spec, self.task, self.ideal)
         samples = self._draw(spec)
         duration = self.task.duration(self.cfg, samples) if spec.duration is None else spec.duration
         if sim.sampling(self.params, duration, self.sample_hz) != (self.ticks, self.n_trace):
             raise ValueError("the spec must run as long as this sweep's")
         other = copy.copy(self)
-        other.spec, other.forward, other.kept_chunks = spec, forward, 0
+        other.spec, other.forward, other.kept_chunks, other._compiled_here = spec, forward, 0, False
         other.samples = samples
         other.sensitivities = any(q in derivative.SENS_PARAMS for q in forward)
         other.metric_names = self.task.columns + ((*derivative.sens_columns(forward), *derivative.smooth_columns())
@@ -183,7 +190,7 @@ class Sweep:
                             fold=not self.task.common_noise)
 
     def inputs(self, idx):
-        """(batched model, policy parameters, start data, environment[, model tangents]) of the
+        """(batched model, policy parameters, start data, environment[, ``derivative.Directions``]) of the
         samples ``idx``, sharded over the sweep's devices: the compiled program's arguments."""
         values = self.values(idx)
         n = len(idx)
@@ -224,12 +231,22 @@ class Sweep:
     def call(self, args, t0=None):
         """The compiled program on ``args`` (``inputs``' tuple), compiled at its first call;
         outputs in flight."""
-        if self._compiled is None:
+        prog = self._program
+        if prog["compiled"] is None:
             t0 = time.perf_counter() if t0 is None else t0
             # the first chunk's inputs compile model_fields' program too: counted as compile, not run
-            self._compiled = self._fn.lower(*args).compile()
-            self.compile_s = time.perf_counter() - t0
-        return self._compiled(*args)
+            prog["compiled"] = self._fn.lower(*args).compile()
+            prog["compile_s"] = time.perf_counter() - t0
+            self._compiled_here = True
+        return prog["compiled"](*args)
+
+    @property
+    def compile_s(self) -> float | None:
+        """Seconds this sweep spent compiling its program (with its first inputs): None before
+        its first chunk, 0.0 where another sweep ``like`` it had compiled the program."""
+        if self._compiled_here or self._program["compile_s"] is None:
+            return self._program["compile_s"]
+        return 0.0
 
     def finish_chunk(self, started) -> dict:
         """Wait for a chunk of ``start_chunk``: its metrics, dict of (len(idx),) arrays."""
