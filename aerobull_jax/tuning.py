@@ -44,7 +44,7 @@ from aerobull_jax.params import Params
 from aerobull_jax.tasks import task1
 
 MODES = ("fwd", "rev")
-GAINS = ("k_alpha", "k_alpha_i")
+GAINS = derivative.GAINS
 
 
 def theta_of(k_alpha: float, k_alpha_i: float):

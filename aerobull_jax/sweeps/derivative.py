@@ -103,8 +103,6 @@ def directions(sweep, values: dict, n: int, names: tuple) -> Directions:
         mhi, _ = inputs.model(sweep.base, sweep.params, {**values, q: hi}, n, sweep.ideal)
         for f in sweep.fields:
             ga, gb = (np.asarray(model_fields.get_field(m, f), np.float64) for m in (mlo, mhi))
-            if ga.ndim == base[f].ndim:  # a field shared by every sample: no tangent
-                continue
             cols[f][:, b] = (gb - ga) / (hi - lo).reshape((-1,) + (1,) * (ga.ndim - 1))
     return Directions({f: jp.asarray(c, dtype=float) for f, c in cols.items()}, jp.asarray(log_gains, dtype=float))
 

@@ -107,11 +107,7 @@ class Sweep:
         self.samples = self._draw(spec)
         #: every model field a study can vary, batched whatever this spec varies (one program)
         self.fields = list(model_fields.FIELDS)
-        self.forward = forward
-        self.sensitivities = any(q in derivative.SENS_PARAMS for q in forward)
-        #: the table's metric columns: the task's, and the sensitivities if asked
-        self.metric_names = task.columns + ((*derivative.sens_columns(forward), *derivative.smooth_columns())
-                                            if self.sensitivities else ())
+        self._set_forward(forward)
         self.cfg = task.config()
         duration = task.duration(self.cfg, self.samples) if spec.duration is None else spec.duration
         self.ticks, self.n_trace = sim.sampling(params, duration, sample_hz)
@@ -165,12 +161,16 @@ class Sweep:
         if sim.sampling(self.params, duration, self.sample_hz) != (self.ticks, self.n_trace):
             raise ValueError("the spec must run as long as this sweep's")
         other = copy.copy(self)
-        other.spec, other.forward, other.kept_chunks, other._compiled_here = spec, forward, 0, False
-        other.samples = samples
-        other.sensitivities = any(q in derivative.SENS_PARAMS for q in forward)
-        other.metric_names = self.task.columns + ((*derivative.sens_columns(forward), *derivative.smooth_columns())
-                                                  if other.sensitivities else ())
+        other.spec, other.samples, other.kept_chunks, other._compiled_here = spec, samples, 0, False
+        other._set_forward(forward)
         return other
+
+    def _set_forward(self, forward: tuple):
+        self.forward = forward
+        self.sensitivities = any(q in derivative.SENS_PARAMS for q in forward)
+        #: the table's metric columns: the task's, and the sensitivities if asked
+        self.metric_names = self.task.columns + ((*derivative.sens_columns(forward), *derivative.smooth_columns())
+                                                 if self.sensitivities else ())
 
     # ------------------------------------------------------------------ a chunk's inputs
     def nominal_pp(self):
