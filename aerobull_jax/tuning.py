@@ -21,9 +21,9 @@ Gradients (``mode``), and how they pass the constraint solver (``solver_grad``):
 Reverse mode runs the first ``Task1Config.t_sd_earliest`` seconds (approach and
 press, before eq. (5) can act) in a scan of their own with the gains under
 ``stop_gradient``: the same derivative, with no tape kept there. Forward mode carries
-the gains' tangents from the start (they stay zero until eq. (5) acts): one scan body
-to compile, shared with the sensitivities, where a second would cost more compile than
-the zero tangents cost to run.
+the gains' tangents from the start (they stay zero until eq. (5) acts), because it is the
+sensitivities' program, whose model tangents act from the first tick: one program, compiled
+once for both, at the price of the zero tangents' run time.
 """
 
 from __future__ import annotations
