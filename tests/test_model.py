@@ -86,8 +86,9 @@ def test_hover_thrust_balances_weight_in_c(built, params):
 def test_hover_thrust_balances_weight_in_mjx(built, params):
     thrust, d_c = _hover_qacc_c(built, params)
     dx = mjx.make_data(built.mjx_model)
-    dx = dx.replace(ctrl=jp.asarray(d_c.ctrl, dtype=jp.float32), act=jp.asarray(d_c.act, dtype=jp.float32),
-                    qpos=jp.asarray(d_c.qpos, dtype=jp.float32))
+    # placed as make_data's arrays are: an uncommitted input would lower (and compile) another program
+    put = lambda x: jax.device_put(np.asarray(x, np.float32), dx.qpos.sharding)  # noqa: E731
+    dx = dx.replace(ctrl=put(d_c.ctrl), act=put(d_c.act), qpos=put(d_c.qpos))
     dx = _forward(built.mjx_model, dx)
     np.testing.assert_allclose(np.asarray(dx.qacc)[:6], 0.0, atol=5e-3)
     np.testing.assert_allclose(np.asarray(dx.qacc), d_c.qacc, atol=5e-3)

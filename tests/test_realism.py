@@ -34,12 +34,15 @@ def _step_response(engine, built):
         return np.array(out)
     d = mjx.make_data(built.mjx_model)
     d = d.replace(act=jp.full_like(d.act, 2.0), ctrl=d.ctrl.at[a].set(6.0))
-    step = jax.jit(lambda d: mjx.forward(built.mjx_model, mjx.step(built.mjx_model, d)))
+    # the suite's one jitted mjx.step (the model an argument, not a constant folded into the
+    # program): a step reports the force of the state it starts from, so step k + 1 reports
+    # what C's mj_forward reports after step k
+    step = jax.jit(mjx.step)
     out = []
-    for _ in range(n):
-        d = step(d)
+    for _ in range(n + 1):
+        d = step(built.mjx_model, d)
         out.append(float(d.actuator_force[a]))
-    return np.array(out)
+    return np.array(out[1:])
 
 
 @pytest.mark.parametrize("engine", ["mjx", "c"])

@@ -90,10 +90,10 @@ def test_gains_stay_positive_by_parameterization():
 
 
 SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)  # conftest.FORWARD_SPEC
-#: another point than the default gains (0.05, 0.085), in (k_alpha, k_alpha_i), where the FD
-#: check runs on this module's training batch (the default gains' check is the tuning job's own,
-#: on its draw). Not (0.03, 0.1): there the plate runs 11 mm past L, the tilt saturates, and the
-#: pathwise gradient is off (README).
+#: another point than the default gains (0.05, 0.085), in (k_alpha, k_alpha_i), where the tuning
+#: job starts and checks its gradient against FD, on its own draw (the default gains' check is the
+#: committed figures/tune run's). Not (0.03, 0.1): there the plate runs 11 mm past L, the tilt
+#: saturates, and the pathwise gradient is off (README).
 POINT = (0.1, 0.07)
 #: h in log-gain: at (0.1, 0.07) the difference's truncation error is 1.6% at h = 1e-2 and
 #: 0.03% at 2e-3, and float32 rounding of the objective reaches 0.1% only below 1e-3
@@ -108,36 +108,40 @@ def tuner(fwd_tuner):
 
 
 @pytest.fixture(scope="module")
-def fd_check(tuner):
-    return tuner.fd_check(tuning.theta_of(*POINT), h=FD_H)
-
-
-@pytest.fixture(scope="module")
 def tuned(tuner, tmp_path_factory):
     """The job behind ``aerobull tune``, on this module's compiled tuner (same shapes: 2
-    samples, 13 s, friction): its own training draw, one adam step, its FD check of the
-    gradient at the default gains, the held-out runs and the figures."""
+    samples, 13 s, friction), started at POINT: its own training draw, one adam step, its FD
+    check of the gradient at POINT, one timed pair, the held-out runs and the figures."""
     from aerobull_jax.jobs import tune as job
 
     out = tmp_path_factory.mktemp("tune") / "tune"
     steps = []
-    cfg = job.TuneConfig(samples=2, eval_samples=2, steps=1, duration=13.0, fd_h=FD_H)
+    cfg = job.TuneConfig(samples=2, eval_samples=2, steps=1, duration=13.0, fd_h=FD_H, init=POINT,
+                         timing_repeats=1)
     s = job.run(str(out), cfg, progress=lambda step, *a: steps.append(step), tuner=tuner)
     return cfg, s, steps, out
 
 
-def test_gradient_matches_finite_differences(fd_check, tuned):
-    _, s, _, _ = tuned
-    for c in (fd_check, s["grad_fd"]):
-        assert c["h"] == FD_H and np.all(np.isfinite(c["grad"])), c
-        assert abs(c["grad_fd"][1]) > 1e-3, c  # the integral gain shapes the settling at every point
-        assert c["rel_err"] <= 0.01, c  # the README claims 1%
+@pytest.fixture(scope="module")
+def own(tuner):
+    """The tuner on the tuning job's own training draw (TuneConfig's ranges and seed, 2
+    samples): the samples its FD check ran on."""
+    return tuner.on(sweeps.SweepSpec(ranges={"mu": (0.2, 0.8)}, samples=2, duration=13.0))
 
 
-def test_a_step_against_the_gradient_descends(tuner, fd_check):
-    theta, g = np.asarray(tuning.theta_of(*POINT)), np.asarray(fd_check["grad"])
+def test_gradient_matches_finite_differences(tuned):
+    # the job's check at POINT, on its own draw (the default gains' check is the committed
+    # figures/tune run's, on its 16 samples: README)
+    c = tuned[1]["grad_fd"]
+    assert c["h"] == FD_H and np.all(np.isfinite(c["grad"])), c
+    assert abs(c["grad_fd"][1]) > 1e-3, c  # the integral gain shapes the settling at every point
+    assert c["rel_err"] <= 0.01, c  # the README claims 1%
+
+
+def test_a_step_against_the_gradient_descends(own, tuned):
+    theta, g = np.asarray(tuning.theta_of(*POINT)), np.asarray(tuned[1]["grad_fd"]["grad"])
     eta = 0.05
-    drop = tuner.loss(theta) - tuner.loss(theta - eta * g / np.linalg.norm(g))
+    drop = own.loss(theta) - own.loss(theta - eta * g / np.linalg.norm(g))
     # first order: the loss falls by eta |g|; at least half of that, and a margin over noise
     assert drop >= 0.5 * eta * np.linalg.norm(g) > 1e-3
 
@@ -146,7 +150,6 @@ def test_a_nonfinite_sample_scores_the_penalty_with_a_finite_gradient(tuner):
     # sample 1's push set-point is NaN: its first press tick goes non-finite and the run freezes
     # at its last finite state; its loss must be the penalty, and no NaN may reach the gradient
     theta = tuning.theta_of(*POINT)
-    clean = tuner.evaluate(theta)
     mx, pp, d0, env = tuner.args
     bad = dataclasses.replace(pp.cfg, f_push=pp.cfg.f_push.at[1].set(jp.nan))
     tuner.args = (mx, pp.replace(cfg=bad), d0, env)
@@ -157,7 +160,11 @@ def test_a_nonfinite_sample_scores_the_penalty_with_a_finite_gradient(tuner):
     assert aux["metrics"]["nonfinite"].tolist() == [False, True]
     assert aux["failed"].tolist() == [False, True]
     assert np.all(np.isfinite(g)) and np.isfinite(loss)
-    assert loss == pytest.approx(0.5 * (float(clean["terms"]["total"][0]) + tuner.penalty), rel=1e-6)
+    # sample 0 keeps its own objective (a flag stays put: tests/test_sweeps.py), sample 1 scores
+    # the penalty
+    total0 = float(aux["terms"]["total"][0])
+    assert np.isfinite(total0) and total0 < 0.1 * tuner.penalty
+    assert loss == pytest.approx(0.5 * (total0 + tuner.penalty), rel=1e-6)
 
 
 def test_gains_that_flip_a_sample_score_worse_than_gains_that_flip_none(tuner):
@@ -190,7 +197,7 @@ def test_tune_cli_rejects_bad_input(argv, msg, capsys):
     assert msg in err and len(err.splitlines()) == 1
 
 
-def test_tune_job_writes_its_summary_and_figures(tuner, tuned):
+def test_tune_job_writes_its_summary_and_figures(tuner, tuned, own):
     from aerobull_jax.jobs import tune as job
 
     cfg, s, steps, out = tuned
@@ -208,7 +215,6 @@ def test_tune_job_writes_its_summary_and_figures(tuner, tuned):
     assert len(s["history"]["loss"]) == 2 and s["grad_eval_s"] > 0
     # its first loss is the objective of its own draw, not of the tuner's training samples
     theta = tuning.theta_of(*cfg.init)
-    own = tuner.on(sweeps.SweepSpec(ranges={"mu": (0.2, 0.8)}, samples=2, duration=13.0))
     # (the gradient's program against the objective's: the same physics, other float rounding)
     assert s["initial_loss"] == pytest.approx(own.loss(theta), rel=1e-4)
     assert s["initial_loss"] != pytest.approx(tuner.loss(theta), rel=1e-3)

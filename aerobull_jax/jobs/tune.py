@@ -32,11 +32,13 @@ class TuneConfig:
     l_rate: float | None = None  # m/s, plate speed limit (default Params.l_rate)
     x64: bool = False  # the dtype actually used is the process's (jax_enable_x64)
     ideal: bool = False  # the idealized vehicle (Params.ideal(), exact sensing, a load cell)
+    timing_repeats: int = 2  # (objective, gradient) pairs timed for grad_eval_s (each costs one of both)
 
     def check(self):
         checks.samples(self.samples)
         checks.samples(self.eval_samples, "--eval-samples")
         checks.count("--steps", self.steps, lo=0)
+        checks.count("timing_repeats", self.timing_repeats, lo=1)
         if self.steps > 100000:
             raise ValueError(f"--steps must be at most 100000 (each is a gradient of the whole batch), got {self.steps}")
         checks.positive("--lr", self.lr)
@@ -111,7 +113,7 @@ def run(out: str = "figures/tune", cfg: TuneConfig = TuneConfig(), progress=None
     theta1 = res["theta_best"]
     common.log("checking the gradient against central finite differences...")
     fd = tuner.fd_check(theta0, h=cfg.fd_h, grad=grad0)
-    timing = tuning.time_gradient(tuner, theta0, repeats=2, warm=False)  # both ran already
+    timing = tuning.time_gradient(tuner, theta0, repeats=cfg.timing_repeats, warm=False)  # both ran already
     initial, tuned = tuning.gains_of(theta0), tuning.gains_of(theta1)
     common.log(f"evaluating on {cfg.eval_samples} held-out samples...")
     # the held-out samples and the figure's runs reuse the objective's compiled program
