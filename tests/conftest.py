@@ -29,9 +29,10 @@ from aerobull_jax import model  # noqa: E402
 from aerobull_jax.params import Params  # noqa: E402
 
 
-#: files that run the same compiled program (a one-sample, 6 s sweep) share a group: on one
-#: worker, one after another, the first compiles it and the others load it from the cache
-SHARED_GROUPS = {"test_cli": "sweep_1x6s", "test_resume": "sweep_1x6s", "test_readme": "sweep_1x6s",
+#: files that run the same compiled program (chunks of one sample of 12 s, on one device) share a
+#: group: on one worker, one after another, the first compiles it and the others load it from the
+#: cache (tests/test_sweeps.py's runs alone are that program too; its group starts later and loads it)
+SHARED_GROUPS = {"test_cli": "sweep_1x12s", "test_resume": "sweep_1x12s", "test_readme": "sweep_1x12s",
                  # the forward-mode program (``fwd_tuner``): the tuner's gradient and the sensitivities
                  "test_tuning": "forward", "test_sensitivities": "forward"}
 
@@ -39,7 +40,7 @@ SHARED_GROUPS = {"test_cli": "sweep_1x6s", "test_resume": "sweep_1x6s", "test_re
 #: the longest groups first (about 135, 70, 45, 45, 35 and 30 s on one core of a 2-core
 #: machine): xdist hands groups out in this order, one to each worker as it frees up, so
 #: the short files fill in at the end (longest-first packing)
-LONGEST_FIRST = ("forward", "test_identify", "sweep_1x6s", "test_sweeps", "test_task2", "test_implicit", "test_task1")
+LONGEST_FIRST = ("forward", "test_identify", "sweep_1x12s", "test_sweeps", "test_task2", "test_implicit", "test_task1")
 
 
 def _group(item):

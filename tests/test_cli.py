@@ -71,9 +71,10 @@ def test_task1_short_run_on_the_c_engine(tmp_path):
 
 
 def test_sweep_small_run_writes_its_files_and_resumes(tmp_path, capsys):
-    # a chunk past the samples is capped. One sample of 6 s: the program of tests/test_resume.py
-    # and of the README's example (their xdist group), compiled once for the three of them
-    argv = ["sweep", "--mu", "0.3:0.9", "--samples", "1", "--chunk", "4096", "--duration", "6",
+    # a chunk past the samples is capped. One sample of 12 s: the program of tests/test_resume.py,
+    # of the README's example (their xdist group) and of tests/test_sweeps.py's runs alone,
+    # compiled once for all of them
+    argv = ["sweep", "--mu", "0.3:0.9", "--samples", "1", "--chunk", "4096", "--duration", "12",
             "--out", str(tmp_path)]
     assert cli.main(argv) == 0
     err = capsys.readouterr().err

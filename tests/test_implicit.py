@@ -24,8 +24,10 @@ def pressing(built, task1_default):
     cmd = types.SimpleNamespace(thrust=jp.asarray(tr["thrust"][i]), alpha=jp.asarray(tr["alpha_ref"][i]),
                                 l=jp.asarray(tr["l_ref"][i]))
     ctrl = task1.ctrl_vector(built.idx, built.mj_model.nu, cmd, jp.asarray(tr["tau_arm"][i]))
-    d = mjx.make_data(built.mjx_model).replace(qpos=jp.asarray(tr["qpos"][i]), ctrl=ctrl)
-    return d
+    d = mjx.make_data(built.mjx_model)
+    # every leaf placed as make_data's are: jit(mjx.step) on it is then the program that
+    # tests/test_realism.py compiles (an uncommitted leaf would lower another one)
+    return jax.device_put(d.replace(qpos=jp.asarray(tr["qpos"][i]), ctrl=ctrl), d.qpos.sharding)
 
 
 def _qvel_after(step, mx, d):

@@ -13,7 +13,8 @@ import pytest
 from aerobull_jax import sweeps
 from aerobull_jax.params import Params
 
-ARGS = ["sweep", "--mu", "0.3:0.9", "--samples", "6", "--chunk", "1", "--duration", "6"]
+#: chunks of one sample of 12 s: the program of tests/test_cli.py and tests/test_sweeps.py (conftest)
+ARGS = ["sweep", "--mu", "0.3:0.9", "--samples", "6", "--chunk", "1", "--duration", "12"]
 
 
 def _sweep(out, *extra, wait=True):
@@ -101,12 +102,12 @@ def reference(reference_dir):
 
 def test_resume_refuses_chunks_of_another_sweep(reference_dir):
     # the chunks of the reference run (ARGS); every refusal comes before anything is compiled
-    spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=6, duration=6.0)
+    spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=6, duration=12.0)
     assert len(sweeps.Sweep(spec, chunk=1).check_resume(str(reference_dir))) == 6  # the same sweep
     with pytest.raises(sweeps.StaleChunks, match="differs in: params"):
         sweeps.Sweep(spec, Params(l_rate=0.05), chunk=1).check_resume(str(reference_dir))
     with pytest.raises(sweeps.StaleChunks, match="differs in: spec"):
-        sweeps.Sweep(sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=6, duration=6.0, seed=1),
+        sweeps.Sweep(sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=6, duration=12.0, seed=1),
                      chunk=1).check_resume(str(reference_dir))
     with pytest.raises(sweeps.StaleChunks, match="options"):
         sweeps.Sweep(spec, chunk=1, iterations=5).check_resume(str(reference_dir))

@@ -31,7 +31,8 @@ def sweep4():
 
 @pytest.fixture(scope="module")
 def alone(tmp_path_factory):
-    """Each sample alone: chunks of one sample on one device, kept on disk."""
+    """Each sample alone: chunks of one sample on one device, kept on disk (the program of the
+    CLI, resume and README tests: conftest.SHARED_GROUPS)."""
     out = tmp_path_factory.mktemp("alone")
     sw = sweeps.Sweep(SPEC, P, chunk=1, devices=jax.devices()[:1])
     return sw, sw.run(str(out)), out
