@@ -286,7 +286,10 @@ def batched_model(built: model_mod.Built, params: Params, values: dict, n: int):
         km = mjx.put_model(kin)
         parts = [_fields(km, lay, {c: jp.asarray(v[i * block:(i + 1) * block]) for c, v in padded.items()})
                  for i in range(k)]
-        out = {f: (parts[0][f] if k == 1 else jp.concatenate([p[f] for p in parts]))[:n] for f in parts[0]}
+        # joined and cut on the host: eager jnp ops compile a kernel for each field's shape (100 of
+        # them, 4 s in a fresh process); the device copy back compiles nothing
+        out = {f: jax.device_put((np.asarray(parts[0][f]) if k == 1 else
+                                  np.concatenate([np.asarray(p[f]) for p in parts]))[:n]) for f in parts[0]}
         out["pair_friction"] = jp.asarray(_friction(built.mj_model, q), dtype=mx.pair_friction.dtype)
     top = {k: v for k, v in out.items() if not k.startswith("stat.")}
     stat = mx.stat.replace(**{k[5:]: v for k, v in out.items() if k.startswith("stat.")})

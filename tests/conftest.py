@@ -34,13 +34,17 @@ from aerobull_jax.params import Params  # noqa: E402
 #: cache (tests/test_sweeps.py's runs alone are that program too; its group starts later and loads it)
 SHARED_GROUPS = {"test_cli": "sweep_1x12s", "test_resume": "sweep_1x12s", "test_readme": "sweep_1x12s",
                  # the forward-mode program (``fwd_tuner``): the tuner's gradient and the sensitivities
-                 "test_tuning": "forward", "test_sensitivities": "forward"}
+                 "test_tuning": "forward", "test_sensitivities": "forward",
+                 # jit(mjx.step) on make_data's placement with the model as an argument, and the default
+                 # Task 1 rollout (conftest's task1_default; test_tuning's worker compiles it first)
+                 "test_realism": "task1_physics", "test_implicit": "task1_physics", "test_task1": "task1_physics",
+                 "test_model": "task1_physics"}
 
 
-#: the longest groups first (about 135, 70, 45, 45, 35 and 30 s on one core of a 2-core
-#: machine): xdist hands groups out in this order, one to each worker as it frees up, so
+#: the longest groups first (about 290, 220, 140, 115, 80 and 80 s of a worker on the 2-core
+#: machine, 4d01626): xdist hands groups out in this order, one to each worker as it frees up, so
 #: the short files fill in at the end (longest-first packing)
-LONGEST_FIRST = ("forward", "test_identify", "sweep_1x12s", "test_sweeps", "test_task2", "test_implicit", "test_task1")
+LONGEST_FIRST = ("forward", "sweep_1x12s", "task1_physics", "test_task2", "test_identify", "test_sweeps")
 
 
 def _group(item):

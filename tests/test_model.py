@@ -47,7 +47,14 @@ def test_masses(built, params):
 
 
 #: one jitted forward for the module's tests (the same shapes: one compile)
-_forward = jax.jit(mjx.forward)
+#: the suite's one jitted mjx.step (tests/test_realism.py, tests/test_implicit.py; conftest's
+#: task1_physics group): a step's data hold what mj_forward computes at the state it starts from
+#: (qacc, the contacts), then the integrated state
+_step = jax.jit(mjx.step)
+
+
+def _forward(mx, d):
+    return _step(mx, d)
 
 
 def test_loads_in_mjx(built):

@@ -1,6 +1,7 @@
 """Resume that cannot lie: a sweep killed mid-run (SIGKILL, then an interrupt) resumes to
 exactly the table of an uninterrupted run, and chunks of another sweep are refused."""
 
+import json
 import os
 import signal
 import subprocess
@@ -80,9 +81,11 @@ def test_sigkill_then_interrupt_then_resume_equals_an_uninterrupted_run(referenc
     assert "interrupted" in last and "chunk(s) are kept" in last
     n = int(last.split("interrupted; ")[1].split(" finished")[0])
     assert n == len([f for f in os.listdir(tmp_path / "chunks") if f.startswith("chunk_")]) == len(kept) + 1
-    # and resume to the end in a fresh process: bit for bit the uninterrupted run
+    # and resume to the end in a fresh process: bit for bit the uninterrupted run, on the program
+    # that the uninterrupted run traced and stored (programs.py), loaded without tracing
     _sweep(tmp_path, "--resume")
     _same(_table(tmp_path), reference)
+    assert json.loads((tmp_path / "summary.json").read_text())["program"] == "stored"
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ import jax.numpy as jp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from aerobull_jax import axes, model_fields, sim
+from aerobull_jax import axes, model_fields, programs, sim
 from aerobull_jax import model as model_mod
 from aerobull_jax._mjx import mjx
 from aerobull_jax.params import Params
@@ -137,7 +137,7 @@ class Sweep:
             self._fn = jax.jit(jax.vmap(one, in_axes=(self.mx_axes, 0, 0, 0)))
         self.mesh = Mesh(np.array(self.devices), ("batch",))
         # the compiled program and its compile time, shared with every sweep ``like`` this one
-        self._program = {"compiled": None, "compile_s": None}
+        self._program = {"compiled": None, "compile_s": None, "source": None}
         self._compiled_here = False
 
     def _draw(self, spec: SweepSpec) -> dict:
@@ -234,11 +234,22 @@ class Sweep:
         prog = self._program
         if prog["compiled"] is None:
             t0 = time.perf_counter() if t0 is None else t0
-            # the first chunk's inputs compile model_fields' program too: counted as compile, not run
-            prog["compiled"] = self._fn.lower(*args).compile()
+            # the first chunk's inputs compile model_fields' program too: counted as compile, not run;
+            # a program of this shape traced before, here or by another run, is loaded (programs)
+            prog["compiled"], prog["source"] = programs.compile(self._fn, args, self.program_parts())
             prog["compile_s"] = time.perf_counter() - t0
             self._compiled_here = True
         return prog["compiled"](*args)
+
+    def program_parts(self) -> dict:
+        """What the compiled program depends on besides its arguments' shapes: the manifest
+        without the spec and the chunk size (``programs.compile``'s key)."""
+        return {k: v for k, v in self.manifest().items() if k not in ("spec", "chunk")}
+
+    @property
+    def program_source(self) -> str | None:
+        """Where the program came from (``programs.compile``): None before the first chunk."""
+        return self._program["source"]
 
     @property
     def compile_s(self) -> float | None:
@@ -352,6 +363,7 @@ class Sweep:
             "nonfinite_count": int(np.sum(table["nonfinite"])),
             "env_steps_per_s": (ran * self.steps_per_env / run_s) if run_s > 0 else None,
             "steps_per_env": self.steps_per_env, "compile_s": self.compile_s, "run_s": run_s,
+            "program": self.program_source,
             "chunk": self.chunk, "devices": len(self.devices), "platform": self.devices[0].platform,
             "varied_model_fields": self.fields, "fingerprint": self.spec.fingerprint(), "seed": self.spec.seed,
             "task": self.task.name,
