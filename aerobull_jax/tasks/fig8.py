@@ -132,7 +132,9 @@ def statics_study(params: Params = Params(), f_C1s=FIG8_F_C1, l_Cs=FIG8_L_C, T2:
                        t_displace=move(l_com[0.05]), l_C=0.05, f_arm=5.0)
     cases.append(({"kind": "check", "l_C_m": 0.05, "f_C1_set_N": 5.0, "T2_cap_N": None}, cfg))
     ticks, n = sim.sampling(params, cases[0][1].duration, sample_hz)
-    rollout = sim.make_rollout(built, make_policy(built.idx, built.mj_model.nu), n, ticks)
+    # exact sensing in still air (a statics check): the sensing and gust code left out, a smaller
+    # program (about 40% less compile) with the same values as Env.quiet()
+    rollout = sim.make_rollout(built, make_policy(built.idx, built.mj_model.nu), n, ticks, still=True)
     batched = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, None, None, None)))
     pp = jax.tree.map(lambda *a: jp.stack(a), *[PolicyParams(gains, c, arm) for _, c in cases])
     d0 = common.initial_data(built, base.flight, params)
