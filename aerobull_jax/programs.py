@@ -13,8 +13,11 @@ every argument and the arguments' tree structure (a model's static fields with i
 what ``sweeps.resume`` hashes for a resume: every source file of the package and the
 MJCF, the versions of the packages, and the numerics (float64 or not, the XLA flags).
 So a changed program is traced afresh, never served from the store
-(tests/test_programs.py). Every program runs the loaded form, whether it was just traced
-or loaded, so that a run's numbers do not depend on which.
+(tests/test_programs.py). What the key cannot see is code from outside the package that a
+caller passes in (a task of one's own, under a name of the package's): run such a study with
+``--no-compile-cache``. Every exportable program runs its exported form, traced now, loaded,
+or with the store off, so that a run's numbers do not depend on which. Nothing evicts old
+entries (each is a few hundred kB); deleting the folder costs only a trace.
 
 On only where JAX's persistent cache is (``devices.use_compile_cache``; off with
 ``--no-compile-cache``). A file that cannot be read, written or deserialized is traced
@@ -99,13 +102,24 @@ def key(parts: dict, args) -> str:
     return hashlib.sha256(json.dumps(blob, sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
+#: a stored file: this line, the sha256 of the serialized program (hex) and a newline, then it;
+#: a file whose bytes do not match their checksum (truncated, flipped, foreign) is traced afresh
+_MAGIC = b"aerobull-program 1\n"
+
+
 def _load(path: str, leaves):
     from jax import export
 
     try:
         with open(path, "rb") as f:
-            exp = export.deserialize(bytearray(f.read()))
-    except Exception:  # noqa: BLE001 - a missing, truncated or foreign file: trace afresh
+            raw = f.read()
+        if not raw.startswith(_MAGIC):
+            return None
+        digest, blob = raw[len(_MAGIC):len(_MAGIC) + 64], raw[len(_MAGIC) + 65:]
+        if hashlib.sha256(blob).hexdigest().encode() != digest:
+            return None
+        exp = export.deserialize(bytearray(blob))
+    except Exception:  # noqa: BLE001 - a missing or unreadable file: trace afresh
         return None
     want = [(tuple(x.shape), x.dtype) for x in leaves]
     if [(tuple(a.shape), a.dtype) for a in exp.in_avals] != want:
@@ -114,40 +128,67 @@ def _load(path: str, leaves):
 
 
 def _store(path: str, exp) -> bool:
+    tmp = None
     try:
-        blob = exp.serialize()
+        blob = bytes(exp.serialize())
+        blob = _MAGIC + hashlib.sha256(blob).hexdigest().encode() + b"\n" + blob
         os.makedirs(os.path.dirname(path), exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".tmp-")
         with os.fdopen(fd, "wb") as f:
             f.write(blob)
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would keep a shared cache folder's other users out
         os.replace(tmp, path)  # whole or absent: two runs storing at once write the same bytes
         return True
     except Exception:  # noqa: BLE001 - a full disk, a read-only folder, an output JAX cannot serialize
+        if tmp is not None and os.path.exists(tmp):
+            try:
+                os.remove(tmp)  # no partial file left behind
+            except OSError:
+                pass
         return False
+
+
+def _export(fn, leaves, tree):
+    """``fn`` traced and lowered for ``leaves`` (flat), for the platform their devices are on;
+    None where JAX cannot export it (a host callback, a custom call export does not allow)."""
+    from jax import export
+
+    flat = jax.jit(lambda *xs: fn(*jax.tree.unflatten(tree, xs)))
+    specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None)) for x in leaves]
+    devs = getattr(getattr(leaves[0], "sharding", None), "device_set", None) if leaves else None
+    platform = next(iter(devs)).platform if devs else jax.default_backend()
+    try:
+        return export.export(flat, platforms=[platform])(*specs)
+    except Exception:  # noqa: BLE001 - the program itself is fine: it is compiled the plain way
+        return None
 
 
 def compile(fn, args: tuple, parts: dict, store: str | None = None):
     """``fn`` (jitted) compiled for ``args``: (callable of an ``args`` tuple, where it came from).
 
     Where: ``"stored"`` (loaded from the store, not traced), ``"traced"`` (traced now, and
-    stored) or ``"unstored"`` (the store is off, or the arguments have no stable key).
-    ``store`` is the store's folder (default ``folder()``)."""
+    stored) or ``"unstored"`` (the store is off, the arguments have no stable key, or the
+    program cannot be exported). ``store`` is the store's folder (default ``folder()``). An
+    exportable program always runs its exported form, stored or not, so that a run's numbers
+    do not depend on whether the store was on."""
     base = folder() if store is None else store
-    if base is None:
-        compiled = fn.lower(*args).compile()
-        return compiled, "unstored"
-    from jax import export
-
     leaves, tree = jax.tree.flatten(args)
-    try:
-        path = os.path.join(base, key(parts, args) + ".jaxexport")
-    except ValueError:
-        return fn.lower(*args).compile(), "unstored"
-    exp, source = _load(path, leaves), "stored"
+    path = None
+    if base is not None:
+        try:
+            path = os.path.join(base, key(parts, args) + ".jaxexport")
+        except ValueError:
+            path = None
+    exp = _load(path, leaves) if path else None
+    if exp is not None:
+        try:
+            compiled = jax.jit(exp.call).lower(*leaves).compile()
+            return (lambda *a: compiled(*jax.tree.leaves(a))), "stored"
+        except Exception:  # noqa: BLE001 - bytes that deserialize but do not compile: trace afresh
+            exp = None
+    exp = _export(fn, leaves, tree)
     if exp is None:
-        flat = jax.jit(lambda *xs: fn(*jax.tree.unflatten(tree, xs)))
-        specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None)) for x in leaves]
-        exp, source = export.export(flat)(*specs), "traced"
-        _store(path, exp)
+        return fn.lower(*args).compile(), "unstored"
+    source = "traced" if path and _store(path, exp) else "unstored"
     compiled = jax.jit(exp.call).lower(*leaves).compile()
     return (lambda *a: compiled(*jax.tree.leaves(a))), source

@@ -55,20 +55,34 @@ def test_a_program_that_differs_in_what_its_key_names_is_traced_afresh(tmp_path,
     monkeypatch.setattr(programs, "_versions", lambda: {"jax": "0.0"})
     others.append(programs.key(PARTS, ARGS))
     monkeypatch.undo()
+    # the same key draws other noise where threefry is partitionable: the sensor noise and the
+    # gusts are drawn inside the program
+    flag = bool(jax.config.jax_threefry_partitionable)
+    try:
+        jax.config.update("jax_threefry_partitionable", not flag)
+        others.append(programs.key(PARTS, ARGS))
+    finally:
+        jax.config.update("jax_threefry_partitionable", flag)
     assert programs.key(PARTS, ARGS) == base and len({base, *others}) == len(others) + 1
     traces = []
     _, source = programs.compile(_program(traces), ARGS, {**PARTS, "params": "p1"}, store=store)
     assert source == "traced" and len(traces) == 1 and len(os.listdir(tmp_path)) == 2
 
 
-@pytest.mark.parametrize("damage", ["truncated", "empty", "foreign"])
+def _flipped(blob):
+    mid = len(blob) // 2
+    return blob[:mid] + bytes(255 - b for b in blob[mid:mid + 16]) + blob[mid + 16:]
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "foreign", "flipped"])
 def test_a_damaged_store_is_traced_afresh_and_replaced(tmp_path, damage):
     store = str(tmp_path)
     programs.compile(_program([]), ARGS, PARTS, store=store)
     path = os.path.join(store, os.listdir(store)[0])
     blob = open(path, "rb").read()
     with open(path, "wb") as f:
-        f.write({"truncated": blob[: len(blob) // 2], "empty": b"", "foreign": b"PK\x03\x04" + blob[:64]}[damage])
+        f.write({"truncated": blob[: len(blob) // 2], "empty": b"", "foreign": b"PK\x03\x04" + blob[:64],
+                 "flipped": _flipped(blob)}[damage])
     traces = []
     fn, source = programs.compile(_program(traces), ARGS, PARTS, store=store)
     assert source == "traced" and len(traces) == 1
@@ -89,3 +103,13 @@ def test_no_store_where_the_cache_is_off_or_the_arguments_have_no_stable_key(tmp
         programs.key(PARTS, (ARGS[0], Opaque()))
     fn, source = programs.compile(jax.jit(lambda t, o: t["x"] * 2), (ARGS[0], Opaque()), PARTS, store=str(tmp_path))
     assert source == "unstored" and os.listdir(tmp_path) == []
+
+
+def test_a_program_that_cannot_be_exported_is_compiled_the_plain_way(tmp_path):
+    def f(tree, y):
+        jax.debug.print("x0 {}", tree["x"][0])  # a host callback: jax.export cannot serialize it
+        return tree["x"] * y
+
+    fn, source = programs.compile(jax.jit(f), ARGS, PARTS, store=str(tmp_path))
+    assert source == "unstored" and os.listdir(tmp_path) == []
+    np.testing.assert_allclose(np.asarray(fn(*ARGS)), ARGS[0]["x"] * 2.0)

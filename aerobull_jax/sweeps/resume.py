@@ -75,11 +75,14 @@ def versions() -> dict:
 
 
 def numerics() -> dict:
-    """The JAX and XLA settings that change a result's rounding: float64 or not, the matmul
-    precision, and the XLA flags."""
+    """The JAX and XLA settings that change a result: float64 or not, the matmul precision,
+    the random-number generator (its implementation, and whether threefry is partitionable:
+    the same key then draws other noise), and the XLA flags."""
     import jax
 
     return {"x64": bool(jax.config.jax_enable_x64), "matmul_precision": str(jax.config.jax_default_matmul_precision),
+            "prng": str(jax.config.jax_default_prng_impl),
+            "threefry_partitionable": bool(jax.config.jax_threefry_partitionable),
             "xla_flags": os.environ.get("XLA_FLAGS", "")}
 
 
