@@ -48,17 +48,9 @@ def folder() -> str | None:
 
 
 def _versions() -> dict:
-    import importlib.metadata as md
-
     from aerobull_jax.sweeps import resume
 
-    out = resume.versions()
-    for name in _ALSO:
-        try:
-            out[name] = md.version(name)
-        except md.PackageNotFoundError:
-            out[name] = None
-    return out
+    return resume.versions(_ALSO)
 
 
 _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")

@@ -36,7 +36,8 @@ SHARED_GROUPS = {"test_cli": "sweep_1x12s", "test_resume": "sweep_1x12s", "test_
                  # the forward-mode program (``fwd_tuner``): the tuner's gradient and the sensitivities
                  "test_tuning": "forward", "test_sensitivities": "forward",
                  # jit(mjx.step) on make_data's placement with the model as an argument, and the default
-                 # Task 1 rollout (conftest's task1_default; test_tuning's worker compiles it first)
+                 # Task 1 rollout (task1_default, which test_tuning uses too: the worker that reaches it first
+                 # compiles it, the other loads it from the cache)
                  "test_realism": "task1_physics", "test_implicit": "task1_physics", "test_task1": "task1_physics",
                  "test_model": "task1_physics"}
 

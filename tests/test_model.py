@@ -53,13 +53,9 @@ def test_masses(built, params):
 _step = jax.jit(mjx.step)
 
 
-def _forward(mx, d):
-    return _step(mx, d)
-
-
 def test_loads_in_mjx(built):
     d = mjx.make_data(built.mjx_model)
-    d = _forward(built.mjx_model, d)
+    d = _step(built.mjx_model, d)
     assert np.all(np.isfinite(np.asarray(d.qacc)))
     # the wall contacts' slots, read off the model without a compile, are the full pass's
     geoms = np.asarray(d._impl.contact.geom)
@@ -96,7 +92,7 @@ def test_hover_thrust_balances_weight_in_mjx(built, params):
     # placed as make_data's arrays are: an uncommitted input would lower (and compile) another program
     put = lambda x: jax.device_put(np.asarray(x, np.float32), dx.qpos.sharding)  # noqa: E731
     dx = dx.replace(ctrl=put(d_c.ctrl), act=put(d_c.act), qpos=put(d_c.qpos))
-    dx = _forward(built.mjx_model, dx)
+    dx = _step(built.mjx_model, dx)
     np.testing.assert_allclose(np.asarray(dx.qacc)[:6], 0.0, atol=5e-3)
     np.testing.assert_allclose(np.asarray(dx.qacc), d_c.qacc, atol=5e-3)
 

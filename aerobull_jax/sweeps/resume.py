@@ -60,13 +60,15 @@ def code_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def versions() -> dict:
+def versions(also: tuple = ()) -> dict:
+    """The versions of this package, JAX, MuJoCo, MJX and NumPy, and of the packages ``also``
+    (None where one is not installed)."""
     import importlib.metadata as md
 
     from aerobull_jax import __version__
 
     out = {"aerobull-jax": __version__}
-    for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy"):
+    for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", *also):
         try:
             out[name] = md.version(name)
         except md.PackageNotFoundError:
