@@ -37,7 +37,7 @@ import jax.numpy as jp
 import numpy as np
 import optax
 
-from aerobull_jax import sim, sweeps
+from aerobull_jax import sweeps
 from aerobull_jax.sweeps import derivative
 from aerobull_jax.objective import Weights, failure_penalty, objective_terms  # noqa: F401 (the API)
 from aerobull_jax.params import Params
@@ -95,57 +95,64 @@ class Tuner:
                                       ideal=ideal, forward=sweeps.GAINS)
         self.ideal = bool(ideal)
         params = self.sweep.params  # the ideal vehicle's, with ideal=True
+        #: the plain program, the sweep's own (``Sweep``: metrics and the metric fields' trace, no
+        #: tangents): the objective, the held-out runs and the figure's runs. Every sweep of this
+        #: shape (samples per chunk, duration, trace rate) is this one program, compiled once.
+        self.plain = sweeps.Sweep(spec, self.params, chunk=spec.n, sample_hz=sample_hz, iterations=self.iterations,
+                                  devices=self.sweep.devices, ideal=ideal)
         args = self.sweep.inputs(np.arange(spec.n))
         #: (model, policy parameters, start data, environment) of the training batch
         self.args = args[:4]
         self._dirs = None if rev else args[4]  # the forward program's directions: the two log-gains
         sw, tip = self.sweep, self.sweep.base.idx.tip_pair
-        # The objective alone runs the plain MJX step: the same values as the
-        # gradient's rollout, without the implicit step's extra solver work.
-        plain = sim.make_rollout(sw.base, sw.policy, sw.n_trace, sw.ticks, fields=task1.METRIC_FIELDS)
-
-        def make_batch(rollout):
+        self._tip = tip
+        # the objective's terms of each trace the plain program returns (a small program of its own)
+        self._terms = jax.jit(jax.vmap(lambda tr, mu: objective_terms(tr, params, mu, weights)))
+        self.penalty = failure_penalty(params, weights)
+        if rev:
             def per_sample(mx, pp, d0, env):
-                trace, _ = rollout(mx, params, pp, d0, task1.Task1State.zero(), env)
+                trace, _ = sw.rollout(mx, params, pp, d0, task1.Task1State.zero(), env)
                 terms = objective_terms(trace, params, mx.pair_friction[tip, 0], weights)
-                return terms, task1.metrics_jax(trace, params), trace
+                return terms, task1.metrics_jax(trace, params)
 
-            def batch(theta, mx, pp, d0, env):
-                terms, metrics, trace = jax.vmap(per_sample, in_axes=(sw.mx_axes, 0, 0, 0))(
-                    mx, _with_gains(pp, theta), d0, env)
+            def loss(theta, mx, pp, d0, env):
+                terms, metrics = jax.vmap(per_sample, in_axes=(sw.mx_axes, 0, 0, 0))(mx, _with_gains(pp, theta), d0, env)
                 failed = metrics["flipped"] | metrics["nonfinite"]
                 # where(), not a product: a failed sample's NaN must not reach the mean or its tangent
                 total = jp.where(failed, self.penalty, terms["total"])
                 unconverged = metrics["solver_unconverged"] > 0
                 total = jp.where(unconverged, jax.lax.stop_gradient(total), total)
-                loss = total.mean()
-                aux = {"loss": loss, "terms": terms, "failed": failed, "ok": ~failed, "metrics": metrics,
-                       "unconverged": metrics["solver_unconverged"], "active_changes": metrics["solver_active_changes"],
-                       "trace": trace}
-                return loss, aux
-            return batch
+                return total.mean(), {"terms": terms, "metrics": metrics}
 
-        self.penalty = failure_penalty(params, weights)
-        # one program for the objective and its aux (metrics, traces): the loss is its first output
-        self._aux = jax.jit(make_batch(plain))
-        if rev:
-            self._rev = jax.jit(jax.grad(make_batch(sw.rollout), has_aux=True))
+            self._rev = jax.jit(jax.grad(loss, has_aux=True))
 
     # the objective and its gradient on the training batch
+    def _plain_outputs(self, theta, args):
+        """The plain program's outputs (in flight) on ``args`` with every sample's gains at exp(theta)."""
+        mx, pp, d0, env = args
+        theta = jp.asarray(theta, dtype=float)
+        return self.plain.call((mx, self.plain._shard(_with_gains(pp, theta), 0), d0, env))
+
+    def _aux(self, terms: dict, metrics: dict) -> dict:
+        """The batch's loss and what the tuner reports of it (NumPy): a failed sample scores the
+        penalty; where(), not a product, so that its NaN stays out of the mean."""
+        failed = metrics["flipped"] | metrics["nonfinite"]
+        total = np.where(failed, self.penalty, terms["total"])
+        return {"loss": float(np.mean(total)), "terms": terms, "failed": failed, "ok": ~failed, "metrics": metrics,
+                "unconverged": metrics["solver_unconverged"], "active_changes": metrics["solver_active_changes"]}
+
+    def _scored(self, out, mx) -> dict:
+        """The objective of the plain program's outputs ``out`` on the model ``mx``: NumPy."""
+        mu = jax.vmap(lambda m: m.pair_friction[self._tip, 0], in_axes=(self.plain.mx_axes,))(mx)
+        terms = jax.tree.map(np.asarray, self._terms(out["trace"], mu))
+        out = jax.tree.map(np.asarray, out)
+        return {**self._aux(terms, {k: v for k, v in out.items() if k != "trace"}), "trace": out["trace"]}
+
     def loss(self, theta) -> float:
-        return float(self._aux(jp.asarray(theta, dtype=float), *self.args)[0])
+        return self.evaluate(theta)["loss"]
 
     def evaluate(self, theta) -> dict:
-        _, aux = self._aux(jp.asarray(theta, dtype=float), *self.args)
-        return jax.tree.map(np.asarray, aux)
-
-    def _batch_like(self, spec: sweeps.SweepSpec) -> sweeps.Sweep:
-        """A sweep of ``spec`` whose chunks the training batch's compiled programs can run."""
-        sw = sweeps.Sweep(spec, self.params, chunk=self.spec.n, sample_hz=self.sample_hz,
-                          devices=self.sweep.devices, ideal=self.ideal)
-        if sw.n_trace != self.sweep.n_trace or sw.ticks != self.sweep.ticks:
-            raise ValueError("the spec must run as long as the training spec")
-        return sw  # every sweep batches the same model fields (model_fields.FIELDS)
+        return self._scored(self._plain_outputs(theta, self.args), self.args[0])
 
     def on(self, spec: sweeps.SweepSpec) -> "Tuner":
         """The same objective and gradient, compiled once, over the samples of ``spec``
@@ -153,25 +160,26 @@ class Tuner:
         if spec.n != self.spec.n:
             raise ValueError(f"the spec must have the training spec's {self.spec.n} samples, got {spec.n}")
         other = copy.copy(self)
-        other.spec, other.args = spec, self._batch_like(spec).inputs(np.arange(spec.n))
+        other.spec, other.args = spec, self.plain.like(spec).inputs(np.arange(spec.n))
         return other
 
     def run_spec(self, spec: sweeps.SweepSpec, gains: dict) -> tuple:
         """(metrics, traces) of every sample of ``spec`` at ``gains``, with the objective's own
         compiled program: the samples run in chunks of the training batch's size, on its
-        devices. ``spec`` must vary the same model fields and run as long as training; its
-        samples may be any number. Returns dicts of (spec.n, ...) NumPy arrays. Held-out
-        evaluation and the before/after figure run this way: no compile of their own.
+        devices. ``spec`` must run as long as training; its samples may be any number.
+        Returns dicts of (spec.n, ...) NumPy arrays. Held-out evaluation and the before/after
+        figure run this way: no compile of their own.
         """
         n = self.spec.n
-        sw = self._batch_like(spec)
+        sw = self.plain.like(spec)
         theta = theta_of(gains["k_alpha"], gains["k_alpha_i"])
         parts = []
         for i in range(0, spec.n, n):
             idx = np.arange(i, min(i + n, spec.n))
             full = np.concatenate([idx, np.repeat(idx[-1:], n - len(idx))])
-            _, aux = self._aux(theta, *sw.inputs(full))
-            parts.append(jax.tree.map(lambda x: np.asarray(x)[:len(idx)], (aux["metrics"], aux["trace"])))
+            out = jax.tree.map(np.asarray, self._plain_outputs(theta, sw.inputs(full)))
+            parts.append(jax.tree.map(lambda x: x[:len(idx)], ({k: v for k, v in out.items() if k != "trace"},
+                                                               out["trace"])))
         return jax.tree.map(lambda *a: np.concatenate(a), *parts)
 
     def _grad_outputs(self, theta):
@@ -188,18 +196,14 @@ class Tuner:
         out = jax.tree.map(np.asarray, self._grad_outputs(theta))
         if self.mode == "rev":
             g, aux = out
-            return float(aux["loss"]), np.asarray(g), aux
-        metrics = {k: v for k, v in out.items() if k not in derivative.OUTPUTS}
-        failed = metrics["flipped"] | metrics["nonfinite"]
-        # a failed sample scores the penalty and a sample with an unconverged solver step keeps
-        # its value, neither with a gradient; where(), not a product: their NaNs stay out
-        total = np.where(failed, self.penalty, out["objective"]["total"])
-        dead = failed | (metrics["solver_unconverged"] > 0)
+            aux = self._aux(aux["terms"], aux["metrics"])
+            return aux["loss"], np.asarray(g), aux
+        aux = self._aux(out["objective"], {k: v for k, v in out.items() if k not in derivative.OUTPUTS})
+        # a failed sample and a sample with an unconverged solver step add no gradient (where(): their
+        # NaNs stay out)
+        dead = aux["failed"] | (aux["unconverged"] > 0)
         g = np.where(dead[:, None], 0.0, out["d_objective"]).mean(axis=0)
-        loss = float(np.mean(total))
-        aux = {"loss": loss, "terms": out["objective"], "failed": failed, "ok": ~failed, "metrics": metrics,
-               "unconverged": metrics["solver_unconverged"], "active_changes": metrics["solver_active_changes"]}
-        return loss, np.asarray(g), aux
+        return aux["loss"], np.asarray(g), aux
 
     def fd_check(self, theta, h: float = 1e-3, grad=None) -> dict:
         """The gradient against central finite differences of the same objective.
@@ -284,7 +288,7 @@ def time_gradient(tuner: Tuner, theta, repeats: int = 3, warm: bool = True) -> d
     ``warm`` runs each once first (pass False where both have run already).
     """
     theta = jp.asarray(theta, dtype=float)
-    f = lambda: tuner._aux(theta, *tuner.args)  # noqa: E731
+    f = lambda: tuner._plain_outputs(theta, tuner.args)  # noqa: E731
     g = lambda: tuner._grad_outputs(theta)  # noqa: E731
     if warm:
         jax.block_until_ready(f())

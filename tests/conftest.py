@@ -29,10 +29,10 @@ from aerobull_jax import model  # noqa: E402
 from aerobull_jax.params import Params  # noqa: E402
 
 
-#: files that run the same compiled program (chunks of one sample of 12 s, on one device) share a
+#: files that run the same compiled program (chunks of two samples of 13 s, on one device) share a
 #: group: on one worker, one after another, the first compiles it and the others load it from the
-#: cache (tests/test_sweeps.py's runs alone are that program too; its group starts later and loads it)
-SHARED_GROUPS = {"test_cli": "sweep_1x12s", "test_resume": "sweep_1x12s", "test_readme": "sweep_1x12s",
+#: cache (tests/test_sweeps.py's runs are that program too; its group starts later and loads it)
+SHARED_GROUPS = {"test_cli": "sweep_2x13s", "test_resume": "sweep_2x13s", "test_readme": "sweep_2x13s",
                  # the forward-mode program (``fwd_tuner``): the tuner's gradient and the sensitivities
                  "test_tuning": "forward", "test_sensitivities": "forward",
                  # jit(mjx.step) on make_data's placement with the model as an argument, and the default
@@ -45,7 +45,7 @@ SHARED_GROUPS = {"test_cli": "sweep_1x12s", "test_resume": "sweep_1x12s", "test_
 #: the longest groups first (about 290, 220, 140, 115, 80 and 80 s of a worker on the 2-core
 #: machine, 4d01626): xdist hands groups out in this order, one to each worker as it frees up, so
 #: the short files fill in at the end (longest-first packing)
-LONGEST_FIRST = ("forward", "sweep_1x12s", "task1_physics", "test_task2", "test_identify", "test_sweeps")
+LONGEST_FIRST = ("forward", "sweep_2x13s", "task1_physics", "test_task2", "test_identify", "test_sweeps")
 
 
 def _group(item):
@@ -128,10 +128,12 @@ FORWARD_SPEC = dict(table={"mu": [0.35, 0.7]}, duration=13.0)
 @pytest.fixture(scope="session")
 def fwd_tuner():
     """Forward mode, implicit solver derivative, float32: the objective and gradient that
-    ``aerobull tune`` runs, compiled once (2 samples, 13 s). Its gradient program is the
+    ``aerobull tune`` runs, compiled once (2 samples, 13 s, traced at 10 Hz). Its gradient program is the
     forward-mode program of a Task 1 chunk along two directions (``sweeps.derivative``): the
     sensitivity check runs it along two model quantities (``Sweep.like``), and the tuning
     tests run other samples of the same shapes with it (``Tuner.on``)."""
     from aerobull_jax import sweeps, tuning
 
-    return tuning.Tuner(sweeps.SweepSpec(**FORWARD_SPEC))
+    # traced at 10 Hz, a sweep's rate (``aerobull tune`` traces at 20): its plain program, the
+    # objective's, is then the one of the CLI, resume, README and sweep tests (two samples of 13 s)
+    return tuning.Tuner(sweeps.SweepSpec(**FORWARD_SPEC), sample_hz=10.0)

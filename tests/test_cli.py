@@ -71,23 +71,23 @@ def test_task1_short_run_on_the_c_engine(tmp_path):
 
 
 def test_sweep_small_run_writes_its_files_and_resumes(tmp_path, capsys):
-    # a chunk past the samples is capped. One sample of 12 s: the program of tests/test_resume.py,
-    # of the README's example (their xdist group) and of tests/test_sweeps.py's runs alone,
-    # compiled once for all of them
-    argv = ["sweep", "--mu", "0.3:0.9", "--samples", "1", "--chunk", "4096", "--duration", "12",
+    # a chunk past the samples is capped. Two samples of 13 s: the program of tests/test_resume.py,
+    # of the README's example (their xdist group) and of tests/test_sweeps.py's runs, compiled
+    # once for all of them
+    argv = ["sweep", "--mu", "0.3:0.9", "--samples", "2", "--chunk", "4096", "--duration", "13",
             "--out", str(tmp_path)]
     assert cli.main(argv) == 0
     err = capsys.readouterr().err
-    assert "--chunk 4096 is more than the sweep's samples (1); the chunk is capped at 1" in err
+    assert "--chunk 4096 is more than the sweep's samples (2); the chunk is capped at 2" in err
     s = json.loads((tmp_path / "summary.json").read_text())
     for k in ("count", "flip_probability", "slip_probability", "slip_threshold_mm", "l_star_quantiles_m",
               "env_steps_per_s", "compile_s", "run_s", "write_s", "fingerprint"):
         assert k in s, k
-    assert s["count"] == 1 and s["chunk"] == 1 and s["chunk_asked"] == 4096 and s["ranges"]["mu"] == [0.3, 0.9]
+    assert s["count"] == 2 and s["chunk"] == 2 and s["chunk_asked"] == 4096 and s["ranges"]["mu"] == [0.3, 0.9]
     for f in ("sweep.npz", "sweep.csv", "sweep_lstar_vs_mu.png", "sweep_flip_map.png", "sweep_lstar_hist.png"):
         assert (tmp_path / f).stat().st_size > 0, f
     rows = (tmp_path / "sweep.csv").read_text().strip().splitlines()
-    assert len(rows) == 2 and rows[0].startswith("mu,") and "slide_mm" in rows[0]
+    assert len(rows) == 3 and rows[0].startswith("mu,") and "slide_mm" in rows[0]
     # --resume with every chunk on disk runs nothing and gives the same table
     assert cli.main(argv + ["--resume"]) == 0
     assert (tmp_path / "sweep.csv").read_text().strip().splitlines() == rows

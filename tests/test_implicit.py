@@ -34,10 +34,35 @@ def _qvel_after(step, mx, d):
     return lambda u: step(mx, d.replace(ctrl=u)).qvel
 
 
-def test_same_primal_as_mjx_step_with_the_tip_loaded(built, pressing):
-    mx = built.mjx_model
-    a = jax.jit(mjx.step)(mx, pressing)
-    b = jax.jit(implicit.step)(mx, pressing)
+def _directions(built, pressing):
+    """A control direction (thrusts and tilt) and a cotangent of qvel (base x, z and the plate)."""
+    du = jp.zeros_like(pressing.ctrl).at[jp.asarray(built.idx.act_rotor)].set(1.0).at[built.idx.act_tilt].set(0.1)
+    ct = jp.zeros_like(pressing.qvel).at[0].set(1.0).at[2].set(0.5).at[built.idx.qvel_plate].set(0.3)
+    return du, ct
+
+
+@pytest.fixture(scope="module")
+def implicit_step(built, pressing):
+    """One program of the implicit step at ``pressing``: its state after the step, d qvel / d ctrl
+    along ``du`` (its linearization) and that linearization transposed on ``ct`` (reverse mode)."""
+    du, ct = _directions(built, pressing)
+
+    def everything(mx, d, du, ct):
+        def f(u):
+            out = implicit.step(mx, d.replace(ctrl=u))
+            return out.qvel, out
+
+        _, lin, after = jax.linearize(f, d.ctrl, has_aux=True)
+        (vj,) = jax.linear_transpose(lin, d.ctrl)(ct)
+        return after, lin(du), vj
+
+    after, tangent, vj = jax.jit(everything)(built.mjx_model, pressing, du, ct)
+    return {"after": after, "tangent": np.asarray(tangent), "vj": np.asarray(vj), "du": du, "ct": ct}
+
+
+def test_same_primal_as_mjx_step_with_the_tip_loaded(built, pressing, implicit_step):
+    a = jax.jit(mjx.step)(built.mjx_model, pressing)
+    b = implicit_step["after"]
     tip, _ = sim.contact_slots(built)
     assert -float(sim.wall_force_mjx(a, tip)[0]) > 5.0  # the contact carries the push
     for f in ("qpos", "qvel", "qacc", "qfrc_constraint"):
@@ -45,33 +70,21 @@ def test_same_primal_as_mjx_step_with_the_tip_loaded(built, pressing):
     np.testing.assert_array_equal(np.asarray(a._impl.efc_force), np.asarray(b._impl.efc_force))
 
 
-@pytest.fixture(scope="module")
-def tangents(built, pressing):
-    """d qvel / d ctrl along ``du`` (thrusts and tilt) after one step, both ways."""
-    mx = built.mjx_model
-    u0 = pressing.ctrl
-    du = jp.zeros_like(u0).at[jp.asarray(built.idx.act_rotor)].set(1.0).at[built.idx.act_tilt].set(0.1)
-    out = {"u0": u0, "du": du}
-    for name, step in (("unrolled", mjx.step), ("implicit", implicit.step)):
-        f = _qvel_after(step, mx, pressing)
-        out[name] = np.asarray(jax.jit(lambda u, v: jax.jvp(f, (u,), (v,))[1])(u0, du))
-    return out
-
-
-def test_tangent_equals_the_converged_unrolled_tangent(tangents):
-    t_unrolled, t_implicit = tangents["unrolled"], tangents["implicit"]
+def test_tangent_equals_the_converged_unrolled_tangent(built, pressing, implicit_step):
+    # d qvel / d ctrl along du after one step, through the unrolled solver's iterations (mjx.step)
+    f = _qvel_after(mjx.step, built.mjx_model, pressing)
+    du = implicit_step["du"]
+    t_unrolled = np.asarray(jax.jit(lambda u, v: jax.jvp(f, (u,), (v,))[1])(pressing.ctrl, du))
+    t_implicit = implicit_step["tangent"]
     assert np.all(np.isfinite(t_implicit)) and np.linalg.norm(t_unrolled) > 1e-4
     assert np.linalg.norm(t_implicit - t_unrolled) <= 2e-3 * np.linalg.norm(t_unrolled)
 
 
-def test_reverse_mode_runs_at_full_iterations_and_transposes_the_tangent(built, pressing, tangents):
-    # With the MJCF's 20 solver iterations, jax.vjp of mjx.step would have to transpose the
-    # solver's while_loop; the implicit step has none to transpose.
+def test_reverse_mode_runs_at_full_iterations_and_transposes_the_tangent(built, implicit_step):
+    # With the MJCF's 20 solver iterations, reverse mode through mjx.step would have to transpose
+    # the solver's while_loop; the implicit step's linearization has none to transpose.
     assert int(built.mj_model.opt.iterations) > 1
-    f = _qvel_after(implicit.step, built.mjx_model, pressing)
-    ct = jp.zeros_like(pressing.qvel).at[0].set(1.0).at[2].set(0.5).at[built.idx.qvel_plate].set(0.3)
-    vj = jax.jit(lambda u, c: jax.vjp(f, u)[1](c)[0])(tangents["u0"], ct)
-    lhs = float(np.dot(np.asarray(ct), tangents["implicit"]))
-    rhs = float(jp.dot(vj, tangents["du"]))
+    lhs = float(np.dot(np.asarray(implicit_step["ct"]), implicit_step["tangent"]))
+    rhs = float(jp.dot(implicit_step["vj"], implicit_step["du"]))
     assert np.isfinite(lhs) and abs(lhs) > 1e-6
     assert rhs == pytest.approx(lhs, rel=1e-4)

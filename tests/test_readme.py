@@ -51,10 +51,10 @@ def test_quick_start_has_exactly_two_commands():
 def test_the_python_api_example_runs(tmp_path):
     text = _text()
     code = re.search(r"<!-- api-example -->\n```python\n(.*?)```", text, re.S).group(1)
-    # the same calls, one sample of 12 s: the program of tests/test_resume.py (their xdist group)
-    code = code.replace("samples=4)", "samples=1, duration=12.0)")
+    # the same calls, two samples of 13 s: the program of tests/test_resume.py (their xdist group)
+    code = code.replace("samples=4)", "samples=2, duration=13.0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
                        env=dict(os.environ, JAX_PLATFORMS="cpu"))
     assert r.returncode == 0, r.stderr[-1500:]
     lines = r.stdout.strip().splitlines()
-    assert len(lines) == 2 and lines[0].startswith("mu = ") and "tip slide" in lines[0]
+    assert len(lines) == 3 and lines[0].startswith("mu = ") and "tip slide" in lines[0]

@@ -14,12 +14,12 @@ import pytest
 from aerobull_jax import sweeps
 from aerobull_jax.params import Params
 
-#: chunks of one sample of 12 s: the program of tests/test_cli.py and tests/test_sweeps.py (conftest)
-ARGS = ["sweep", "--mu", "0.3:0.9", "--samples", "6", "--chunk", "1", "--duration", "12"]
+#: chunks of two samples of 13 s: the program of tests/test_cli.py and tests/test_sweeps.py (conftest)
+ARGS = ["sweep", "--mu", "0.3:0.9", "--samples", "10", "--chunk", "2", "--duration", "13"]
 
 
-def _sweep(out, *extra, wait=True):
-    cmd = [sys.executable, "-m", "aerobull_jax.cli", *ARGS, *extra, "--out", str(out)]
+def _sweep(out, *extra, wait=True, args=ARGS):
+    cmd = [sys.executable, "-m", "aerobull_jax.cli", *args, *extra, "--out", str(out)]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          env=dict(os.environ, JAX_PLATFORMS="cpu"))
     if wait:
@@ -59,7 +59,7 @@ def test_sigkill_then_interrupt_then_resume_equals_an_uninterrupted_run(referenc
     p.send_signal(signal.SIGKILL)
     p.wait()
     kept = sorted(f for f in os.listdir(tmp_path / "chunks") if f.startswith("chunk_"))
-    assert 2 <= len(kept) < 5 and not (tmp_path / "sweep.npz").exists()
+    assert 2 <= len(kept) < 4 and not (tmp_path / "sweep.npz").exists()
     for f in kept:  # no half-written chunk can pass for a whole one: each one on disk loads
         with np.load(tmp_path / "chunks" / f) as z:
             assert "fingerprint" in z.files
@@ -105,17 +105,17 @@ def reference(reference_dir):
 
 def test_resume_refuses_chunks_of_another_sweep(reference_dir):
     # the chunks of the reference run (ARGS); every refusal comes before anything is compiled
-    spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=6, duration=12.0)
-    assert len(sweeps.Sweep(spec, chunk=1).check_resume(str(reference_dir))) == 6  # the same sweep
+    spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=10, duration=13.0)
+    assert len(sweeps.Sweep(spec, chunk=2).check_resume(str(reference_dir))) == 5  # the same sweep
     with pytest.raises(sweeps.StaleChunks, match="differs in: params"):
-        sweeps.Sweep(spec, Params(l_rate=0.05), chunk=1).check_resume(str(reference_dir))
+        sweeps.Sweep(spec, Params(l_rate=0.05), chunk=2).check_resume(str(reference_dir))
     with pytest.raises(sweeps.StaleChunks, match="differs in: spec"):
-        sweeps.Sweep(sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=6, duration=12.0, seed=1),
-                     chunk=1).check_resume(str(reference_dir))
+        sweeps.Sweep(sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=10, duration=13.0, seed=1),
+                     chunk=2).check_resume(str(reference_dir))
     with pytest.raises(sweeps.StaleChunks, match="options"):
-        sweeps.Sweep(spec, chunk=1, iterations=5).check_resume(str(reference_dir))
+        sweeps.Sweep(spec, chunk=2, iterations=5).check_resume(str(reference_dir))
     with pytest.raises(sweeps.StaleChunks, match="chunk"):
-        sweeps.Sweep(spec, chunk=2).check_resume(str(reference_dir))
+        sweeps.Sweep(spec, chunk=1).check_resume(str(reference_dir))
 
 
 def test_the_fingerprint_covers_every_source_file_of_the_package(tmp_path, monkeypatch):
@@ -151,13 +151,14 @@ def test_the_fingerprint_covers_every_source_file_of_the_package(tmp_path, monke
 def test_two_sweeps_into_one_folder_the_second_is_refused_naming_the_first(tmp_path, capsys):
     from aerobull_jax import cli, outdir
 
-    p = _sweep(tmp_path, wait=False)
+    one_chunk = [a if a != "10" else "2" for a in ARGS]  # the same program, a shorter run
+    p = _sweep(tmp_path, wait=False, args=one_chunk)
     t0 = time.time()
     while not (tmp_path / outdir.LOCK).exists():
         assert p.poll() is None and time.time() - t0 < 120, p.stderr.read()[-2000:]
         time.sleep(0.02)
     capsys.readouterr()
-    assert cli.main([*ARGS, "--out", str(tmp_path)]) == 2
+    assert cli.main([*one_chunk, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"in use by `aerobull sweep` (pid {p.pid}" in err[0]
     stdout, stderr = p.communicate(timeout=300)

@@ -1,5 +1,6 @@
-"""Batch studies: a batched, sharded chunk equals each sample run alone (chunk- and
-device-independence, flag isolation), and resume. Four samples, a short horizon (12 s)."""
+"""Batch studies: a batched chunk equals each sample run alone (chunk-independence, flag
+isolation), a sharded chunk places each sample's inputs on its device, and resume. Four
+samples, a short horizon (13 s)."""
 
 import os
 
@@ -18,49 +19,55 @@ P = Params()
 # C, D: other mass errors.
 TABLE = {"mu": [0.8, 0.1, 0.5, 0.3], "k_alpha_i": [0.3, 0.6, 0.3, 0.3],
          "com_offset_x": [0.0, 0.03, 0.008, -0.005], "extra_mass": [0.0, 0.0, 0.1, 0.05]}
-SPEC = sweeps.SweepSpec(table=TABLE, duration=12.0)
+SPEC = sweeps.SweepSpec(table=TABLE, duration=13.0)
+
+
+def _sweep(spec, devices=1):
+    # chunks of two samples of 13 s on one device: the program of tests/test_cli.py,
+    # tests/test_resume.py and the README's example (conftest.SHARED_GROUPS), compiled once
+    return sweeps.Sweep(spec, P, chunk=2, devices=jax.devices()[:devices])
 
 
 @pytest.fixture(scope="module")
-def sweep4():
-    """The four samples in one chunk, sharded over two JAX CPU devices (two each)."""
-    assert len(jax.devices()) >= 2, "conftest exposes one JAX CPU device per core"
-    sw = sweeps.Sweep(SPEC, P, chunk=4, devices=jax.devices()[:2])
-    return sw, sw.run()
-
-
-@pytest.fixture(scope="module")
-def alone(tmp_path_factory):
-    """Each sample alone: chunks of one sample on one device, kept on disk (the program of the
-    CLI, resume and README tests: conftest.SHARED_GROUPS)."""
-    out = tmp_path_factory.mktemp("alone")
-    sw = sweeps.Sweep(SPEC, P, chunk=1, devices=jax.devices()[:1])
+def batched(tmp_path_factory):
+    """The four samples in two chunks, kept on disk: A shares its batch with the flipping B, C with D."""
+    out = tmp_path_factory.mktemp("batched")
+    sw = _sweep(SPEC)
     return sw, sw.run(str(out)), out
 
 
-def test_batched_model_has_each_samples_derived_constants(sweep4):
+@pytest.fixture(scope="module")
+def alone(batched):
+    """Each sample alone in its chunk: a chunk of one sample is padded with copies of it, and a
+    sample's noise key is its index's, so it runs as in the batch, but with no other sample."""
+    sw = batched[0]
+    rows = [sw.run_chunk(np.array([i])) for i in range(SPEC.n)]
+    return {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
+
+
+def test_batched_model_has_each_samples_derived_constants():
     # the chunk's model, as the compiled program gets it (model_fields, by array arithmetic), against
     # each sample's own MuJoCo compile, leaf by leaf (tests/test_model_fields.py: every field, float64)
-    sw, _ = sweep4
-    mx = sw.inputs(np.arange(4))[0]
+    sw = _sweep(SPEC)
+    mx = sw.inputs(np.arange(1, 3))[0]  # B and C
     assert "body_subtreemass" in sw.fields and "dof_invweight0" in sw.fields
-    for i in (1, 2):
+    for j, i in enumerate((1, 2)):
         v = model.Variant(**{k: float(sw.samples[k][i]) for k in ("mu", "com_offset_x", "extra_mass")})
         ref = mjx.put_model(model.build_spec(P, v).compile())
-        got = sweeps.take(mx, sw.mx_axes, i)
+        got = sweeps.take(mx, sw.mx_axes, j)
         for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(got), jax.tree.leaves(ref)):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7,
                                        err_msg=jax.tree_util.keystr(path))
 
 
-def test_batched_sharded_run_equals_each_sample_alone_and_a_flip_stays_put(sweep4, alone):
-    (sw, res), (sw1, res1, _) = sweep4, alone
-    assert (sw.chunk, len(sw.devices), sw1.chunk, len(sw1.devices)) == (4, 2, 1, 1)
-    t, t1 = res.table, res1.table
+def test_batched_run_equals_each_sample_alone_and_a_flip_stays_put(batched, alone):
+    sw, res, _ = batched
+    assert (sw.chunk, len(sw.devices)) == (2, 1)
+    t, t1 = res.table, alone
     # B goes bad: its tip slides off and it flips, and it stays finite (its state freezes)
     assert t["flipped"][1] and t["slipped"][1] and not t["nonfinite"][1]
     assert not any(t[k][[0, 2]].any() for k in sweeps.FLAGS)  # (D, at mu = 0.3, slips too)
-    # A shared a device's batch with the flipping B, and equals its run alone; so does every
+    # A shared its batch with the flipping B, and equals its run alone; so does every
     # sample where nothing slipped (after a slip the run is chaotic: assert_same_results)
     sweeps.assert_same_results(t, t1)
     assert not any(t1[k][[0, 2]].any() for k in sweeps.FLAGS)
@@ -71,8 +78,32 @@ def test_batched_sharded_run_equals_each_sample_alone_and_a_flip_stays_put(sweep
                                        err_msg=f"sample {i} {k}")
 
 
-def test_an_interrupted_sweep_resumes_only_what_is_missing(alone):
-    sw, res, out = alone
+def test_a_sharded_chunk_gives_each_device_its_samples_and_every_device_the_shared_fields():
+    # The closed loop sharded over two devices equals its samples alone: experiments/sharding_check.py
+    # (its own compile; README). Here, what the sweep controls: where each input leaf of a chunk
+    # lands, against the vmap axis the program gives it, and what each device holds of it.
+    sw = sweeps.Sweep(SPEC, P, chunk=2, devices=jax.devices()[:2])
+    args = sw.inputs(np.arange(2))  # A and B, one on each device
+    one = _sweep(SPEC).inputs(np.arange(2))  # the same chunk, on one device
+    axes = jax.tree.leaves(sw.mx_axes, is_leaf=lambda a: a is None)
+    axes = axes + [0] * len(jax.tree.leaves(args[1:]))  # policy parameters, data, env: per sample
+    leaves, ref = jax.tree.leaves(args), jax.tree.leaves(one)
+    assert len(axes) == len(leaves) == len(ref) and None in axes
+    for a, x, r in zip(axes, leaves, ref):
+        shards = x.addressable_shards
+        assert {s.device for s in shards} == set(jax.devices()[:2])
+        for s in shards:
+            if a is None:  # shared: every device holds all of it
+                assert s.data.shape == x.shape
+            else:  # batched: each device holds its own sample
+                assert s.data.shape[0] == 1
+            np.testing.assert_array_equal(np.asarray(s.data), np.asarray(r)[s.index])
+    # and each sample's row is its own: B's friction
+    assert float(sweeps.take(args[0], sw.mx_axes, 1).pair_friction[sw.base.idx.tip_pair, 0]) == pytest.approx(0.1)
+
+
+def test_an_interrupted_sweep_resumes_only_what_is_missing(batched):
+    sw, res, out = batched
     # an interrupt after the first chunk keeps it on disk; --resume runs only the rest
     os.remove(out / "chunks" / "chunk_00001.npz")
 
@@ -84,7 +115,7 @@ def test_an_interrupted_sweep_resumes_only_what_is_missing(alone):
     assert sorted(f for f in os.listdir(out / "chunks") if f.startswith("chunk_")) == ["chunk_00000.npz"]
     seen = []
     res_r = sw.run(str(out), resume=True, progress=lambda d, n: seen.append((d, n)))
-    assert seen == [(2, 4), (3, 4), (4, 4)]  # chunks 1 to 3 ran, chunk 0 came from disk
+    assert seen == [(2, 2)]  # chunk 1 ran, chunk 0 came from disk
     for k in sweeps.METRICS:
         np.testing.assert_allclose(res_r.table[k], res.table[k], equal_nan=True, err_msg=k)
 

@@ -96,7 +96,8 @@ SPEC = sweeps.SweepSpec(table={"mu": [0.35, 0.7]}, duration=13.0)  # conftest.FO
 #: saturates, and the pathwise gradient is off (README).
 POINT = (0.1, 0.07)
 #: h in log-gain: at (0.1, 0.07) the difference's truncation error is 1.6% at h = 1e-2 and
-#: 0.03% at 2e-3, and float32 rounding of the objective reaches 0.1% only below 1e-3
+#: 0.03% at 2e-3, and float32 rounding of the objective reaches 0.1% only below 1e-3 (traced at
+#: 20 Hz; the suite's tuner traces at 10 Hz, conftest)
 FD_H = 2e-3
 
 

@@ -125,7 +125,9 @@ class Sweep:
 
         def one(mx, pp, d0, env):
             trace, _ = rollout(mx, params, pp, d0, state0(), env)
-            return task.metrics(trace, params)
+            # the metric fields' trace too: the tuner scores its objective on it (one program for
+            # a sweep's chunks and the tuner's evaluations); a sweep's table leaves it on the device
+            return {**task.metrics(trace, params), "trace": trace}
 
         self.mx_axes = model_fields.axes(self.base.mjx_model)
         self._qpos0 = task.initial_qpos(self.base, self.cfg, params)
@@ -262,7 +264,8 @@ class Sweep:
     def finish_chunk(self, started) -> dict:
         """Wait for a chunk of ``start_chunk``: its metrics, dict of (len(idx),) arrays."""
         out, n = started
-        out = jax.tree.map(lambda x: np.asarray(x)[:n], jax.block_until_ready(out))
+        out = jax.tree.map(lambda x: np.asarray(x)[:n], jax.block_until_ready(
+            {k: v for k, v in out.items() if k != "trace"}))
         if self.sensitivities:
             out = {**out, **derivative.columns(out, self.forward)}
         return {k: v for k, v in out.items() if k in self.metric_names}
