@@ -286,17 +286,37 @@ def energy():
 
 def robust():
     s = _load("figures/robust/summary.json")
-    out = [f"{s['count']} samples ({', '.join(f'{k} {v[0]:g}..{v[1]:g}' for k, v in s['study_ranges'].items())}): "
-           f"flip probability {s['flip_probability']:.3f}, slip probability {s['slip_probability']:.3f}; "
-           f"{s['env_steps_per_s']:,.0f} env-steps/s, run {s['run_s']:.0f} s. The factor that matters most: "
-           f"**{s['most_important']}**.", "",
-           "| factor | share of Var(l*) | share of Var(flip) | share of Var(slide) | median l*, lowest / highest "
-           "quarter [m] | flips, lowest / highest quarter |", "|---|---|---|---|---|---|"]
-    for k, e in s["factor_effects"].items():
-        sp = s["spread_by_factor"][k]
-        out.append(f"| {k} | {100 * e['l_star']:.1f}% | {100 * e['flipped']:.1f}% | {100 * e['slide']:.1f}% | "
+    by = ", ".join(f"{c} {v:.3f}" for c, v in s["failure_by_cause"].items())
+    idx = s["sobol"]
+    out = [f"{s['count']} samples on Saltelli's design (N = {s['sobol_base_samples']}; "
+           f"{', '.join(f'{k} {v[0]:g}..{v[1]:g}' for k, v in s['study_ranges'].items())}): "
+           f"flip probability {s['flip_probability']:.3f}, slip probability {s['slip_probability']:.3f}. "
+           f"Failed, by cause (share of the {s['failure_sample_size']} samples): {by}; "
+           f"{s['failure_before_sd']:.3f} failed before self-displacement began. "
+           f"{s['env_steps_per_s']:,.0f} env-steps/s, run {s['run_s']:.0f} s. The factor that matters most "
+           f"(the largest total-order index of the flips): **{s['most_important']}**.", "",
+           "Sobol' indices (first order S1, total order ST, each with its bootstrap 95% half-interval, "
+           f"{s['sobol_resamples']} resamples):", "",
+           "| factor | flips S1 | flips ST | slide S1 | slide ST | median l*, lowest / highest quarter [m] "
+           "| flips, lowest / highest quarter |", "|---|---|---|---|---|---|---|"]
+    pm = lambda e, m: f"{e[m]:.3f} ± {e[m + '_conf']:.3f}" if e else "-"  # noqa: E731
+    for k in s["study_ranges"]:
+        f, sl, sp = (idx["flipped"] or {}).get(k), (idx["slide_mm"] or {}).get(k), s["spread_by_factor"][k]
+        out.append(f"| {k} | {pm(f, 'S1')} | {pm(f, 'ST')} | {pm(sl, 'S1')} | {pm(sl, 'ST')} | "
                    f"{sp['l_star_low_quarter_m']:.3f} / {sp['l_star_high_quarter_m']:.3f} | "
                    f"{sp['flip_low_quarter']:.3f} / {sp['flip_high_quarter']:.3f} |")
+    causes = [c for c in idx if c.startswith("failed_") and idx[c]]
+    if causes:
+        counts = s["failure_counts"]
+        rare = ", ".join(f"{c} {m}" for c, m in counts.items() if m and f"failed_{c}" not in idx)
+        share = 100 * s["sobol_min_cause_share"]
+        out += ["", "Total-order indices of each failure cause (ST ± its half-interval; n: the samples that "
+                f"failed by it; a cause of fewer than {share:.0f}% of the samples is counted, not indexed"
+                + (f": {rare}" if rare else "") + "):", "",
+                "| factor | " + " | ".join(f"{c[7:]} (n = {counts[c[7:]]})" for c in causes) + " |",
+                "|---|" + "---|" * len(causes)]
+        for k in s["study_ranges"]:
+            out.append(f"| {k} | " + " | ".join(pm(idx[c][k], "ST") for c in causes) + " |")
     return "\n".join(out)
 
 

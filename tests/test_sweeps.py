@@ -11,6 +11,8 @@ from aerobull_jax._mjx import mjx
 
 from aerobull_jax import model, sweeps
 from aerobull_jax.params import Params
+from aerobull_jax.sim import causes
+from aerobull_jax.tasks import task1
 
 P = Params()
 # A: grippy. B: slippery, with its real CoM 2 cm ahead of where the controller believes
@@ -64,8 +66,12 @@ def test_batched_run_equals_each_sample_alone_and_a_flip_stays_put(batched, alon
     sw, res, _ = batched
     assert (sw.chunk, len(sw.devices)) == (2, 1)
     t, t1 = res.table, alone
-    # B goes bad: its tip slides off and it flips, and it stays finite (its state freezes)
+    # B goes bad: its tip slides off and it flips, and it stays finite (its state freezes); the
+    # failure is the slip's, while self-displacing (sim.causes), and nothing else failed
     assert t["flipped"][1] and t["slipped"][1] and not t["nonfinite"][1]
+    assert causes.CAUSES[t["fail_cause"][1]] == "slip" and t["fail_phase"][1] == task1.SELF_DISPLACE
+    assert 4.5 < t["fail_time_s"][1] < 13.0
+    assert list(t["fail_cause"][[0, 2]]) == [0, 0] and list(t["fail_phase"][[0, 2]]) == [-1, -1]
     assert not any(t[k][[0, 2]].any() for k in sweeps.FLAGS)  # (D, at mu = 0.3, slips too)
     # A shared its batch with the flipping B, and equals its run alone; so does every
     # sample where nothing slipped (after a slip the run is chaotic: assert_same_results)

@@ -95,17 +95,46 @@ def factor_map(out_dir, table, x, y, z, name, label, bins=(8, 6)):
     return _save(fig, os.path.join(out_dir, name))
 
 
-def factor_spread(out_dir, effects, name="robust_factors.png"):
-    """Each factor's share of the variance of l* and of the flips (first-order, binned)."""
-    names = list(effects)
-    fig, ax = plt.subplots(figsize=(7, 3.4))
+def factor_spread(out_dir, indices, name="robust_factors.png"):
+    """Each factor's Sobol' indices of the flips and of the tip's slide: first order (alone) and
+    total order (with its interactions), with their bootstrap 95% intervals."""
+    outputs = [k for k in ("flipped", "slide_mm") if indices.get(k)]
+    fig, axes = plt.subplots(1, max(len(outputs), 1), figsize=(9, 3.4), squeeze=False)
+    for ax, out in zip(axes[0], outputs):
+        e = indices[out]
+        names = list(e)
+        xs = np.arange(len(names))
+        for dx, m, label in ((-0.2, "S1", "first order"), (0.2, "ST", "total order")):
+            ax.bar(xs + dx, [e[n][m] for n in names], 0.4, yerr=[e[n][f"{m}_conf"] for n in names],
+                   capsize=2, label=label)
+        ax.set_xticks(xs, names, rotation=25, fontsize=8)
+        ax.set_title(f"Sobol' indices of {'the flips' if out == 'flipped' else 'the tip slide'}", fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=7)
+    axes[0][0].set_ylabel("share of the variance")
+    return _save(fig, os.path.join(out_dir, name))
+
+
+def failure_causes(out_dir, table, name="robust_causes.png"):
+    """The share of the samples that failed, by cause (``sim.causes``), split by the phase in which
+    they failed: before self-displacement (approach, press) or from it on."""
+    from aerobull_jax.sim import causes
+    from aerobull_jax.tasks.task1 import SELF_DISPLACE
+
+    code, phase = np.asarray(table["fail_cause"]), np.asarray(table["fail_phase"])
+    n = max(len(code), 1)
+    names = list(causes.CAUSES[1:])
+    early = [np.sum((code == k) & (phase < SELF_DISPLACE)) / n for k in range(1, len(causes.CAUSES))]
+    late = [np.sum((code == k) & (phase >= SELF_DISPLACE)) / n for k in range(1, len(causes.CAUSES))]
+    fig, ax = plt.subplots(figsize=(6, 3.2))
     xs = np.arange(len(names))
-    ax.bar(xs - 0.2, [100 * effects[n]["l_star"] for n in names], 0.4, label="l* variance")
-    ax.bar(xs + 0.2, [100 * effects[n]["flipped"] for n in names], 0.4, label="flip variance")
-    ax.set_xticks(xs, names, rotation=20, fontsize=8)
-    ax.set_ylabel("share explained by the factor alone [%]")
+    ax.bar(xs, early, 0.6, label="before self-displacement")
+    ax.bar(xs, late, 0.6, bottom=early, label="self-displacement and after")
+    ax.set_xticks(xs, names, fontsize=8)
+    ax.set_ylabel(f"share of the {len(code)} samples")
+    ax.set_title("failures by cause", fontsize=9)
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     return _save(fig, os.path.join(out_dir, name))
 
 

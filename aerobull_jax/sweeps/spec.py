@@ -25,6 +25,10 @@ class SweepSpec:
     seed: int = 0
     duration: float | None = None  # s; default: the task's scored run (Task 1: up to the end of Zone 2)
     table: dict = dataclasses.field(default_factory=dict)  # explicit samples: name -> values
+    #: each run of this many consecutive samples reads one noise and gust sequence (the key of
+    #: its group's index): common random numbers for a design whose rows differ in one factor
+    #: (Saltelli's, ``jobs.robust``), so that a difference between them is the factor's, not the noise's
+    noise_group: int = 1
 
     def __post_init__(self):
         if self.table:
@@ -55,6 +59,8 @@ class SweepSpec:
             raise ValueError(f"samples must be >= 1, got {self.samples}")
         if self.duration is not None and not self.duration > 0:
             raise ValueError(f"duration must be > 0, got {self.duration}")
+        if int(self.noise_group) < 1:
+            raise ValueError(f"noise_group must be >= 1, got {self.noise_group}")
 
     @property
     def n(self) -> int:
@@ -97,5 +103,7 @@ class SweepSpec:
         blob = json.dumps({"table": {k: list(map(float, v)) for k, v in sorted(self.table.items())},
                            "ranges": {k: list(v) for k, v in sorted(self.ranges.items())},
                            "grid": dict(sorted(self.grid.items())), "samples": self.samples,
-                           "seed": self.seed, "duration": self.duration}, sort_keys=True)
+                           "seed": self.seed, "duration": self.duration,
+                           **({"noise_group": int(self.noise_group)} if self.noise_group != 1 else {})},
+                          sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]

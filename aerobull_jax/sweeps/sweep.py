@@ -187,9 +187,10 @@ class Sweep:
 
     def batch(self, idx) -> inputs.Batch:
         """The policy parameters and environments of the samples ``idx`` (no model: cheap). A
-        sample's key depends on its index only, so the chunking cannot change its noise."""
-        return inputs.batch(self.nominal_pp(), self.values(idx), self.spec.seed, np.asarray(idx),
-                            fold=not self.task.common_noise)
+        sample's key depends on its index only (its group's, ``SweepSpec.noise_group``), so the
+        chunking cannot change its noise."""
+        return inputs.batch(self.nominal_pp(), self.values(idx), self.spec.seed,
+                            np.asarray(idx) // int(self.spec.noise_group), fold=not self.task.common_noise)
 
     def inputs(self, idx):
         """(batched model, policy parameters, start data, environment[, ``derivative.Directions``]) of the

@@ -25,6 +25,7 @@ from aerobull_jax.control.arm import arm_control
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_gate
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
+from aerobull_jax.sim import causes
 from aerobull_jax.tasks import common
 from aerobull_jax.tasks.base import PolicyInfo, PolicyParams, Task
 from aerobull_jax.tasks.common import (arm_model, contact_started, ctrl_vector, flight_setpoint, initial_data,
@@ -254,6 +255,7 @@ def metrics_jax(trace, p: Params) -> dict:
         out["energy_sd_J"] = e[SELF_DISPLACE]
         out["energy_J"] = jp.sum(e)
     out["d_star_m"] = p.m_S / p.m * out["l_star_m"]
+    out.update(causes.failure(trace, p.l_max))  # why, in which phase and when a failed run failed
     return out
 
 
@@ -348,7 +350,7 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
 COLUMNS = ("l_star_m", "l_at_alpha90_m", "l_end_zone2_m", "alpha_zone2_deg", "rise_time_s",
            "settle_time_s", "max_over_displacement_m", "push_force_zone2_N", "slide_mm", "slide_onset_mm",
            "travel_mm", "gate_delay_s", "false_gate_s", "power_sd_W", "energy_J",
-           "flipped", "slipped", "contact_lost", "nonfinite")
+           "flipped", "slipped", "contact_lost", "nonfinite", "fail_cause", "fail_phase", "fail_time_s")
 
 
 def study_summary(table: dict, ok) -> dict:
@@ -362,7 +364,19 @@ def study_summary(table: dict, ok) -> dict:
                                    for p in (0.5, 0.9, 0.99)},
             "slide_onset_mm_median": float(np.nanmedian(table["slide_onset_mm"])),
             "zone2_reached_fraction": float(np.mean(np.isfinite(table["l_star_m"]))),
-            "l_star_quantiles_m": q}
+            "l_star_quantiles_m": q, **causes_summary(table)}
+
+
+def causes_summary(table: dict) -> dict:
+    """The share of the samples that failed by each cause (``sim.causes``), the share that failed
+    before self-displacement began (in approach or press) and the sample count. Empty for a table
+    written before the causes were recorded."""
+    if "fail_cause" not in table:
+        return {}
+    codes, phase, n = np.asarray(table["fail_cause"]), np.asarray(table["fail_phase"]), len(table["fail_cause"])
+    return {"failure_by_cause": {c: float(np.mean(codes == k)) for k, c in enumerate(causes.CAUSES) if k},
+            "failure_before_sd": float(np.mean((codes > 0) & (phase >= 0) & (phase < SELF_DISPLACE))),
+            "failure_sample_size": int(n)}
 
 
 def study_config() -> Task1Config:
