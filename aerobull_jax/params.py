@@ -135,6 +135,7 @@ class Params:
     # --- timing ---
     dt: float = _field(0.002, "s, physics timestep (chosen: 5 steps per control tick keep the 20 ms contact time constant resolved)", static=True)
     control_hz: int = _field(100, "Hz, controller rate (seed)", static=True)
+    attitude_hz: int = _field(0, "Hz, rate of the attitude and rate loops and the allocation (0, the default: the controller rate, the seed's single rate; the physics rate 1/dt = 500 closes them on every physics step, on the IMU, sim.make_rollout)", static=True)
 
     # --- the world ---
     x_wall: float = _field(1.0, "m, world x of the vertical wall surface (chosen)")
@@ -175,6 +176,9 @@ class Params:
         steps = 1.0 / (self.control_hz * self.dt)
         if abs(steps - round(steps)) > 1e-6:
             raise ValueError(f"Params.dt must divide the control period 1/{self.control_hz} s")
+        if self.attitude_hz not in (0, self.control_hz, self.physics_hz):
+            raise ValueError(f"Params.attitude_hz must be 0 or the controller rate ({self.control_hz} Hz), or the "
+                             f"physics rate ({self.physics_hz} Hz), got {self.attitude_hz}")
 
     # --- derived quantities ---
     @property
@@ -216,6 +220,21 @@ class Params:
     def control_dt(self):
         """s, control period."""
         return 1.0 / self.control_hz
+
+    @property
+    def physics_hz(self) -> int:
+        """Hz, the physics rate 1/dt."""
+        return int(round(1.0 / self.dt))
+
+    @property
+    def two_rate(self) -> bool:
+        """The attitude loop runs at the physics rate, faster than the controller's tick."""
+        return self.attitude_hz not in (0, self.control_hz)
+
+    @property
+    def attitude_dt(self):
+        """s, the attitude loop's period."""
+        return 1.0 / self.attitude_hz if self.two_rate else self.control_dt
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)

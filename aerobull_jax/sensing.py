@@ -72,25 +72,51 @@ def corrupt(meas: Measurement, noise: SensorNoise, scale, key) -> Measurement:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class DelayLine:
-    """The last ``MAX_DELAY + 1`` measurements (a ring buffer) and where the newest is."""
+    """The last ``MAX_DELAY + 1`` readings (a ring buffer) and where the newest is: of the
+    measurement at the control rate, or of the IMU at the physics rate (``Imu``, ``MAX_IMU_DELAY``)."""
 
-    buf: Measurement  # every leaf has a leading axis of MAX_DELAY + 1
+    buf: object  # a Measurement or an Imu, every leaf with a leading axis of the line's length
     head: jax.Array  # int32, index of the newest entry
 
     @staticmethod
-    def filled(meas: Measurement) -> "DelayLine":
+    def filled(meas, max_delay: int = MAX_DELAY) -> "DelayLine":
         """A line whose every entry is ``meas`` (the state at the start of a run)."""
-        buf = jax.tree.map(lambda x: jp.broadcast_to(x, (MAX_DELAY + 1,) + jp.shape(x)), meas)
+        buf = jax.tree.map(lambda x: jp.broadcast_to(x, (max_delay + 1,) + jp.shape(x)), meas)
         return DelayLine(buf=buf, head=jp.zeros((), jp.int32))
 
 
-def delayed(line: DelayLine, meas: Measurement, delay):
-    """(the measurement ``delay`` ticks older than ``meas``, the line with ``meas`` pushed).
+def delayed(line: DelayLine, meas, delay):
+    """(the reading ``delay`` entries older than ``meas``, the line with ``meas`` pushed).
 
-    ``delay`` is an integer in [0, MAX_DELAY] and may be traced (batched per sample).
+    ``delay`` is an integer in [0, the line's length - 1] and may be traced (batched per sample).
     """
-    head = (line.head + 1) % (MAX_DELAY + 1)
+    n = jax.tree.leaves(line.buf)[0].shape[0]
+    head = (line.head + 1) % n
     buf = jax.tree.map(lambda b, x: b.at[head].set(x), line.buf, meas)
-    i = (head - jp.clip(delay, 0, MAX_DELAY)) % (MAX_DELAY + 1)
+    i = (head - jp.clip(delay, 0, n - 1)) % n
     out = jax.tree.map(lambda b: b[i], buf)
     return out, DelayLine(buf=buf, head=head)
+
+
+# ----------------------------------------------------------------------------- the IMU
+#: physics steps, the longest IMU delay (10 ms at dt = 2 ms)
+MAX_IMU_DELAY = 5
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Imu:
+    """What the attitude loop of a two-rate stack reads on every physics step."""
+
+    R: jax.Array  # (3, 3) body-to-world rotation (the fused attitude estimate)
+    omega: jax.Array  # (3,) rad/s, body rates (the gyro)
+
+
+def imu_reading(R, omega, noise: SensorNoise, scale, rate_ratio, key) -> Imu:
+    """The IMU's reading of the true ``R`` and ``omega``: the attitude estimate with the
+    measurement's attitude noise, and the gyro with its noise density kept at the faster rate
+    (``rate_ratio`` = the attitude loop's rate over the control rate: std x sqrt(rate_ratio))."""
+    k1, k2 = jax.random.split(key)
+    w = scale * noise.attitude * jax.random.normal(k1, (3,), dtype=R.dtype)
+    g = scale * noise.omega * jp.sqrt(float(rate_ratio)) * jax.random.normal(k2, (3,), dtype=R.dtype)
+    return Imu(R=R @ _rotation(w), omega=omega + g)

@@ -39,18 +39,20 @@ def desired_rotation(F_world, yaw):
     return Rz @ Rx
 
 
-def attitude(gains: AttitudeGains, p: Params, meas: Measurement, ref, e_int):
+def attitude(gains: AttitudeGains, p: Params, meas: Measurement, ref, e_int, dt=None):
     """Body wrench (5,) [Fx, Fz, tau_x, tau_y, tau_z] and the new integral of e_R.
 
     ``ref`` is ``(F_world, yaw)``. The body force is F_world seen in the body
-    frame: Fx goes to the tilting rotors, Fz to all of them.
+    frame: Fx goes to the tilting rotors, Fz to all of them. ``dt`` (s) is the loop's
+    period (default the control period).
     """
+    dt = p.control_dt if dt is None else dt
     F_world, yaw = ref
     R = meas.R
     R_d = desired_rotation(F_world, yaw)
     e_R = 0.5 * vee(R_d.T @ R - R.T @ R_d)
     e_W = meas.omega  # the set-point's angular rate is 0
-    e_int = jp.clip(e_int + e_R * p.control_dt, -gains.i_max / jp.maximum(gains.K_I, 1e-6),
+    e_int = jp.clip(e_int + e_R * dt, -gains.i_max / jp.maximum(gains.K_I, 1e-6),
                     gains.i_max / jp.maximum(gains.K_I, 1e-6))
     J = gains.J
     tau = -gains.K_R * e_R - gains.K_W * e_W - gains.K_I * e_int + jp.cross(meas.omega, J * meas.omega)

@@ -48,6 +48,17 @@ class Gains:
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
+class Setpoint:
+    """What a tick hands the attitude loop, held until the next tick (a two-rate stack's)."""
+
+    F_world: jax.Array  # (3,) N, the impedance loop's force, world frame
+    yaw: jax.Array  # () rad
+    T_back_max: jax.Array  # () N, cap on the back group's thrust
+    d: jax.Array  # () m, the CoM displacement the controller believes in, (m_S/m) l (eq. (4))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
 class CascadeState:
     z_int: jax.Array  # N, altitude integral
     e_int: jax.Array  # (3,) rad s, attitude integral
@@ -68,6 +79,7 @@ class Command:
     thrust: jax.Array  # (8,) N, rotors 1..8
     alpha: jax.Array  # () rad, servo set-point
     l: jax.Array  # () m, plate set-point
+    sp: Setpoint  # the attitude loop's set-point of this tick (a two-rate rollout runs the loop on it)
 
 
 def contact_gate(gains: Gains, p: Params, meas: Measurement, state: CascadeState):
@@ -82,14 +94,33 @@ def contact_gate(gains: Gains, p: Params, meas: Measurement, state: CascadeState
 
 
 def cascade(gains: Gains, p: Params, meas: Measurement, ref: Reference, state: CascadeState):
-    """One control tick (100 Hz): returns (Command, new CascadeState)."""
+    """One control tick (100 Hz): returns (Command, new CascadeState).
+
+    The attitude loop runs once here, on this tick's measurement, for ``Params.attitude_dt``; a
+    two-rate rollout (``Params.attitude_hz`` the physics rate) runs it again on every other
+    physics step of the tick (``attitude_loop``), on the IMU, from the command's set-point."""
     F_world, z_int = impedance(gains.impedance, p, meas, ref, state.z_int)
-    wrench, e_int = attitude(gains.attitude, p, meas, (F_world, ref.yaw), state.e_int)
+    wrench, e_int = attitude(gains.attitude, p, meas, (F_world, ref.yaw), state.e_int, p.attitude_dt)
     # The allocation uses the CoM the controller believes in: d = (m_S/m) l (eq. (4)).
     d = p.m_S / p.m * meas.l
     alloc = allocate(p, wrench, d, ref.T_back_max)
-    alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, p.control_dt)
+    alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, p.attitude_dt)
     l_ref, sd = self_displacement(gains.sd, p, meas, ref, state.sd)
-    cmd = Command(thrust=alloc.thrust, alpha=alpha_ref, l=l_ref)
+    sp = Setpoint(F_world=F_world, yaw=jp.asarray(ref.yaw, F_world.dtype), T_back_max=ref.T_back_max, d=d)
+    cmd = Command(thrust=alloc.thrust, alpha=alpha_ref, l=l_ref, sp=sp)
     return cmd, CascadeState(z_int=z_int, e_int=e_int, alpha_ref=alpha_ref, sd=sd, obs=state.obs,
                              thrust_prev=alloc.thrust)
+
+
+def attitude_loop(gains: Gains, p: Params, R, omega, sp: Setpoint, state: CascadeState, dt):
+    """The attitude and rate loop and the allocation for one period ``dt`` (s), as ``cascade``
+    runs them: (rotor thrusts (8,) N, rate-limited tilt command rad, the state with its attitude
+    integral, tilt command and last thrusts). ``R`` and ``omega`` are what the loop reads of the
+    attitude and the body rates: the IMU's, in a two-rate rollout."""
+    meas = Measurement(p=jp.zeros(3), R=R, v=jp.zeros(3), omega=omega, alpha=jp.zeros(()), l=jp.zeros(()),
+                       f_n=jp.zeros(()), q_arm=jp.zeros(2), qd_arm=jp.zeros(2), f_ee=jp.zeros(()))
+    wrench, e_int = attitude(gains.attitude, p, meas, (sp.F_world, sp.yaw), state.e_int, dt)
+    alloc = allocate(p, wrench, sp.d, sp.T_back_max)
+    alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, dt)
+    return alloc.thrust, alpha_ref, dataclasses.replace(state, e_int=e_int, alpha_ref=alpha_ref,
+                                                        thrust_prev=alloc.thrust)

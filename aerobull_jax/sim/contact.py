@@ -29,6 +29,12 @@ def measure(idx: Index, qpos, qvel, tip_force, ee_force) -> Measurement:
         q_arm=qpos[a:a + 2], qd_arm=qvel[b:b + 2], f_ee=jp.maximum(-ee_force[0], 0.0))
 
 
+def body_attitude(idx: Index, qpos, qvel):
+    """The base's true attitude (3, 3) and body rates (3,) rad/s, as ``measure`` reads them."""
+    r, w = idx.qpos_root, idx.qvel_root
+    return quat_to_mat(qpos[r + 3:r + 7]), qvel[w + 3:w + 6]
+
+
 #: The two wall contacts every rollout reads: the frame tip and the end effector.
 WALL_CONTACTS = (("tip", "wall"), ("ee", "wall"))
 

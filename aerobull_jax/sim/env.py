@@ -20,6 +20,13 @@ class Env:
     control ticks late (0 to ``sensing.MAX_DELAY``); ``gust`` is the wind on the
     base (``gusts.Gust``). ``key`` seeds this run's noise and gusts. The health
     flags and the trace always read the true state.
+
+    Where the delays act: with the seed's single-rate stack (``Params.attitude_hz`` the
+    controller's rate) ``delay`` delays every reading. With the two-rate stack (the attitude
+    loop at the physics rate) it delays only the motion-capture position and velocity, and the
+    attitude loop reads the IMU (attitude estimate and gyro) ``imu_delay`` physics steps late
+    (0 to ``sensing.MAX_IMU_DELAY``; 1 step is 2 ms). A real estimator fuses the late motion
+    capture with the IMU's prediction, so a raw position delay is the conservative case.
     """
 
     noise_scale: jax.Array
@@ -27,13 +34,20 @@ class Env:
     gust: gusts.Gust
     key: jax.Array  # a PRNG key (uint32[2])
     noise: sensing.SensorNoise = dataclasses.field(default_factory=sensing.SensorNoise)
+    # int32, physics steps (2 ms each): the IMU's latency in a two-rate stack. 1 step, 2 ms: a
+    # PX4-class flight controller runs its rate loop on the gyro at 800 Hz (PX4-Autopilot PR #14759)
+    # with a gyro-to-motor latency of a few ms, set by its gyro filters (docs.px4.io, "MC Filter
+    # Tuning & Control Latency")
+    imu_delay: jax.Array = dataclasses.field(default_factory=lambda: jp.asarray(1, jp.int32))
 
     @staticmethod
-    def make(seed: int = 0, noise_scale: float = 1.0, delay: int = 0, gust: gusts.Gust | None = None) -> "Env":
+    def make(seed: int = 0, noise_scale: float = 1.0, delay: int = 0, gust: gusts.Gust | None = None,
+             imu_delay: int = 1) -> "Env":
         return Env(noise_scale=jp.asarray(noise_scale, dtype=float), delay=jp.asarray(delay, jp.int32),
-                   gust=gusts.Gust() if gust is None else gust, key=jax.random.PRNGKey(seed))
+                   gust=gusts.Gust() if gust is None else gust, key=jax.random.PRNGKey(seed),
+                   imu_delay=jp.asarray(imu_delay, jp.int32))
 
     @staticmethod
     def quiet(seed: int = 0) -> "Env":
-        """Exact measurements, no delay, still air: the idealized vehicle's world."""
-        return Env.make(seed, noise_scale=0.0)
+        """Exact measurements, no delay (the IMU's included), still air: the idealized vehicle's world."""
+        return Env.make(seed, noise_scale=0.0, imu_delay=0)

@@ -11,10 +11,10 @@ import numpy as np
 from aerobull_jax import gusts, sensing
 from aerobull_jax.model import Built
 from aerobull_jax.params import Params
-from aerobull_jax.sim.contact import WALL_CONTACTS, measure, wall_forces_c
+from aerobull_jax.sim.contact import WALL_CONTACTS, body_attitude, measure, wall_forces_c
 from aerobull_jax.sim.env import Env
 from aerobull_jax.sim.health import Flags, Health, update_flags
-from aerobull_jax.sim.rollout import Policy, _rotor_thrust, _tick
+from aerobull_jax.sim.rollout import Policy, _fast, _imu, _rotor_thrust, _tick, imu_key
 from aerobull_jax.sim.trace import sample
 
 
@@ -37,12 +37,28 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
     pairs = [{m.geom(a).id, m.geom(b).id} for a, b in WALL_CONTACTS]
     mu = float(m.pair_friction[idx.tip_pair, 0]) if idx.tip_pair >= 0 else 0.0
 
+    two_rate = p.two_rate  # the attitude loop at the physics rate, on the IMU (as sim.make_rollout)
+
     @jax.jit
     def step_ctrl(pp, t, qpos, qvel, f_tip, f_ee, pstate, line, key, wind):
         key, k_tick = jax.random.split(key)
+        imu = None
+        if two_rate:
+            line, line_imu = line
+            imu, line_imu = _imu(idx, p, env, qpos, qvel, imu_key(k_tick, 0), line_imu)
         meas, seen, ctrl, pstate, info, line, k_gust = _tick(policy, idx, p, pp, t, qpos, qvel, f_tip, f_ee,
-                                                             pstate, env, line, k_tick)
-        return meas, seen, ctrl, pstate, info, line, key, gusts.step(env.gust, wind, k_gust, p.control_dt)
+                                                             pstate, env, line, k_tick, imu=imu)
+        if two_rate:
+            line = (line, line_imu)
+        return meas, seen, ctrl, pstate, info, line, key, gusts.step(env.gust, wind, k_gust, p.control_dt), k_tick
+
+    @jax.jit
+    def fast(pp, ctrl, qpos, qvel, pstate, line, k_tick, j, sp):
+        """A two-rate stack's attitude loop on physics step j > 0 of the tick."""
+        line_m, line_imu = line
+        imu, line_imu = _imu(idx, p, env, qpos, qvel, imu_key(k_tick, j), line_imu)
+        ctrl, pstate = _fast(idx, p, pp, ctrl, pstate, imu, sp, j)
+        return ctrl, pstate, (line_m, line_imu)
 
     @jax.jit
     def post(flags, meas, qpos, qvel, f_tip, f_ee, act_force, t, info, qpos_tick, seen, ctrl):
@@ -53,6 +69,8 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
     @jax.jit
     def start(qpos, qvel, f_tip, f_ee):
         line = sensing.DelayLine.filled(measure(idx, qpos, qvel, f_tip, f_ee))
+        if two_rate:
+            line = (line, sensing.DelayLine.filled(sensing.Imu(*body_attitude(idx, qpos, qvel)), sensing.MAX_IMU_DELAY))
         key, k_wind = jax.random.split(env.key)
         return line, key, gusts.stationary(env.gust, k_wind)
 
@@ -66,14 +84,18 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
             f_tip, f_ee = wall_forces_c(m, d, pairs)
             t = k * p.control_dt
             k += 1
-            meas, seen, ctrl, pstate_new, info, line_new, key, wind_new = step_ctrl(
+            meas, seen, ctrl, pstate_new, info, line_new, key, wind_new, k_tick = step_ctrl(
                 pp, np.float32(t), d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, pstate, line, key, wind)
             qpos_tick, act_tick = d.qpos.copy(), d.actuator_force.copy()
             if not bool(flags.done):
                 qpos_prev, qvel_prev, act_prev = d.qpos.copy(), d.qvel.copy(), d.act.copy()
                 d.ctrl[:] = np.asarray(ctrl)
                 d.xfrc_applied[idx.base_body, :3] = np.asarray(wind)
-                for _ in range(p.substeps):
+                for j in range(p.substeps):
+                    if two_rate and j > 0:
+                        ctrl_j, pstate_new, line_new = fast(pp, d.ctrl.copy(), d.qpos.copy(), d.qvel.copy(),
+                                                            pstate_new, line_new, k_tick, j, info.setpoint)
+                        d.ctrl[:] = np.asarray(ctrl_j)
                     mujoco.mj_step(m, d)
             flags_new, rec = post(flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, act_tick,
                                   t, info, qpos_tick, seen, ctrl)

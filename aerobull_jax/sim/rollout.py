@@ -13,7 +13,8 @@ from aerobull_jax._mjx import mjx
 from aerobull_jax import gusts, implicit, sensing
 from aerobull_jax.model import Built
 from aerobull_jax.params import Params
-from aerobull_jax.sim.contact import contact_dims, contact_slots, measure, wall_force_mjx
+from aerobull_jax.control.cascade import attitude_loop
+from aerobull_jax.sim.contact import body_attitude, contact_dims, contact_slots, measure, wall_force_mjx
 from aerobull_jax.sim.env import Env
 from aerobull_jax.sim.health import Flags, Health, update_flags
 from aerobull_jax.sim.trace import TRACE_FIELDS, sample
@@ -24,10 +25,14 @@ from aerobull_jax.sim.trace import TRACE_FIELDS, sample
 Policy = Callable
 
 
-def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate, env, line, key, exact=False):
+def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate, env, line, key, exact=False,
+          imu=None):
     """One controller tick: (true measurement, the sensors' reading, ctrl, policy state, info,
     delay line, gust key). The controller reads the sensors ``delay`` ticks late; ``exact``
-    (static) leaves out the sensing code: the controller reads the true state at once."""
+    (static) leaves out the sensing code: the controller reads the true state at once. ``imu``
+    (``sensing.Imu``, a two-rate stack's) replaces the attitude and the body rates it reads: then
+    only the motion-capture position and velocity come ``delay`` ticks late, and the encoders
+    and the force gate at once."""
     k_noise, k_gust = jax.random.split(key)
     meas = measure(idx, qpos, qvel, tip_force, ee_force)
     if exact:
@@ -35,8 +40,45 @@ def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate, env, l
     else:
         seen = sensing.corrupt(meas, env.noise, env.noise_scale, k_noise)
         late, line = sensing.delayed(line, seen, env.delay)
+    if imu is not None:
+        late = dataclasses.replace(seen, p=late.p, v=late.v, R=imu.R, omega=imu.omega)
+        seen = dataclasses.replace(seen, R=imu.R, omega=imu.omega)  # the trace logs what the loop read
     ctrl, pstate, info = policy(pp, p, t, late, pstate)
+    if imu is not None and info.setpoint is None:
+        raise ValueError("the two-rate stack (Params.attitude_hz) needs a policy whose PolicyInfo carries "
+                         "control.cascade's setpoint")
     return meas, seen, ctrl, pstate, info, line, k_gust
+
+
+#: the IMU's noise stream of a tick, folded off the tick's key (whose own streams stay as they are)
+IMU_STREAM = 0x1A5
+
+
+def imu_key(k_tick, j):
+    """The key of the IMU's reading on physics step ``j`` of the tick whose key is ``k_tick``."""
+    return jax.random.fold_in(jax.random.fold_in(k_tick, IMU_STREAM), j)
+
+
+def _imu(idx, p, env, qpos, qvel, key, line, exact=False):
+    """The IMU's reading of this physics step, ``env.imu_delay`` steps late: (reading, line)."""
+    R, omega = body_attitude(idx, qpos, qvel)
+    if exact:
+        return sensing.Imu(R=R, omega=omega), line
+    imu = sensing.imu_reading(R, omega, env.noise, env.noise_scale, p.attitude_hz / p.control_hz, key)
+    return sensing.delayed(line, imu, env.imu_delay)
+
+
+def _fast(idx, p, pp, ctrl, pstate, imu, sp, j):
+    """A two-rate stack's attitude loop on physics step ``j`` > 0 of a tick: the rotor and tilt
+    commands of ``ctrl`` from the IMU and the tick's set-point ``sp`` (``PolicyInfo.setpoint``);
+    the loop's state is the policy state's ``cascade`` (``control.cascade.CascadeState``). Its
+    ``thrust_prev``, the momentum observer's input, becomes the mean command of the tick so far:
+    the observer integrates one command per tick."""
+    cst = pstate.cascade
+    thrust, alpha_ref, new = attitude_loop(pp.gains, p, imu.R, imu.omega, sp, cst, p.attitude_dt)
+    mean = cst.thrust_prev + (thrust - cst.thrust_prev) / (jp.asarray(j, thrust.dtype) + 1.0)
+    ctrl = ctrl.at[jp.asarray(idx.act_rotor)].set(thrust).at[idx.act_tilt].set(alpha_ref)
+    return ctrl, dataclasses.replace(pstate, cascade=dataclasses.replace(new, thrust_prev=mean))
 
 
 def _rotor_thrust(idx, act_force):
@@ -101,6 +143,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     def rollout(mx: mjx.Model, p: Params, pp, data0: mjx.Data, pstate0, env: Env | None = None):
         env = Env.quiet() if env is None else env
         substeps = p.substeps
+        two_rate = p.two_rate  # static: the attitude loop at the physics rate, on the IMU
         mu = mx.pair_friction[tip_pair, 0] if tip_pair >= 0 else jp.zeros(())
 
         def physics(carry, _):
@@ -114,14 +157,33 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             f_tip = wall_force_mjx(d, tip_slot, tip_dim)
             f_ee = wall_force_mjx(d, ee_slot, ee_dim)
             key, k_tick = jax.random.split(key)
+            zero = jp.zeros((), jp.int32)
+            if two_rate:  # the attitude loop reads the IMU, on this step and every later one of the tick
+                line, line_imu = line
+                lines_old = (line, line_imu)
+                imu, line_imu = _imu(idx, p, env, d.qpos, d.qvel, imu_key(k_tick, 0), line_imu, still)
             meas, seen, ctrl, pstate_new, info, line_new, k_gust = _tick(policy, idx, p, pp, t, d.qpos, d.qvel,
                                                                          f_tip, f_ee, pstate, env, line, k_tick,
-                                                                         exact=still)
+                                                                         exact=still, imu=imu if two_rate else None)
             wind_new = wind if still else gusts.step(env.gust, wind, k_gust, p.control_dt)
             d_in = d.replace(ctrl=ctrl, xfrc_applied=d.xfrc_applied.at[base, :3].set(wind))
-            zero = jp.zeros((), jp.int32)
-            (d_new, n_unc, n_chg), _ = jax.lax.scan(physics, (d_in, zero, zero), None,
-                                                    length=substeps, unroll=unroll)
+            if two_rate:
+                def physics_fast(carry, j):
+                    d, ps, li, n_unc, n_chg = carry
+                    reading, li_j = _imu(idx, p, env, d.qpos, d.qvel, imu_key(k_tick, j), li, still)
+                    ctrl_j, ps_j = _fast(idx, p, pp, d.ctrl, ps, reading, info.setpoint, j)
+                    later = j > 0  # the tick itself ran the loop on step 0
+                    sel = lambda a, b: jax.tree.map(lambda x, y: jp.where(later, x, y), a, b)  # noqa: E731
+                    d, solved = mj_step(mx, d.replace(ctrl=jp.where(later, ctrl_j, d.ctrl)))
+                    return (d, sel(ps_j, ps), sel(li_j, li), n_unc + solved["unconverged"],
+                            n_chg + solved["active_changed"]), None
+
+                (d_new, pstate_new, line_imu, n_unc, n_chg), _ = jax.lax.scan(
+                    physics_fast, (d_in, pstate_new, line_imu, zero, zero), jp.arange(substeps), unroll=unroll)
+                line_new = (line_new, line_imu)
+            else:
+                (d_new, n_unc, n_chg), _ = jax.lax.scan(physics, (d_in, zero, zero), None,
+                                                        length=substeps, unroll=unroll)
             flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip, mu, info,
                                      _rotor_thrust(idx, d.actuator_force))
             flags_new = dataclasses.replace(flags_new, unconverged=flags.unconverged + n_unc,
@@ -130,6 +192,8 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             keep = flags_new.done
             d_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), d, d_new)
             pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
+            if two_rate:  # and so do its reading lines (as in the C oracle)
+                line_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), lines_old, line_new)
             rec = sample(p, t, meas, f_tip, f_ee, d.actuator_force, info, flags_new, d.qpos, seen, ctrl)
             return (d_new, pstate_new, flags_new, k + 1, key, wind_new, line_new), {f: rec[f] for f in record}
 
@@ -149,6 +213,9 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
         f_tip0 = wall_force_mjx(data0, tip_slot, tip_dim)
         line0 = sensing.DelayLine.filled(measure(idx, data0.qpos, data0.qvel, f_tip0,
                                                  wall_force_mjx(data0, ee_slot, ee_dim)))
+        if two_rate:
+            line0 = (line0, sensing.DelayLine.filled(sensing.Imu(*body_attitude(idx, data0.qpos, data0.qvel)),
+                                                     sensing.MAX_IMU_DELAY))
         key, k_wind = jax.random.split(env.key)
         carry = (data0, pstate0, Flags.zero(), jp.zeros((), jp.int32), key,
                  gusts.stationary(env.gust, k_wind), line0)

@@ -52,6 +52,8 @@ class PolicyInfo:
       l_ref: () m, the plate command.
       thrust: (8,) N, the rotor commands.
       tau_arm: (2,) N m, the arm's joint torque commands.
+      setpoint: ``control.cascade.Setpoint``, the attitude loop's set-point of this tick (a
+        two-rate rollout runs the loop on it on each remaining physics step of the tick).
     """
 
     phase: jax.Array
@@ -62,6 +64,7 @@ class PolicyInfo:
     l_ref: jax.Array
     thrust: jax.Array
     tau_arm: jax.Array
+    setpoint: Any = None
 
 
 @dataclasses.dataclass(frozen=True)

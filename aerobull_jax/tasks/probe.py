@@ -114,7 +114,7 @@ def make_policy(idx: model_mod.Index, nu: int):
         cmd = dataclasses.replace(cmd, l=l_ref)
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, common.stow_reference(p))
         info = PolicyInfo(phase=phase, expect_contact=jp.asarray(False), scored=jp.asarray(False), f_gate=meas.f_n,
-                          alpha_ref=cmd.alpha, l_ref=l_ref, thrust=cmd.thrust, tau_arm=tau)
+                          alpha_ref=cmd.alpha, l_ref=l_ref, thrust=cmd.thrust, tau_arm=tau, setpoint=cmd.sp)
         return common.ctrl_vector(idx, nu, cmd, tau), ProbeState(cascade=cst, l_ref=l_ref), info
 
     return policy

@@ -132,7 +132,7 @@ def make_policy(idx: model_mod.Index, nu: int):
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R, stow_reference(p))
         info = PolicyInfo(phase=st.phase, expect_contact=st.phase >= SELF_DISPLACE,
                           scored=st.phase == SELF_DISPLACE, f_gate=meas.f_n, alpha_ref=cmd.alpha, l_ref=cmd.l,
-                          thrust=cmd.thrust, tau_arm=tau)
+                          thrust=cmd.thrust, tau_arm=tau, setpoint=cmd.sp)
         return ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
     return policy

@@ -153,7 +153,8 @@ def make_policy(idx: model_mod.Index, nu: int):
         tau = arm_control(gains.arm, arm, meas.q_arm, meas.qd_arm, meas.R,
                           arm_reference(cfg, p, arm, t, meas, st))
         info = PolicyInfo(phase=st.phase, expect_contact=st.phase >= DISPLACE, scored=st.phase == PUSH,
-                          f_gate=meas.f_n, alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau)
+                          f_gate=meas.f_n, alpha_ref=cmd.alpha, l_ref=cmd.l, thrust=cmd.thrust, tau_arm=tau,
+                          setpoint=cmd.sp)
         return common.ctrl_vector(idx, nu, cmd, tau), dataclasses.replace(st, cascade=cst), info
 
     return policy
