@@ -120,6 +120,9 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     wind; None is ``Env.quiet()``, exact measurements in still air. ``still=True`` leaves the
     sensing and gust code out of the program altogether (``env`` is then ignored): the same
     values as ``Env.quiet()``, a smaller program to compile and differentiate.
+    With ``Params.two_rate`` (``attitude_hz`` the physics rate) the attitude loop and the
+    allocation also run on each remaining physics step of a tick, on the IMU (``_imu``,
+    ``_fast``); the C oracle runs the same loop.
     """
     if not 0 <= frozen_samples <= n_samples:
         raise ValueError(f"frozen_samples must be in [0, {n_samples}], got {frozen_samples}")
