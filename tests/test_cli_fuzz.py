@@ -100,6 +100,9 @@ BAD = [
     (["robust", "--samples", "0"], "--samples must be an integer >= 1"),
     (["robust", "--seed", "-1"], "--seed must be an integer in [0, 2^32 - 1]"),
     (["robust", "--samples", "100"], "--samples must be N x 8 with N a power of 2"),
+    (["energy", "--gust", "--"], "'--' is neither an option nor a value"),  # argparse gave --gust []
+    (["task1", "--", "--mu", "0.5"], "'--' is neither an option nor a value"),
+    (["task1", "--gust=--"], "--gust needs a value ('--' is not one)"),
     (["robust", "--samples", "24"], "--samples must be N x 8 with N a power of 2"),
     # issue 26: overflow, extremes and results that would lie
     (["statics", "--G0", "1e308"], "--G0 must be within [0.01, 1000] N"),

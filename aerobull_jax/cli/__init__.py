@@ -70,9 +70,16 @@ def main(argv=None) -> int:
     render.choose_backend()  # before anything imports mujoco
     parser = build_parser()
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    if "--" in argv:  # argparse would hand the option before it an empty list, not a value
+        print("error: '--' is neither an option nor a value here: give each option its value", file=sys.stderr)
+        return EXIT_USAGE
     args = None
     try:
         args = parser.parse_args(argv)
+        # '--opt=--' too: argparse strips the '--' and leaves the option an empty list
+        empty = [k for k, v in vars(args).items() if isinstance(v, list) and not v]
+        if empty:
+            raise UserError(f"--{empty[0].replace('_', '-')} needs a value ('--' is not one)")
         devices.use_compile_cache(not args.no_compile_cache)  # before JAX starts
         checked(devices.check_platforms)  # JAX_PLATFORMS naming a missing GPU: one line
         rc = args.func(args)
