@@ -143,7 +143,7 @@ class Tuner:
 
     def _scored(self, out, mx) -> dict:
         """The objective of the plain program's outputs ``out`` on the model ``mx``: NumPy."""
-        mu = jax.vmap(lambda m: m.pair_friction[self._tip, 0], in_axes=(self.plain.mx_axes,))(mx)
+        mu = np.asarray(mx.pair_friction)[:, self._tip, 0]  # always batched (model_fields.FIELDS)
         terms = jax.tree.map(np.asarray, self._terms(out["trace"], mu))
         out = jax.tree.map(np.asarray, out)
         return {**self._aux(terms, {k: v for k, v in out.items() if k != "trace"}), "trace": out["trace"]}
