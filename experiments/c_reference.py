@@ -113,15 +113,19 @@ class NumpyTask1:
         d = p.m_S / p.m * l
         A = np.array([[0, 0, 1, 0, 0], [1, 1, 0, 0, 0], [0, 0, 0, W, 0], [-(L - d), L + d, h, 0, 0],
                       [0, 0, 0, 0, 4 * k]], dtype=np.float64)
+        # the back pairs take yaw at the tilt last sent to the servo (control.allocation.back_yaw)
+        b_y = -W * math.sin(st["alpha_ref"])
+        Y_b = b_y * wrench[4] / (16 * k * k + b_y * b_y)
+        wrench = wrench + np.array([0.0, 0.0, -W * math.cos(st["alpha_ref"]) * Y_b, 0.0, -b_y * Y_b])
         F_f, V_b, H, F_roll, delta = np.linalg.solve(A, wrench)
         a_cmd = 0.0 if H * H + V_b * V_b < 1e-9 else math.atan2(H, V_b)
         a_cmd = min(max(a_cmd, p.alpha_min), p.alpha_max)
         T_b = max(H * math.sin(a_cmd) + V_b * math.cos(a_cmd), 0.0)
         F_f = F_f + V_b - T_b * math.cos(a_cmd)
-        back = 0.25 * T_b
+        back, y = 0.25 * T_b, 0.25 * Y_b
         Fl, Fr = 0.5 * (F_f + F_roll), 0.5 * (F_f - F_roll)
-        thrust = np.clip([0.5 * Fr - delta, 0.5 * Fl + delta, back, back, back, 0.5 * Fr + delta,
-                          0.5 * Fl - delta, back], 0.0, p.u_max)
+        thrust = np.clip([0.5 * Fr - delta, 0.5 * Fl + delta, back + y, back - y, back - y, 0.5 * Fr + delta,
+                          0.5 * Fl - delta, back + y], 0.0, p.u_max)
         step = p.alpha_rate * dt
         alpha_ref = st["alpha_ref"] + min(max(a_cmd - st["alpha_ref"], -step), step)
         # --- self-displacement, eq. (5)

@@ -3,7 +3,7 @@ physics step on the IMU, the motion capture ``--delay`` late. Two facts, each in
 
 1. MJX against the MuJoCo C engine, the default Task 1 on the two-rate stack with sensor noise:
    l and the base position within 0.1 mm over the whole run (the single-rate stack's REPORT
-   tolerance), and the same l*.
+   tolerance), and the same l*; and the same in wind (reported, not part of the exit code).
 2. Where the seed's single-rate stack flips before the plate moves (the robustness study's early
    flips: 2 ticks of delay, rotor lag 60 ms), the two-rate stack with the same delay on the
    motion capture only: the first 8 s of Task 1 on the C engine, the largest pitch and whether
@@ -29,11 +29,17 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from aerobull_jax import sim  # noqa: E402
+import jax.numpy as jp  # noqa: E402
+
+from aerobull_jax import gusts, sim  # noqa: E402
 from aerobull_jax.params import Params  # noqa: E402
 from aerobull_jax.tasks import task1  # noqa: E402
 
 TWO = Params(attitude_hz=500)
+
+
+def _num(x):
+    return None if x is None or not np.isfinite(x) else float(x)
 
 
 def early(p: Params, delay: int, motor_tau: float) -> dict:
@@ -52,6 +58,16 @@ def main() -> int:
     engines = {"max_abs_dl_m": dl, "max_abs_dp_m": dp, "l_star_mjx_m": float(mj.metrics["l_star_m"]),
                "l_star_c_m": float(c.metrics["l_star_m"]), "flipped_mjx": bool(mj.metrics["flipped"]),
                "flipped_c": bool(c.metrics["flipped"]), "ok": dl <= 1e-4 and dp <= 1e-4 and dls <= 1e-4}
+    # the same in wind (3 m/s turbulence, 1 m/s mean along x): both engines apply the drag of the
+    # same jitted air_wrench to the base; the flow feeds back through the vehicle's own velocity
+    env = sim.Env.make(seed=0, gust=gusts.Gust(sigma=jp.asarray(3.0), mean=jp.asarray([1.0, 0.0, 0.0])))
+    mw, cw = (task1.run(TWO, engine=e, sample_hz=50.0, env=env) for e in ("mjx", "c"))
+    wind = {"wind_sigma_m_s": 3.0, "wind_x_m_s": 1.0, "max_abs_dl_m": float(np.max(np.abs(mw.trace["l"] - cw.trace["l"]))),
+            "max_abs_dp_m": float(np.max(np.abs(mw.trace["p"] - cw.trace["p"]))),
+            "l_star_mjx_m": _num(mw.metrics["l_star_m"]), "l_star_c_m": _num(cw.metrics["l_star_m"]),
+            "flipped_mjx": bool(mw.metrics["flipped"]), "flipped_c": bool(cw.metrics["flipped"])}
+    wind["ok"] = wind["max_abs_dl_m"] <= 1e-4 and wind["max_abs_dp_m"] <= 1e-4 and wind["flipped_mjx"] == wind["flipped_c"]
+    engines["wind"] = wind
     rows = []
     for delay in (0, 1, 2, 3):
         rows.append({"delay_ticks": delay, "motor_tau_s": 0.06, "single_rate": early(Params(attitude_hz=100), delay, 0.06),
@@ -65,6 +81,9 @@ def main() -> int:
         json.dump(out, f, indent=1)
     print(f"MJX vs C on the two-rate stack: max |dl| {dl:.2e} m, max |dp| {dp:.2e} m, l* {engines['l_star_mjx_m']:.4f} "
           f"vs {engines['l_star_c_m']:.4f} m: {'ok' if engines['ok'] else 'FAIL'}")
+    print(f"MJX vs C in wind (3 m/s turbulence, 1 m/s mean): max |dl| {wind['max_abs_dl_m']:.2e} m, max |dp| "
+          f"{wind['max_abs_dp_m']:.2e} m, l* {wind['l_star_mjx_m']} vs {wind['l_star_c_m']} m: "
+          f"{'ok' if wind['ok'] else 'beyond 0.1 mm'}")
     for r in rows:
         print(f"delay {r['delay_ticks']} ticks, tau_m 60 ms, first 8 s: single-rate flipped {r['single_rate']['flipped']} "
               f"(max pitch {r['single_rate']['max_pitch_deg']:.1f} deg), two-rate flipped {r['two_rate']['flipped']} "

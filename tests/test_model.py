@@ -146,6 +146,28 @@ def test_allocation_at_d_equal_L_tilts_to_90(params):
     assert float(a.thrust[jp.array([2, 3, 4, 7])].sum()) == pytest.approx(10.0, rel=1e-4)
 
 
+def test_the_back_pairs_yaw_the_vehicle_once_tilted(params):
+    # Pushing at alpha = 90 deg with the CoM on the front rotors, a yaw moment of 0.4 N m (what
+    # about 1 N of lateral drag makes about the tip) is beyond the front pairs' drag torque alone;
+    # the back pairs' left-right difference makes it, and the wrench is delivered whole.
+    w = jp.array([10.0, params.m * G, 0.0, params.h_r * 10.0, 0.4])
+    front_only = allocate(params, w, params.L)
+    made = np.asarray(wrench_of(params, front_only.thrust, front_only.alpha, params.L))
+    assert made[4] < 0.3  # saturated: the front pairs cannot
+    a = allocate(params, w, params.L, alpha_now=jp.asarray(np.pi / 2))
+    assert np.all(np.asarray(a.thrust) > 0) and np.all(np.asarray(a.thrust) < params.u_max)
+    np.testing.assert_allclose(wrench_of(params, a.thrust, a.alpha, params.L), w, atol=1e-4)
+    left, right = (float(a.thrust[jp.array(ix)].sum()) for ix in ([2, 7], [3, 4]))  # rotors 3, 8 | 4, 5
+    # the least-squares share of the two levers (W against 4 k_tau per N): most of it, here
+    a_f, b_y = 4 * params.k_tau, -params.W
+    assert left - right == pytest.approx(b_y * 0.4 / (a_f ** 2 + b_y ** 2), rel=1e-4)
+    assert b_y ** 2 / (a_f ** 2 + b_y ** 2) > 0.8
+    # in hover the back pairs cannot yaw (their thrust is vertical): nothing changes
+    h = jp.array([0.0, params.m * G, 0.0, 0.0, 0.05])
+    np.testing.assert_array_equal(np.asarray(allocate(params, h, 0.0, alpha_now=jp.zeros(())).thrust),
+                                  np.asarray(allocate(params, h, 0.0).thrust))
+
+
 def test_allocation_gradient_is_finite_at_zero_wrench(params):
     g = jax.grad(lambda w: allocate(params, w, 0.0).alpha)(jp.zeros(5))
     assert np.all(np.isfinite(np.asarray(g)))

@@ -36,6 +36,24 @@ def test_allocation_round_trip(d, alpha, T_b, F_f, F_roll, delta):
     np.testing.assert_allclose(np.asarray(_wrench(a.thrust, a.alpha, d)), np.asarray(w), rtol=1e-4, atol=1e-3)
 
 
+_alloc_at = jax.jit(lambda w, d, a: allocate(P, w, d, jp.asarray(NO_CAP), a))
+
+
+@settings(max_examples=60, deadline=None)
+@given(d=st.floats(0.0, 0.07), alpha=st.floats(0.0, math.radians(90)), T_b=st.floats(4.0, 20.0),
+       F_f=st.floats(12.0, 28.0), tau_x=st.floats(-0.2, 0.2), tau_z=st.floats(-0.3, 0.3))
+def test_allocation_with_back_yaw_delivers_the_wrench_at_its_tilt(d, alpha, T_b, F_f, tau_x, tau_z):
+    # At the tilt it is told the back rotors have, the allocation with the back pairs' yaw makes
+    # the asked wrench again (whatever of it the rotors' range allows), by the per-rotor geometry.
+    w = _matrix(d, jp.array([F_f, T_b * math.cos(alpha), T_b * math.sin(alpha), 0.0, 0.0])).at[2].set(tau_x)
+    w = w.at[4].set(tau_z)
+    a = _alloc_at(w, d, jp.asarray(alpha))
+    assert float(a.alpha) == pytest.approx(alpha, abs=1e-4)
+    u = np.asarray(a.thrust)
+    if np.all(u > 0) and np.all(u < P.u_max):
+        np.testing.assert_allclose(np.asarray(_wrench(a.thrust, a.alpha, d)), np.asarray(w), rtol=1e-4, atol=1e-3)
+
+
 @settings(max_examples=40, deadline=None)
 @given(d=st.floats(0.0, 0.07), H=st.floats(5.0, 30.0), tau_y=st.floats(-0.3, 0.3), T_max=st.floats(8.0, 20.0))
 def test_the_back_thrust_cap_keeps_the_moment(d, H, tau_y, T_max):

@@ -15,6 +15,15 @@ works in five virtual inputs
 
 and the wrench about the CoM, which sits at (d, 0, 0) in the body frame.
 The rotor planes and the frame tip are h_r above it. The map is linear:
+``allocation_matrix``.
+
+Yaw has a second lever (``back_yaw``): a thrust difference Y_b between the left and
+the right back pair. At tilt alpha it yaws by -W sin(alpha) Y_b (and rolls by
+W cos(alpha) Y_b, which F_roll takes back). The front pairs' drag torque, 4 k_tau per
+N of delta, is about 0.15 N m at full authority; pushing on a wall at alpha = 90 deg, a
+lateral gust of 1 N about the tip 0.38 m ahead asks for more. Y_b and delta share the
+yaw moment by least squares (both in N), so the back pairs carry most of it once they
+tilt, and none in hover. The tilt it reads is the one last sent to the servo.
 """
 
 from __future__ import annotations
@@ -117,7 +126,18 @@ def unclipped_tilt(v):
     return jp.where(small, 0.0, jp.arctan2(jp.where(small, 0.0, H), jp.where(small, 1.0, V_b)))
 
 
-def allocate(p: Params, wrench, d, T_back_max=None) -> Allocation:
+def back_yaw(p: Params, wrench, alpha_now):
+    """(Y_b, wrench left to the five inputs): the back pairs' left-right thrust difference Y_b (N)
+    that takes the yaw moment, split with the front pairs' drag torque by least squares of the two
+    (N each): at tilt alpha, Y_b makes tau_z = -W sin(alpha) Y_b and tau_x = W cos(alpha) Y_b,
+    against 4 k_tau per N of delta."""
+    a, b = 4 * p.k_tau, -p.W * jp.sin(alpha_now)
+    Y_b = b * wrench[4] / (a * a + b * b)
+    rest = wrench.at[2].add(-p.W * jp.cos(alpha_now) * Y_b).at[4].add(-b * Y_b)
+    return Y_b, rest
+
+
+def allocate(p: Params, wrench, d, T_back_max=None, alpha_now=None) -> Allocation:
     """Rotor thrusts and alpha for a desired body wrench.
 
     Args:
@@ -125,7 +145,12 @@ def allocate(p: Params, wrench, d, T_back_max=None) -> Allocation:
       wrench: (5,) [Fx (N), Fz (N), tau_x, tau_y, tau_z (N m)] about the CoM, body axes.
       d: CoM displacement along x_B in m (seed eq. (4), from the measured plate position).
       T_back_max: N, optional cap on the back group's total thrust (``cap_back_thrust``).
+      alpha_now: rad, the back rotors' present tilt: with it, the back pairs share the yaw
+        moment (``back_yaw``); without it, only the front pairs' drag torque yaws.
     """
+    Y_b = jp.zeros_like(d)
+    if alpha_now is not None:
+        Y_b, wrench = back_yaw(p, wrench, alpha_now)
     v = jp.linalg.solve(allocation_matrix(d, p), wrench)
     if T_back_max is not None:
         v = cap_back_thrust(p, wrench, d, v, T_back_max)
@@ -149,7 +174,8 @@ def allocate(p: Params, wrench, d, T_back_max=None) -> Allocation:
     u6 = 0.5 * F_right + delta
     u2 = 0.5 * F_left + delta
     u7 = 0.5 * F_left - delta
-    thrust = jp.stack([u1, u2, back, back, back, u6, u7, back])
+    y = 0.25 * Y_b  # rotors 3 and 8 on the left (+y_B), 4 and 5 on the right
+    thrust = jp.stack([u1, u2, back + y, back - y, back - y, u6, u7, back + y])
     thrust = jp.clip(thrust, 0.0, p.u_max)
     return Allocation(thrust=thrust, alpha=alpha, virtual=v)
 

@@ -103,7 +103,8 @@ def cascade(gains: Gains, p: Params, meas: Measurement, ref: Reference, state: C
     wrench, e_int = attitude(gains.attitude, p, meas, (F_world, ref.yaw), state.e_int, p.attitude_dt)
     # The allocation uses the CoM the controller believes in: d = (m_S/m) l (eq. (4)).
     d = p.m_S / p.m * meas.l
-    alloc = allocate(p, wrench, d, ref.T_back_max)
+    # the back pairs take yaw at the tilt the servo was last sent to (allocation.back_yaw)
+    alloc = allocate(p, wrench, d, ref.T_back_max, state.alpha_ref)
     alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, p.attitude_dt)
     l_ref, sd = self_displacement(gains.sd, p, meas, ref, state.sd, unclipped_tilt(alloc.virtual))
     sp = Setpoint(F_world=F_world, yaw=jp.asarray(ref.yaw, F_world.dtype), T_back_max=ref.T_back_max, d=d)
@@ -120,7 +121,7 @@ def attitude_loop(gains: Gains, p: Params, R, omega, sp: Setpoint, state: Cascad
     meas = Measurement(p=jp.zeros(3), R=R, v=jp.zeros(3), omega=omega, alpha=jp.zeros(()), l=jp.zeros(()),
                        f_n=jp.zeros(()), q_arm=jp.zeros(2), qd_arm=jp.zeros(2), f_ee=jp.zeros(()))
     wrench, e_int = attitude(gains.attitude, p, meas, (sp.F_world, sp.yaw), state.e_int, dt)
-    alloc = allocate(p, wrench, sp.d, sp.T_back_max)
+    alloc = allocate(p, wrench, sp.d, sp.T_back_max, state.alpha_ref)
     alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, dt)
     return alloc.thrust, alpha_ref, dataclasses.replace(state, e_int=e_int, alpha_ref=alpha_ref,
                                                         thrust_prev=alloc.thrust)

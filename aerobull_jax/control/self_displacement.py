@@ -59,13 +59,14 @@ class SelfDisplacementState:
     l_ref: jax.Array  # m, rate-limited plate command
     latched: jax.Array = dataclasses.field(default_factory=lambda: jp.zeros((), bool))  # the guarded law's
     # m, the guarded law's ceiling once latched: eq. (5)'s command when Zone 2 was reached
-    l_latch: jax.Array = dataclasses.field(default_factory=lambda: jp.asarray(NO_CEILING))
+    # a strong float, as the law returns it (a weak one makes a second program of a jitted tick)
+    l_latch: jax.Array = dataclasses.field(default_factory=lambda: jp.zeros(()) + NO_CEILING)
 
     @staticmethod
     def zero():
         z = jp.zeros(())
         return SelfDisplacementState(e_int=z, t_contact=z, l_ref=z, latched=jp.zeros((), bool),
-                                     l_latch=jp.asarray(NO_CEILING))
+                                     l_latch=z + NO_CEILING)
 
 
 def error(p: Params, meas: Measurement, alpha_alloc, active, latched):

@@ -79,6 +79,9 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
         return line, key, gusts.stationary(env.gust, k_wind)
 
     com = np.asarray(m.body_ipos[idx.base_body], np.float32)  # the base's CoM in its frame (a variant's own)
+    # placed once: a Python float is converted on every call (Params has 45 of them), and these
+    # programs run six times a tick; a placed scalar keeps its weak type, so the programs are the same
+    p_in, env, pp, mu, com = jax.device_put((p, env, pp, mu, com))
     line, key, wind = start(env, d.qpos.copy(), d.qvel.copy(), *wall_forces_c(m, d, pairs))
     pstate = pstate0
     flags = Flags.zero()
@@ -90,7 +93,7 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
             t = k * p.control_dt
             k += 1
             meas, seen, ctrl, pstate_new, info, line_new, key, wind_new, k_tick, wrench = step_ctrl(
-                p, env, pp, np.float32(t), d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, pstate, line, key, wind, com)
+                p_in, env, pp, np.float32(t), d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, pstate, line, key, wind, com)
             qpos_tick, act_tick = d.qpos.copy(), d.actuator_force.copy()
             if not bool(flags.done):
                 qpos_prev, qvel_prev, act_prev = d.qpos.copy(), d.qvel.copy(), d.act.copy()
@@ -98,11 +101,11 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
                 d.xfrc_applied[idx.base_body] = np.asarray(wrench)
                 for j in range(p.substeps):
                     if two_rate and j > 0:
-                        ctrl_j, pstate_new, line_new = fast(p, env, pp, d.ctrl.copy(), d.qpos.copy(), d.qvel.copy(),
+                        ctrl_j, pstate_new, line_new = fast(p_in, env, pp, d.ctrl.copy(), d.qpos.copy(), d.qvel.copy(),
                                                             pstate_new, line_new, k_tick, j, info.setpoint)
                         d.ctrl[:] = np.asarray(ctrl_j)
                     mujoco.mj_step(m, d)
-            flags_new, rec = post(p, mu, flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, act_tick,
+            flags_new, rec = post(p_in, mu, flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, act_tick,
                                   t, info, qpos_tick, seen, ctrl)
             if bool(flags_new.done) and not bool(flags.done):
                 d.qpos[:], d.qvel[:], d.act[:] = qpos_prev, qvel_prev, act_prev
