@@ -272,7 +272,16 @@ def two_rate_check():
             f"{e['l_star_c_m']:.4f} m on C; with a {1e3 * rows[0]['motor_tau_s']:.0f} ms rotor, the first 8 s of Task 1 "
             f"flip at {ticks(single)} ticks of delay on the single-rate stack and at {ticks(two)} on the two-rate one "
             f"(largest pitch on the two-rate stack {max(x['two_rate']['max_pitch_deg'] for x in rows):.1f} deg over "
-            f"{rows[0]['delay_ticks']}-{rows[-1]['delay_ticks']} ticks).")
+            f"{rows[0]['delay_ticks']}-{rows[-1]['delay_ticks']} ticks).{_wind_parity(e.get('wind'))}")
+
+
+def _wind_parity(w) -> str:
+    if w is None:  # a result file from before the wind run was added
+        return " MJX against C in wind: not measured in this result file."
+    return (f" In wind ({w['wind_sigma_m_s']:g} m/s turbulence, {w['wind_x_m_s']:g} m/s mean along x, the same "
+            f"drag on both engines): max |dl| {w['max_abs_dl_m']:.2g} m, max |dp| {w['max_abs_dp_m']:.2g} m, "
+            f"flipped {w['flipped_mjx']} on MJX and {w['flipped_c']} on C"
+            f"{'' if w['ok'] else ' (beyond the 0.1 mm tolerance)'}.")
 
 
 def two_rate_robust():
