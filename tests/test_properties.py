@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from aerobull_jax import statics
@@ -50,8 +50,10 @@ def test_allocation_with_back_yaw_delivers_the_wrench_at_its_tilt(d, alpha, T_b,
     a = _alloc_at(w, d, jp.asarray(alpha))
     assert float(a.alpha) == pytest.approx(alpha, abs=1e-4)
     u = np.asarray(a.thrust)
-    if np.all(u > 0) and np.all(u < P.u_max):
-        np.testing.assert_allclose(np.asarray(_wrench(a.thrust, a.alpha, d)), np.asarray(w), rtol=1e-4, atol=1e-3)
+    # where a rotor saturates the wrench cannot be whole; assume(), not an if: hypothesis fails the
+    # test (a health check) if too few cases are left to check, instead of passing on none
+    assume(np.all(u > 0) and np.all(u < P.u_max))
+    np.testing.assert_allclose(np.asarray(_wrench(a.thrust, a.alpha, d)), np.asarray(w), rtol=1e-4, atol=1e-3)
 
 
 @settings(max_examples=40, deadline=None)
