@@ -7,7 +7,7 @@ import pytest
 
 from aerobull_jax.control.attitude import AttitudeGains, attitude, desired_rotation
 from aerobull_jax.control.impedance import ImpedanceGains, impedance
-from aerobull_jax.control.self_displacement import (LATCH_DWELL, SelfDisplacementGains, SelfDisplacementState,
+from aerobull_jax.control.self_displacement import (SelfDisplacementGains, SelfDisplacementState,
                                                     self_displacement)
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import G, Params
@@ -28,9 +28,9 @@ def ref(sd=True, home=False, l_fixed=-1.0, p=(0.0, 0.0, 1.0)):
                      T_back_max=jp.asarray(NO_CAP))
 
 
-def state(e_int=0.0, t_contact=1.0, l_ref=0.1, t_zone2=0.0):
+def state(e_int=0.0, t_contact=1.0, l_ref=0.1):
     return SelfDisplacementState(e_int=jp.asarray(e_int), t_contact=jp.asarray(t_contact),
-                                 l_ref=jp.asarray(l_ref), t_zone2=jp.asarray(t_zone2))
+                                 l_ref=jp.asarray(l_ref))
 
 
 G_SD = SelfDisplacementGains()
@@ -138,23 +138,13 @@ def test_the_guarded_law_unwinds_past_the_front_rotors_and_holds_through_a_dip_o
     # the seed's law reads the measured tilt: its error is -margin at most, however far over
     _, s = self_displacement(G_SD, P, meas(alpha=at_stop, l=0.25), ref(), latched(), over)
     assert float(s.e_int) == pytest.approx(3.0 - P.tilt_stop_margin * dt)
-    # the guarded law reads the allocation's tilt: it unwinds by all of the over-displacement.
-    # The tilt has been in Zone 2 for one tick short of the dwell: it latches on this tick
-    dwell = LATCH_DWELL - dt
-    _, s = self_displacement(G_SD, GUARD, meas(alpha=at_stop, l=0.25), ref(), state(e_int=3.0, t_zone2=dwell), over)
-    assert bool(s.latched) and float(s.t_zone2) == pytest.approx(LATCH_DWELL)
+    # the guarded law reads the allocation's tilt: it unwinds by all of the over-displacement
+    _, s = self_displacement(G_SD, GUARD, meas(alpha=at_stop, l=0.25), ref(), state(e_int=3.0), over)
+    assert bool(s.latched)  # the tilt reached Zone 2 while the law ran
     assert float(s.e_int) == pytest.approx(3.0 + (P.alpha_max - over) * dt)
     # it latched on this tick: its ceiling is this tick's command of eq. (5)
     l_raw = float(G_SD.k_alpha) * (P.alpha_max - over) + float(G_SD.k_alpha_i) * 3.0
     assert float(s.l_latch) == pytest.approx(l_raw, rel=1e-6)
-    # two ticks short of the dwell it does not latch yet, and its ceiling is still none
-    _, s = self_displacement(G_SD, GUARD, meas(alpha=at_stop, l=0.25), ref(), state(e_int=3.0, t_zone2=dwell - dt),
-                             over)
-    assert not bool(s.latched) and float(s.l_latch) >= 1.0
-    # a gust that dips the tilt under Zone 2 for one tick restarts the dwell: a moment at 89 deg or more
-    # (one gust lifting the tilt early) cannot set the ceiling
-    _, s = self_displacement(G_SD, GUARD, meas(alpha=np.radians(88.5), l=0.25), ref(), state(t_zone2=dwell), over)
-    assert not bool(s.latched) and float(s.t_zone2) == 0.0
     # a gust dips the tilt to 80 deg: the seed's law pushes the plate further out, the latched law
     # holds it at its ceiling (0.25 m: the command when it latched)
     dip = np.radians(80.0)

@@ -49,10 +49,6 @@ NO_CEILING = 1e3
 #: rad, the tilt from which the guarded law latches: Zone 2, the seed's "alpha ~ 90 deg"
 #: (``tasks.task1.ALPHA_REACHED_DEG``)
 LATCH_ALPHA = math.radians(89.0)
-#: s, how long the tilt must stay at LATCH_ALPHA or above before the guarded law latches: the wind
-#: turbulence's correlation time (``gusts.Gust.tau``), so that one gust lifting the tilt for a moment,
-#: while the plate is still short of Zone 2, cannot set the ceiling there
-LATCH_DWELL = 1.0
 
 
 @jax.tree_util.register_dataclass
@@ -65,19 +61,16 @@ class SelfDisplacementState:
     # m, the guarded law's ceiling once latched: eq. (5)'s command when Zone 2 was reached
     # a strong float, as the law returns it (a weak one makes a second program of a jitted tick)
     l_latch: jax.Array = dataclasses.field(default_factory=lambda: jp.zeros(()) + NO_CEILING)
-    # s, how long the tilt has stayed at LATCH_ALPHA or above while the law ran (the latch's dwell)
-    t_zone2: jax.Array = dataclasses.field(default_factory=lambda: jp.zeros(()))
 
     @staticmethod
     def zero():
         z = jp.zeros(())
         return SelfDisplacementState(e_int=z, t_contact=z, l_ref=z, latched=jp.zeros((), bool),
-                                     l_latch=z + NO_CEILING, t_zone2=z)
+                                     l_latch=z + NO_CEILING)
 
 
-def error(p: Params, meas: Measurement, alpha_alloc, active, latched, held=None):
-    """(e_alpha, latched) of eq. (5) by ``Params.sd_law``; ``held`` (bool): the tilt has stayed in
-    Zone 2 for LATCH_DWELL (``self_displacement``'s timer; default: reached on this tick).
+def error(p: Params, meas: Measurement, alpha_alloc, active, latched):
+    """(e_alpha, latched) of eq. (5) by ``Params.sd_law``.
 
     - ``seed``: ``alpha_max - alpha`` of the measured tilt. The tilt stop holds alpha within
       ``tilt_stop_margin`` of 90 deg, so e is almost never negative: once alpha is there the
@@ -85,14 +78,13 @@ def error(p: Params, meas: Measurement, alpha_alloc, active, latched, held=None)
     - ``guarded`` (beyond the seed): ``alpha_max - alpha_alloc``, the allocation's unclipped tilt
       (``atan2`` of the back group's asked horizontal and vertical thrust): past 90 deg when the
       CoM is past the front rotors (the back group would have to pull down), so e changes sign
-      and zero-mean gusts average out instead of ratcheting. Once alpha has stayed in Zone 2
-      (``LATCH_ALPHA``) for LATCH_DWELL while the law runs, it latches (``self_displacement``):
-      the plate may still come back, when the CoM is past the front rotors, and return, but
-      never beyond the command it had when it latched."""
+      and zero-mean gusts average out instead of ratcheting. Once alpha has reached Zone 2
+      (``LATCH_ALPHA``) while the law runs, it latches (``self_displacement``): the plate may
+      still come back, when the CoM is past the front rotors, and return, but never beyond the
+      command it had when it latched."""
     if p.sd_law == "seed":
         return p.alpha_max - meas.alpha, latched
-    held = active & (meas.alpha >= LATCH_ALPHA) if held is None else held
-    return p.alpha_max - alpha_alloc, latched | (active & held)
+    return p.alpha_max - alpha_alloc, latched | (active & (meas.alpha >= LATCH_ALPHA))
 
 
 def contact_timer(t, f_n, f_min, dt):
@@ -108,9 +100,7 @@ def self_displacement(gains: SelfDisplacementGains, p: Params, meas: Measurement
     t_c = contact_timer(state.t_contact, meas.f_n, gains.f_contact, dt)
     stable = t_c >= gains.t_contact
     active = ref.sd_enable & stable & ~ref.plate_home
-    t_z = jp.where(active & (meas.alpha >= LATCH_ALPHA), state.t_zone2 + dt, 0.0)
-    # the dwell's count of ticks, to within rounding: LATCH_DWELL / dt ticks in a row
-    e, latched = error(p, meas, alpha_alloc, active, state.latched, t_z >= LATCH_DWELL - 0.5 * dt)
+    e, latched = error(p, meas, alpha_alloc, active, state.latched)
     latched = latched & ~ref.plate_home
     l_raw = gains.k_alpha * e + gains.k_alpha_i * state.e_int
     # the guarded law's latch: a ceiling at the command of the tick it latched on, kept until home
@@ -129,5 +119,4 @@ def self_displacement(gains: SelfDisplacementGains, p: Params, meas: Measurement
     # short of the end stop: a servo pushed onto its stop chatters in and out of contact
     l_cmd = jp.where(active, jp.clip(l_raw, 0.0, l_hi), 0.0)
     l_ref = rate_limit(state.l_ref, l_cmd, p.l_rate, dt)
-    return l_ref, SelfDisplacementState(e_int=e_int, t_contact=t_c, l_ref=l_ref, latched=latched, l_latch=l_latch,
-                                        t_zone2=t_z)
+    return l_ref, SelfDisplacementState(e_int=e_int, t_contact=t_c, l_ref=l_ref, latched=latched, l_latch=l_latch)
