@@ -328,6 +328,35 @@ def energy():
     return "\n".join(out)
 
 
+def energy_optimal():
+    s = _load("figures/energy/summary.json")
+    o = s["optimal_posture"]
+    hov = o["hover_W"]
+    mus = [0.2, 0.5, 0.8]
+    out = [f"Prediction of the planar statics (`aerobull_jax/posture.py`, nothing fitted; ratios to hover, "
+           f"which the power model's constants do not change): friction loaded to {o['margin']:g} of mu N.", "",
+           "| push [N] | l = 0, no friction load | alpha = 90 deg (the seed's) | "
+           + " | ".join(f"least, mu {m:g}: power, l [m], alpha [deg], f [N]" for m in mus) + " |",
+           "|---|---|---|" + "---|" * len(mus)]
+    for key in sorted((k for k in o if k not in ("hover_W", "margin", "mus")), key=float):
+        r = o[key]
+        cells = []
+        for m in mus:
+            i = o["mus"].index(m)
+            cells.append(f"{r['power_W'][i] / hov:.2f} x, {r['l_m'][i]:.3f}, {r['alpha_deg'][i]:.1f}, "
+                         f"{r['f_N'][i]:.1f}")
+        out.append(f"| {key} | {r['l_0']['power_W'] / hov:.2f} x | {r['alpha_90']['power_W'] / hov:.2f} x | "
+                   + " | ".join(cells) + " |")
+    ten, half = o.get("10"), s["per_mu"].get("0.5")
+    if ten and half and s["push_force_N"] == 10.0:
+        out += ["", f"The closed loop above agrees with the statics where both fly the same posture (10 N, mu 0.5): "
+                    f"{half['power_at_l0_W'] / hov:.3f} x hover at l = 0 against {ten['l_0']['power_W'] / hov:.3f} x, "
+                    f"and {half['power_at_l_star_W'] / hov:.3f} x at l* against "
+                    f"{ten['alpha_90']['power_W'] / hov:.3f} x "
+                    f"at alpha = 90 deg."]
+    return "\n".join(out)
+
+
 def robust():
     s = _load("figures/robust/summary.json")
     by = ", ".join(f"{c} {v:.3f}" for c, v in s["failure_by_cause"].items())
@@ -475,7 +504,7 @@ def sensitivity_check():
             f"{worst['ad']:.4g} against {worst['fd']:.4g}).")
 
 
-BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench_inputs_cpu2.txt"), "axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
+BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench_inputs_cpu2.txt"), "axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "energy_optimal": energy_optimal, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
           "bench_cli": results("bench_cli_cpu2.txt"), "identify_peer": results_md("identify_peer.md"),

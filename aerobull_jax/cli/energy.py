@@ -7,8 +7,9 @@ def add(sub):
     p = sub.add_parser("energy", help="the power a push costs against the plate position and friction",
                        description="Hold the plate at each l of a grid on walls of three frictions, push with "
                                    "the same force, and measure the rotors' steady electrical power and the "
-                                   "weight that tip friction carries. Writes energy_push.png, energy.csv and "
-                                   "summary.json.")
+                                   "weight that tip friction carries; beside it, the statics' posture of least "
+                                   "power for pushes of 5, 10 and 15 N. Writes energy_push.png, energy_optimal.png, "
+                                   "energy.csv and summary.json.")
     p.add_argument("--push-force", type=finite_float, default=10.0, help="push in N (default 10)")
     add_vehicle_options(p)
     p.add_argument("--out", default="figures/energy", help="output folder (default: figures/energy)")
@@ -31,5 +32,13 @@ def main(args) -> int:
         print(f"  mu {mu}: {r['power_at_l0_W']:.0f} W at l = 0, {r['power_at_l_star_W']:.0f} W at l* = "
               f"{r['l_star_m']:.2f} m: {r['watts_per_newton_at_l_star']:+.1f} W per N of push; tip friction "
               f"carries {100 * r['friction_share_of_weight']:.1f}% of the weight there")
+    opt = s["optimal_posture"]
+    r = opt["10"]
+    i = opt["mus"].index(0.5)
+    print(f"statics, pushing 10 N on mu 0.5 with friction loaded to {opt['margin']:g} mu N: least power "
+          f"{r['power_W'][i] / opt['hover_W']:.2f} x hover at l = {r['l_m'][i]:.3f} m, "
+          f"alpha {r['alpha_deg'][i]:.1f} deg "
+          f"(l = 0: {r['l_0']['power_W'] / opt['hover_W']:.2f} x; alpha = 90 deg: "
+          f"{r['alpha_90']['power_W'] / opt['hover_W']:.2f} x)")
     print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
     return 0

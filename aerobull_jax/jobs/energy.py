@@ -6,6 +6,10 @@ while its plate is held at each l of a grid, on walls of each friction, and the
 steady state (the last ``STEADY_S`` of the hold) gives the rotors' total electrical
 power (``energy.rotor_power`` of the engine's thrusts) and the share of the weight
 that the tip's friction carries. One vmapped rollout of every (l, mu) pair.
+
+Beside it, the statics' answer (``posture``): the posture of least power for pushes of 5, 10
+and 15 N on walls of every friction, with friction loaded to ``posture.MARGIN`` of mu N
+(``energy_optimal.png``, the summary's ``optimal_posture``).
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ MU_GRID = (0.2, 0.5, 0.8)
 
 def run(out: str = "figures/energy", params: Params = Params(), push_force: float = 10.0,
         l_grid=L_GRID, mu_grid=MU_GRID, ideal: bool = False, env_opts: dict | None = None) -> dict:
-    """Write energy_push.png, energy.csv and summary.json to ``out``; returns the summary.
+    """Write energy_push.png, energy_optimal.png, energy.csv and summary.json to ``out``; returns the summary.
 
     The summary's ``watts_per_newton_at_l_star`` is (P(l*) - P(0)) / f_push at each mu,
     with l* the grid point where the back rotors first reach 89 deg (positive: self-
@@ -87,7 +91,11 @@ def run(out: str = "figures/energy", params: Params = Params(), push_force: floa
                                "friction_share_of_weight": star["friction_share_of_weight"],
                                "min_power_W": min(r["power_W"] for r in rs),
                                "l_at_min_power_m": min(rs, key=lambda r: r["power_W"])["l_m"]}
+    from aerobull_jax import posture
+
+    opt = posture.table(p)
     fig = plots.energy_push(out, rows, push_force)
+    fig_opt = plots.energy_optimal(out, opt)
     with open(os.path.join(out, "energy.csv"), "w") as f:
         keys = list(rows[0])
         f.write(",".join(keys) + "\n")
@@ -97,7 +105,7 @@ def run(out: str = "figures/energy", params: Params = Params(), push_force: floa
     summary = {"push_force_N": push_force, "rows": rows, "per_mu": per_mu, "ideal": ideal,
                "hover_power_W": sim.energy.hover_power(sim.POWER, p.m * G), "power_model":
                dataclasses.asdict(sim.POWER), "compile_s": compile_s, "run_s": run_s,
-               "files": [os.path.basename(fig), "energy.csv"]}
+               "optimal_posture": opt, "files": [os.path.basename(fig), os.path.basename(fig_opt), "energy.csv"]}
     summary = common.jsonable(summary)
     common.write_summary(out, summary)
     return summary

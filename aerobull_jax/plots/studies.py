@@ -27,6 +27,27 @@ def energy_push(out_dir, rows, push_force):
     return _save(fig, os.path.join(out_dir, "energy_push.png"))
 
 
+def energy_optimal(out_dir, opt):
+    """The least-power posture's power over hover (left), plate position (middle) and tilt (right)
+    against the wall friction, one colour per push; dashed the plate at home (l = 0), dotted the
+    seed's posture (alpha = 90 deg), neither loading friction (``posture.table``)."""
+    fig, axs = plt.subplots(1, 3, figsize=(12, 3.6))
+    mus, hover = opt["mus"], opt["hover_W"]
+    for key in sorted((k for k in opt if k not in ("hover_W", "margin", "mus")), key=float):
+        r = opt[key]
+        (line,) = axs[0].plot(mus, np.asarray(r["power_W"]) / hover, "-", label=f"{key} N, least")
+        c = line.get_color()
+        axs[0].axhline(r["l_0"]["power_W"] / hover, color=c, ls="--", lw=1)
+        axs[0].axhline(r["alpha_90"]["power_W"] / hover, color=c, ls=":", lw=1)
+        axs[1].plot(mus, r["l_m"], "-", color=c, label=f"{key} N")
+        axs[2].plot(mus, r["alpha_deg"], "-", color=c, label=f"{key} N")
+    axs[0].set_title(f"least (solid), l = 0 (dashed), alpha = 90° (dotted); f <= {opt['margin']:g} mu N", fontsize=9)
+    _label(axs[0], r"wall friction $\mu$", "rotors' power / hover")
+    _label(axs[1], r"wall friction $\mu$", "plate position $l$ [m]")
+    _label(axs[2], r"wall friction $\mu$", r"back tilt $\alpha$ [deg]")
+    return _save(fig, os.path.join(out_dir, "energy_optimal.png"))
+
+
 def gate_noise(out_dir, rows):
     """The contact gate's decision time and false-trigger time against the sensor noise scale."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
