@@ -97,8 +97,8 @@ def friction_bounds(p: Params, push, mu, alpha, margin=MARGIN):
 
 
 def tilt_range(p: Params, push):
-    """(least, largest) tilt (rad): the back group's thrust limit, and 90 deg."""
-    return jp.arcsin(jp.minimum(push / (4 * p.u_max), 1.0)), jp.asarray(math.pi / 2)
+    """(least, largest) tilt (rad): the back group's thrust limit, and the servo's ``alpha_max``."""
+    return jp.arcsin(jp.minimum(push / (4 * p.u_max), 1.0)), jp.asarray(p.alpha_max)
 
 
 def _alpha(p, push, s):
@@ -123,19 +123,26 @@ def optimal(p: Params, push, mu, margin=MARGIN, model: energy.PowerModel = energ
 
     def from_start(frac):
         s0 = jp.log(frac / (1 - frac)) * jp.ones(())
-        return optx.minimise(cost, solver, s0, args, max_steps=256, throw=False).value
+        sol = optx.minimise(cost, solver, s0, args, max_steps=256, throw=False)
+        return sol.value, sol.result == optx.RESULTS.successful
 
-    s = jax.vmap(from_start)(jp.asarray(STARTS))
-    a = _alpha(p, push, s[jp.argmin(jax.vmap(lambda x: cost(x, args))(s))])
-    return at(p, push, a, friction_bounds(p, push, mu, a, margin)[1], model)
+    s, ok = jax.vmap(from_start)(jp.asarray(STARTS))
+    i = jp.argmin(jax.vmap(lambda x: cost(x, args))(s))
+    a = _alpha(p, push, s[i])
+    lo, hi = friction_bounds(p, push, mu, a, margin)
+    best = at(p, push, a, hi, model)
+    # feasible: at()'s limits, the friction cone's share, the bounds on f not crossed, and the search
+    # that found it converged (a run stopped at max_steps is not reported as an optimum)
+    return dataclasses.replace(best, feasible=best.feasible & (jp.abs(hi) <= margin * mu * push + 1e-5)
+                               & (lo <= hi + 1e-5) & ok[i])
 
 
 def postures(p: Params, push, model: energy.PowerModel = energy.PowerModel()) -> dict:
-    """The seed's posture (alpha = 90 deg, no friction load: d = L) and the plate at home (l = 0,
-    no friction load: tan(alpha) = 2 N / m g), pushing ``push`` (N)."""
+    """The seed's posture (alpha = alpha_max, 90 deg, no friction load: d = L) and the plate at home
+    (l = 0, no friction load: tan(alpha) = 2 N / m g), pushing ``push`` (N)."""
     push = jp.asarray(push, dtype=float)
     home = jp.arctan(2.0 * push / (p.m * G))
-    return {"alpha_90": at(p, push, jp.asarray(math.pi / 2), jp.zeros(()), model),
+    return {"alpha_90": at(p, push, jp.asarray(p.alpha_max), jp.zeros(()), model),
             "l_0": at(p, push, home, jp.zeros(()), model)}
 
 

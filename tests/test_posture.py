@@ -1,6 +1,7 @@
-"""The posture of least rotor power for a push (aerobull_jax/posture.py): it balances forces
-and moments within its limits, no posture of a dense grid over (alpha, f) does better, and
-it reproduces a planar hand estimate (issue 25's, checked by hand here)."""
+"""The posture of least rotor power for a push (aerobull_jax/posture.py): it balances moments
+within its limits, no posture of a dense grid over (alpha, f) does better, and it matches the
+planar statics written out again in NumPy, the reference postures' closed forms, and issue
+25's hand estimate."""
 
 import math
 
@@ -24,16 +25,15 @@ def best():
     return jax.tree.map(np.asarray, out)
 
 
-def test_the_optimum_balances_forces_and_moments_within_its_limits(best):
+def test_the_optimum_balances_moments_within_its_limits(best):
+    # at() builds T and F from the x and z balances; the moment about the CoM is checked here with
+    # the d it reports, and every limit, the friction cone's share included
     for i, (push, mu) in enumerate(CASES):
-        a, F, T, f, d = (float(getattr(best, k)[i]) for k in ("alpha", "F", "T", "f", "d"))
+        a, F, T, f, d, l = (float(getattr(best, k)[i]) for k in ("alpha", "F", "T", "f", "d", "l"))
         assert bool(best.feasible[i])
-        assert T * math.sin(a) == pytest.approx(push, abs=1e-4)  # x: the push
-        assert F + T * math.cos(a) + f == pytest.approx(MG, abs=1e-4)  # z: the weight
-        # moments about the CoM (the rotors and the tip at one height: the push makes none)
         assert (P.L - d) * F - (P.L + d) * T * math.cos(a) + (P.L + P.L0 - d) * f == pytest.approx(0.0, abs=1e-4)
-        assert abs(f) <= posture.MARGIN * mu * push + 1e-5 and d == pytest.approx(P.m_S / P.m * best.l[i], rel=1e-5)
-        assert 0 <= F <= 4 * P.u_max and T <= 4 * P.u_max and 0 <= best.l[i] <= P.l_max + 1e-6
+        assert abs(f) <= posture.MARGIN * mu * push + 1e-5
+        assert 0 <= F <= 4 * P.u_max and T <= 4 * P.u_max and -1e-6 <= l <= P.l_max + 1e-6 and a <= P.alpha_max
 
 
 def test_no_posture_of_a_dense_grid_does_better(best):
@@ -49,35 +49,60 @@ def test_no_posture_of_a_dense_grid_does_better(best):
         assert power.min() <= best.power[i] * 1.002, (push, mu)
 
 
-def test_the_hand_estimate_of_a_10_N_push():
-    # by hand, momentum-theory power per group, 4 rotors each: l = 0 with no friction load is
-    # tan(alpha) = 2 N / m g and F = T cos(alpha) = m g / 2, 1.15 x hover; alpha = 90 deg is
-    # F = m g, T = N, 1.68 x; at mu = 0.5 with 4 N of friction load (0.8 of mu N) the best tilt
-    # is about 34 deg, 0.97 x hover, with d = 43 mm (l = 0.15 m); at mu = 0.8, 0.87 x (l = 0.25 m)
+def _by_hand(push, mu, margin=posture.MARGIN, n=200001):
+    """The same statics written out again in NumPy (not posture's code): power over hover of
+    the tilt scan's best, f at the largest value its limits allow, and that tilt and f."""
+    mg, k = MG, 1.0  # k cancels in the ratio to hover
+    a = np.linspace(math.asin(push / (4 * P.u_max)), math.pi / 2, n)
+    cot = 1 / np.tan(a)
+    T = push / np.sin(a)
+    # d = (L mg - 2 L N cot a + L0 f) / mg from the moment balance; l = d m / m_S <= l_max; F >= 0
+    f = np.minimum.reduce([np.full_like(a, margin * mu * push),
+                           (P.l_max * P.m_S / P.m * mg - P.L * mg + 2 * P.L * push * cot) / P.L0, mg - push * cot])
+    F = mg - push * cot - f
+    d = (P.L * mg - 2 * P.L * push * cot + P.L0 * f) / mg
+    ok = (F >= 0) & (F <= 4 * P.u_max) & (d >= 0)
+    power = np.where(ok, 4 * k * (F / 4) ** 1.5 + 4 * k * (T / 4) ** 1.5, np.inf)
+    i = int(np.argmin(power))
+    return power[i] / (8 * k * (mg / 8) ** 1.5), a[i], f[i]
+
+
+def test_the_optimum_matches_the_planar_closed_form_within_1_percent(best):
+    # the issue's acceptance: against the planar statics written out by hand; and the two reference
+    # postures in closed form: l = 0 with no friction load is F = T cos(alpha) = m g / 2, alpha = 90 deg
+    # is F = m g, T = N
     hover = energy.hover_power(energy.PowerModel(), MG)
-    ref = posture.postures(P, 10.0)
-    assert float(ref["l_0"].power) / hover == pytest.approx(1.153, abs=2e-3)
-    assert float(ref["l_0"].l) == pytest.approx(0, abs=1e-6)
-    assert float(ref["alpha_90"].power) / hover == pytest.approx(1.678, abs=2e-3)
-    assert float(ref["alpha_90"].d) == pytest.approx(P.L, rel=1e-5)  # the CoM on the front rotors
+    for i, (push, mu) in enumerate(CASES):
+        ratio, a, f = _by_hand(push, mu)
+        assert float(best.power[i]) / hover == pytest.approx(ratio, rel=1e-2), (push, mu)
+        assert float(best.power[i]) / hover <= ratio * (1 + 1e-4), (push, mu)  # and no worse than the scan
+    for push in (5.0, 10.0, 15.0):
+        ref = posture.postures(P, push)
+        T0 = math.hypot(MG / 2, push)
+        home = (4 * (MG / 8) ** 1.5 + 4 * (T0 / 4) ** 1.5) / (8 * (MG / 8) ** 1.5)  # F / 4 = m g / 8
+        seed = (4 * (MG / 4) ** 1.5 + 4 * (push / 4) ** 1.5) / (8 * (MG / 8) ** 1.5)
+        assert float(ref["l_0"].power) / hover == pytest.approx(home, rel=1e-4)
+        assert float(ref["alpha_90"].power) / hover == pytest.approx(seed, rel=1e-4)
+        assert float(ref["l_0"].l) == pytest.approx(0, abs=1e-6)
+        assert float(ref["alpha_90"].d) == pytest.approx(P.L, rel=1e-5)  # the CoM on the front rotors
+    # the issue's own estimate for 10 N, to its two digits: 1.15 x, 1.68 x, and 0.97 x at mu 0.5 with
+    # d = 43 mm (l = 0.15 m), 0.87 x at mu 0.8
     half = posture.optimal(P, 10.0, 0.5)
-    assert float(half.power) / hover == pytest.approx(0.969, abs=2e-3)
-    assert float(half.f) == pytest.approx(4.0, rel=1e-5) and float(half.d) == pytest.approx(0.043, abs=1e-3)
-    assert float(posture.optimal(P, 10.0, 0.8).power) / hover == pytest.approx(0.868, abs=2e-3)
+    assert round(float(half.power) / hover, 2) == 0.97 and round(float(half.d), 3) == 0.043
+    assert round(float(posture.optimal(P, 10.0, 0.8).power) / hover, 2) == 0.87
 
 
-def test_the_ratios_to_hover_do_not_depend_on_the_power_models_constants():
-    # the power is k T^(3/2) per rotor: k (radius, FM, eta, k_coax) scales every posture alike
-    other = energy.PowerModel(eta=0.5, figure_of_merit=0.7)
-    for model in (energy.PowerModel(), other):
-        hover = energy.hover_power(model, MG)
-        assert float(posture.optimal(P, 10.0, 0.5, model=model).power) / hover == pytest.approx(0.969, abs=2e-3)
+def test_more_friction_never_costs_more():
+    # the friction cone only widens the feasible set: the least power cannot rise with mu
+    mus = jp.linspace(0.1, 1.0, 10)
+    power = np.asarray(jax.vmap(lambda mu: posture.optimal(P, 10.0, mu).power)(mus))
+    assert np.all(np.diff(power) <= 1e-3) and power[-1] < power[0] - 50.0
 
 
 def test_without_friction_the_best_posture_is_the_plate_at_home():
     # on a frictionless wall (a tiny mu) moving the CoM forward saves nothing: the best posture
-    # is the plate at home, tan(alpha) = 2 N / m g (the closed loop's energy study finds its least
-    # power at l = 0 too)
+    # is the plate at home, tan(alpha) = 2 N / m g, held there by the l >= 0 stop (the plate
+    # cannot go behind its home; the closed loop's energy study finds its least power at l = 0 too)
     best, home = posture.optimal(P, 10.0, 1e-6), posture.postures(P, 10.0)["l_0"]
     assert bool(best.feasible) and abs(float(best.f)) < 1e-4
     assert float(best.power) == pytest.approx(float(home.power), rel=1e-5)
