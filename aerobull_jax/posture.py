@@ -20,9 +20,9 @@ with f wherever F > 0: the least power at a tilt takes the largest f that the li
     f(alpha) = min(margin mu N, the stroke's limit l <= l_max, F >= 0),
 
 and it must stay above the least f that keeps l >= 0 and F <= 4 u_max. What is left is one
-variable: alpha, between the back group's thrust limit (T <= 4 u_max) and 90 deg, minimised
-with optimistix's BFGS from a few starts on exact JAX gradients (``optimal``). Tilts where
-the bounds on f cross are infeasible and carry a penalty.
+variable: alpha, between the back group's thrust limit (T <= 4 u_max) and ``alpha_max``
+(90 deg), minimised with optimistix's BFGS from a few starts on exact JAX gradients
+(``optimal``). Tilts where the bounds on f cross are infeasible and carry a penalty.
 
 ``margin`` is the share of the friction cone the posture may use (0.8: 20% held back for a
 gust or a mis-estimated mu). The seed's posture (alpha = 90 deg, no friction load, CoM on the
