@@ -93,7 +93,7 @@ def run(out: str = "figures/energy", params: Params = Params(), push_force: floa
                                "l_at_min_power_m": min(rs, key=lambda r: r["power_W"])["l_m"]}
     from aerobull_jax import posture
 
-    opt = posture.table(p)
+    opt = posture.table(p, model=sim.POWER)  # the power model of the closed-loop rows above
     fig = plots.energy_push(out, rows, push_force)
     fig_opt = plots.energy_optimal(out, opt)
     with open(os.path.join(out, "energy.csv"), "w") as f:
