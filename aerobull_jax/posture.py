@@ -22,7 +22,9 @@ with f wherever F > 0: the least power at a tilt takes the largest f that the li
 and it must stay above the least f that keeps l >= 0 and F <= 4 u_max. What is left is one
 variable: alpha, between the back group's thrust limit (T <= 4 u_max) and ``alpha_max``
 (90 deg), minimised with optimistix's BFGS from a few starts on exact JAX gradients
-(``optimal``). Tilts where the bounds on f cross are infeasible and carry a penalty.
+(``optimal``). Tilts where the bounds on f cross are infeasible and carry a penalty. The power
+is flat at the optimum, so in float32 the tilt is found to about 0.01 deg and l to about
+0.1 mm (rewriting the same formulas moved them that much), the power to about 1e-5.
 
 ``margin`` is the share of the friction cone the posture may use (0.8: 20% held back for a
 gust or a mis-estimated mu). The seed's posture (alpha = 90 deg, no friction load, CoM on the
@@ -38,7 +40,7 @@ import jax
 import jax.numpy as jp
 import optimistix as optx
 
-from aerobull_jax import energy
+from aerobull_jax import energy, statics
 from aerobull_jax.params import G, Params
 
 #: the share of the friction cone a posture may load (0.8 of mu N)
@@ -71,13 +73,18 @@ def _cot(alpha):
     return jp.cos(alpha) / jp.sin(alpha)
 
 
+def _free(p: Params, push, alpha):
+    """(F, d) with no friction load at tilt ``alpha``: the z and moment balances. A load f takes
+    f from F and adds L0 f / (m g) to d (both affine in f: ``at`` and ``friction_bounds``)."""
+    mg = p.m * G
+    return mg - push * _cot(alpha), (p.L * mg - 2.0 * p.L * push * _cot(alpha)) / mg
+
+
 def at(p: Params, push, alpha, f, model: energy.PowerModel = energy.PowerModel()) -> Posture:
     """The posture with tilt ``alpha`` (rad) and friction load ``f`` (N) pushing ``push`` (N)."""
-    mg = p.m * G
-    T = push / jp.sin(alpha)
-    F = mg - push * _cot(alpha) - f
-    d = (p.L * mg - 2.0 * p.L * push * _cot(alpha) + p.L0 * f) / mg
-    l = d * p.m / p.m_S
+    F0, d0 = _free(p, push, alpha)
+    T, F, d = push / jp.sin(alpha), F0 - f, d0 + p.L0 * f / (p.m * G)
+    l = statics.l_for_d(d, p.m_S, p.m)
     power = 4.0 * energy.rotor_power(model, F / 4.0) + 4.0 * energy.rotor_power(model, T / 4.0)
     tol = 1e-6
     feasible = ((F >= -tol) & (F <= 4 * p.u_max + tol) & (T <= 4 * p.u_max + tol)
@@ -86,13 +93,13 @@ def at(p: Params, push, alpha, f, model: energy.PowerModel = energy.PowerModel()
 
 
 def friction_bounds(p: Params, push, mu, alpha, margin=MARGIN):
-    """(least, largest) friction load f (N) at tilt ``alpha`` that the limits allow."""
-    mg = p.m * G
+    """(least, largest) friction load f (N) at tilt ``alpha`` that the limits allow: the friction
+    cone's share, l in [0, l_max] and F in [0, 4 u_max]."""
+    F0, d0 = _free(p, push, alpha)
+    f_at_d = lambda d: (d - d0) * p.m * G / p.L0  # noqa: E731 - the load that puts the CoM at d
     cone = margin * mu * push
-    cot = _cot(alpha)
-    hi = jp.minimum(jp.minimum(cone, (p.l_max * p.m_S / p.m * mg - p.L * mg + 2 * p.L * push * cot) / p.L0),
-                    mg - push * cot)
-    lo = jp.maximum(jp.maximum(-cone, (2 * p.L * push * cot - p.L * mg) / p.L0), mg - push * cot - 4 * p.u_max)
+    hi = jp.minimum(jp.minimum(cone, f_at_d(statics.d_from_l(p.l_max, p.m_S, p.m))), F0)
+    lo = jp.maximum(jp.maximum(-cone, f_at_d(0.0)), F0 - 4 * p.u_max)
     return lo, hi
 
 
