@@ -41,6 +41,44 @@ def expose_cpu_cores(n: int | None = None) -> int:
     return n
 
 
+
+#: XLA's CPU fusion emitters off: the CPU backend emits its fused loops with its elemental
+#: emitter instead. On the 2-core machine our programs then compile in about two thirds of
+#: the time and run as fast, and the values move by float32 round-off only
+#: (experiments/results/cpu_compile_flags.md). It changes nothing that runs on a GPU.
+FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
+#: the jaxlib releases (major, minor) whose XLA was checked to know the flag: XLA aborts the
+#: whole process on a flag it does not know, so elsewhere it is left out (a slower compile)
+FAST_COMPILE_JAXLIB = ((0, 10),)
+
+
+def _jaxlib_release() -> tuple | None:
+    from importlib import metadata
+
+    try:
+        return tuple(int(x) for x in metadata.version("jaxlib").split(".")[:2])
+    except (metadata.PackageNotFoundError, ValueError):
+        return None
+
+
+def fast_cpu_compile() -> bool:
+    """Turn XLA's CPU fusion emitters off (``FAST_COMPILE_FLAG``), for a faster compile.
+
+    It sets ``XLA_FLAGS``, so it works only before JAX creates its CPU backend. A setting of
+    ``xla_cpu_use_fusion_emitters`` already in ``XLA_FLAGS`` is the user's and is kept (set it
+    to true for XLA's default). Only on a jaxlib of FAST_COMPILE_JAXLIB. Returns whether the
+    emitters are off.
+    """
+    flags = os.environ.get("XLA_FLAGS", "")
+    m = re.search(r"--xla_cpu_use_fusion_emitters(?:=(\S*))?", flags)
+    if m:
+        return (m.group(1) or "true").lower() in ("false", "0")
+    if _jaxlib_release() not in FAST_COMPILE_JAXLIB:
+        return False
+    os.environ["XLA_FLAGS"] = f"{flags} {FAST_COMPILE_FLAG}".strip()
+    return True
+
+
 #: Set to 1 to turn the persistent compilation cache off (as ``aerobull --no-compile-cache`` does).
 NO_CACHE_ENV = "AEROBULL_NO_COMPILE_CACHE"
 

@@ -87,6 +87,7 @@ def main():
     from aerobull_jax import devices
 
     n_dev = devices.expose_cpu_cores(a.cpu_devices)  # before JAX starts
+    devices.fast_cpu_compile()  # as the CLI does
     procs = devices.cpu_cores()
     c = [c_reference_throughput(a.seconds, procs, 4) for _ in range(a.repeats)]
     c_med = statistics.median(c)

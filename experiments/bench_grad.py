@@ -62,4 +62,5 @@ def main():
 
 if __name__ == "__main__":
     devices.expose_cpu_cores()  # as the CLI does
+    devices.fast_cpu_compile()  # as the CLI does
     main()

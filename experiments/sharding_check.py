@@ -30,6 +30,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from aerobull_jax import devices  # noqa: E402
 
 devices.expose_cpu_cores()
+devices.fast_cpu_compile()  # as the CLI does
 
 import jax  # noqa: E402
 

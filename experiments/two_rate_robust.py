@@ -26,6 +26,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from aerobull_jax import devices  # noqa: E402
 
 devices.expose_cpu_cores()
+devices.fast_cpu_compile()  # as the CLI does
 
 from aerobull_jax import sweeps  # noqa: E402
 from aerobull_jax.jobs import robust  # noqa: E402

@@ -1,10 +1,12 @@
-"""The CLI's persistent compilation cache: a second run loads its programs, and a changed
-program is compiled afresh, never served from the cache."""
+"""The CLI's compile set-up. Its persistent compilation cache: a second run loads its programs, and a changed
+program is compiled afresh, never served from the cache. Its XLA flags: set before JAX starts."""
 
 import json
 import os
 import subprocess
 import sys
+
+from aerobull_jax import devices
 
 # One fresh process with its own empty cache folder, so that nothing of this suite's own cache
 # (tests/conftest.py) takes part: it compiles a program, loads it back from the cache after
@@ -70,13 +72,36 @@ def test_the_cache_can_be_turned_off(tmp_path):
 
 def test_the_cli_turns_the_cache_on_before_its_command_runs_and_off_on_request(tmp_path):
     # a refused input (T2 > G0) stops the command right after the cache is set up: no compile
+    # and it sets its XLA flags (one CPU device per core, the fusion emitters off) before JAX starts
     code = ("import os, sys; from aerobull_jax import cli; rc = cli.main(sys.argv[1:]); "
-            "print(os.environ.get('JAX_COMPILATION_CACHE_DIR')); print(rc)")
-    e = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR", "AEROBULL_NO_COMPILE_CACHE")}
+            "print(os.environ.get('JAX_COMPILATION_CACHE_DIR')); print(rc); print(os.environ['XLA_FLAGS'])")
+    e = {k: v for k, v in os.environ.items()
+         if k not in ("JAX_COMPILATION_CACHE_DIR", "AEROBULL_NO_COMPILE_CACHE", "XLA_FLAGS")}
     e.update(XDG_CACHE_HOME=str(tmp_path))
     bad = ["statics", "--G0", "10", "--T2", "20", "--out", str(tmp_path / "s")]
     on = subprocess.run([sys.executable, "-c", code, *bad], capture_output=True, text=True, env=e, timeout=120)
-    assert on.stdout.splitlines() == [os.path.join(str(tmp_path), "aerobull-jax", "jax"), "2"], on.stderr
+    lines = on.stdout.splitlines()
+    assert lines[:2] == [os.path.join(str(tmp_path), "aerobull-jax", "jax"), "2"], on.stderr
+    flags = lines[2].split()
+    assert f"--xla_force_host_platform_device_count={devices.cpu_cores()}" in flags
+    assert (devices.FAST_COMPILE_FLAG in flags) == (devices._jaxlib_release() in devices.FAST_COMPILE_JAXLIB)
     off = subprocess.run([sys.executable, "-c", code, "--no-compile-cache", *bad], capture_output=True, text=True,
                          env=e, timeout=120)
-    assert off.stdout.splitlines() == ["None", "2"], off.stderr
+    assert off.stdout.splitlines()[:2] == ["None", "2"], off.stderr
+
+
+def test_the_fusion_emitters_go_off_once_only_on_a_checked_jaxlib_and_a_users_setting_stays(monkeypatch):
+    count = "--xla_force_host_platform_device_count=2"
+    monkeypatch.setattr(devices, "_jaxlib_release", lambda: devices.FAST_COMPILE_JAXLIB[0])
+    monkeypatch.setenv("XLA_FLAGS", count)
+    assert devices.fast_cpu_compile() and devices.fast_cpu_compile()  # twice: one flag
+    assert os.environ["XLA_FLAGS"] == f"{count} {devices.FAST_COMPILE_FLAG}"
+    for own, off in (("--xla_cpu_use_fusion_emitters=true", False), ("--xla_cpu_use_fusion_emitters", False),
+                     ("--xla_cpu_use_fusion_emitters=false", True)):
+        monkeypatch.setenv("XLA_FLAGS", own)
+        assert devices.fast_cpu_compile() is off and os.environ["XLA_FLAGS"] == own
+    # a jaxlib whose XLA was not checked: XLA would abort on a flag it does not know
+    for release in ((0, 99), None):
+        monkeypatch.setattr(devices, "_jaxlib_release", lambda: release)
+        monkeypatch.setenv("XLA_FLAGS", count)
+        assert devices.fast_cpu_compile() is False and os.environ["XLA_FLAGS"] == count
