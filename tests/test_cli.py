@@ -1,8 +1,10 @@
 """The CLI's good paths: the files and keys each command promises, its exit codes, and a
 front door without noise. (Bad input: tests/test_cli_fuzz.py.)"""
 
+import io
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -54,6 +56,9 @@ def test_task1_short_run_on_the_c_engine(tmp_path):
                         "--sample-hz", "10", "--out", str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-1500:]
     assert "warp" not in (r.stdout + r.stderr).lower()
+    # not a terminal: plain progress lines, the last one at the end (no bar, no carriage returns)
+    lines = [x for x in r.stderr.splitlines() if x.startswith("simulating: ")]
+    assert lines and re.fullmatch(r"simulating: (\d+)/\1 after \d+ s, .*", lines[-1]) and "\r" not in r.stderr, r.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     for k in TASK1_KEYS:
         assert k in s, k
@@ -106,3 +111,34 @@ def test_no_cli_module_is_over_200_lines():
         if f.endswith(".py"):
             with open(os.path.join(folder, f)) as fh:
                 assert len(fh.read().splitlines()) <= 200, f
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_is_a_tqdm_bar_on_a_terminal_and_plain_lines_elsewhere(monkeypatch):
+    from aerobull_jax.jobs import common
+
+    # a terminal: tqdm's bar, opened at the first report with what a resume had already done
+    tty = _Terminal()
+    show = common.progress_bar("chunks", tty)
+    for done in (3, 4, 5, 6):
+        show(done, 6)
+    out = tty.getvalue()
+    assert "\r" in out and "chunks" in out and "6/6" in out and "3/6" in out and "/s]" in out, out
+    # elsewhere: a line at the first report, then at most one per PLAIN_EVERY_S, and one at the end
+    log = io.StringIO()
+    show = common.progress_bar("chunks", log)
+    for done in range(1, 11):
+        show(done, 10)
+    lines = log.getvalue().splitlines()
+    assert [x.split(" after")[0] for x in lines] == ["chunks: 1/10", "chunks: 10/10"], lines
+    assert "ETA unknown" in lines[0] and lines[1].endswith("ETA 0 s") and "\r" not in log.getvalue()
+    monkeypatch.setattr(common, "PLAIN_EVERY_S", 0.0)
+    log = io.StringIO()
+    show = common.progress_bar("chunks", log)
+    for done in range(1, 4):
+        show(done, 3)
+    assert len(log.getvalue().splitlines()) == 3

@@ -56,24 +56,46 @@ def prepare_out(path: str) -> str:
     return path
 
 
-def progress_bar(label):
-    """A one-line terminal progress display with an ETA: a ``(done, total)`` callback."""
-    start = []
+#: s between two plain progress lines (when stderr is not a terminal: a log, CI)
+PLAIN_EVERY_S = 10.0
 
-    def show(done, total):
-        done = int(done)
-        if not start:  # the clock starts at the first report, after compilation
-            start.append((time.perf_counter(), done))
-        t0, d0 = start[0]
-        el = time.perf_counter() - t0
-        rate = (done - d0) / el if el > 0 and done > d0 else 0.0
-        eta = (total - done) / rate if rate else float("nan")
-        bar = "#" * int(30 * done / total)
-        end = "\n" if done >= total else ""
-        print(f"\r{label} [{bar:<30}] {done}/{total}  {el:5.1f} s, ETA {eta:5.1f} s", end=end,
-              file=sys.stderr, flush=True)
 
-    return show
+def progress_bar(label, stream=None):
+    """A ``(done, total)`` progress callback for long runs, on ``stream`` (stderr).
+
+    On a terminal: a ``tqdm`` bar with its rate and ETA. Elsewhere (a log file, CI): a plain
+    line at the first report, every ``PLAIN_EVERY_S`` seconds, and at the end, with the
+    elapsed time, the rate and the ETA. The clock starts at the first report, which comes after
+    the compile, so the rate is the run's own."""
+    stream = sys.stderr if stream is None else stream
+    state = {}
+
+    def plain(done, total):
+        now = time.perf_counter()
+        if "t0" not in state:
+            state.update(t0=now, d0=done, last=-math.inf)
+        el = now - state["t0"]
+        if done < total and now - state["last"] < PLAIN_EVERY_S:
+            return
+        state["last"] = now
+        rate = (done - state["d0"]) / el if el > 0 and done > state["d0"] else 0.0
+        eta = f"{(total - done) / rate:.0f} s" if rate else "unknown"
+        print(f"{label}: {done}/{total} after {el:.0f} s, {rate:.3g}/s, ETA {eta}", file=stream, flush=True)
+
+    def bar(done, total):
+        from tqdm import tqdm
+
+        if "bar" not in state:
+            # the bar opens at the first report, with what was already done (a resume) counted
+            state["bar"] = tqdm(total=total, initial=done, desc=label, file=stream, unit="", dynamic_ncols=True,
+                                leave=True)
+        b = state["bar"]
+        b.update(done - b.n)
+        if done >= total:
+            b.close()
+
+    tty = getattr(stream, "isatty", lambda: False)()
+    return (lambda done, total: (bar if tty else plain)(int(done), int(total)))
 
 
 def still(path, built, qpos):
