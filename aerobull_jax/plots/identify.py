@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from aerobull_jax.plots._common import _save, plt
+from aerobull_jax.plots._common import _save, caption, plt
 
 
 def identify_fit(out_dir, ident):
@@ -32,6 +32,8 @@ def identify_fit(out_dir, ident):
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=8)
     ax[-1].set_xlabel("t [s]")
-    est = ", ".join(f"{k} {v:.4g}" for k, v in ident.estimates.items() if v is not None)
-    ax[0].set_title("identify: " + est, fontsize=8)
+    ax[0].set_title("identify: the measured log and the closed loop re-run at the estimate", fontsize=9)
+    # the estimates in a caption under the panels: a title that long is cut at both ends
+    caption(fig, "estimates (SI units): " + ", ".join(f"{k} {v:.4g}" for k, v in ident.estimates.items()
+                                                      if v is not None), width=100)
     return _save(fig, os.path.join(out_dir, "identify_fit.png"))

@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from aerobull_jax.plots._common import _save, plt
+from aerobull_jax.plots._common import _save, caption, plt
 
 
 def _binned(x, y, bins):
@@ -145,14 +145,19 @@ def sweep_sensitivities(out_dir, table):
 
     mu = np.asarray(table["mu"])
     units = {"mu": "-", "com_offset_x": "m", "com_offset_y": "m"}
+    # short names: the full ones (l_at_alpha90_m / com_offset_x) run past a panel of a 3-wide grid
+    short = {"l_star_m": "l*", "l_at_alpha90_m": "l at 89 deg", "max_over_displacement_m": "over-displ.",
+             "mu": "mu", "com_offset_x": "x_c", "com_offset_y": "y_c"}
     fig, ax = plt.subplots(len(task1.SENS_METRICS), len(sweeps.SENS_PARAMS), figsize=(9.0, 7.0), sharex=True)
     for a, m in enumerate(task1.SENS_METRICS):
         for b, q in enumerate(sweeps.SENS_PARAMS):
             y = np.asarray(table[f"d_{m}_d_{q}"])
             ax[a, b].scatter(mu, y, s=8)
             ax[a, b].axhline(0, color="0.6", lw=0.8)
-            ax[a, b].set_title(f"d {m} / d {q} [m/{units[q]}]", fontsize=8)
+            ax[a, b].set_title(f"d({short[m]}) / d({short[q]}) [m/{units[q]}]", fontsize=8)
             ax[a, b].grid(alpha=0.3)
     for b in range(len(sweeps.SENS_PARAMS)):
         ax[-1, b].set_xlabel(r"wall friction $\mu$")
+    caption(fig, "l*: the settled plate position; l at 89 deg: where alpha first reaches 89 deg; over-displ.: "
+                 "the largest d - L; x_c, y_c: the CoM offset along the body's x and y (com_offset_x, _y)")
     return _save(fig, os.path.join(out_dir, "sweep_sensitivities.png"))
