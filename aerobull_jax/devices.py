@@ -43,13 +43,15 @@ def expose_cpu_cores(n: int | None = None) -> int:
 
 
 #: XLA's CPU fusion emitters off: the CPU backend emits its fused loops with its elemental
-#: emitter instead. On the 2-core machine our programs then compile in about two thirds of
+#: emitter instead. On the 2-core machine our programs then compile in about 0.7 to 0.8 of
 #: the time and run as fast, and the values move by float32 round-off only
 #: (experiments/results/cpu_compile_flags.md). It changes nothing that runs on a GPU.
 FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
 #: the jaxlib releases (major, minor) whose XLA was checked to know the flag: XLA aborts the
 #: whole process on a flag it does not know, so elsewhere it is left out (a slower compile)
 FAST_COMPILE_JAXLIB = ((0, 10),)
+#: the flag as its own word of XLA_FLAGS (not a longer flag's name, nor inside another's value)
+_EMITTERS = re.compile(r"(?:^|\s)--xla_cpu_use_fusion_emitters(?:=(\S*))?(?=\s|$)")
 
 
 def _jaxlib_release() -> tuple | None:
@@ -61,19 +63,29 @@ def _jaxlib_release() -> tuple | None:
         return None
 
 
+def _backend_started() -> bool:
+    """Whether JAX has made a backend in this process: XLA then read XLA_FLAGS already."""
+    import sys
+
+    xb = getattr(sys.modules.get("jax._src.xla_bridge"), "_backends", None)
+    return bool(xb)
+
+
 def fast_cpu_compile() -> bool:
     """Turn XLA's CPU fusion emitters off (``FAST_COMPILE_FLAG``), for a faster compile.
 
-    It sets ``XLA_FLAGS``, so it works only before JAX creates its CPU backend. A setting of
-    ``xla_cpu_use_fusion_emitters`` already in ``XLA_FLAGS`` is the user's and is kept (set it
-    to true for XLA's default). Only on a jaxlib of FAST_COMPILE_JAXLIB. Returns whether the
-    emitters are off.
+    It sets ``XLA_FLAGS``, so it works only before JAX creates its backend; after that it
+    changes nothing (and says False), so that ``XLA_FLAGS``, which a sweep's fingerprint records,
+    does not claim a setting XLA never read. A setting of ``xla_cpu_use_fusion_emitters``
+    already in ``XLA_FLAGS`` is the user's and is kept (the last one counts, as in XLA; set it to
+    true for XLA's default). Only on a jaxlib of FAST_COMPILE_JAXLIB. Returns whether this
+    process's XLA runs with the emitters off.
     """
     flags = os.environ.get("XLA_FLAGS", "")
-    m = re.search(r"--xla_cpu_use_fusion_emitters(?:=(\S*))?", flags)
-    if m:
-        return (m.group(1) or "true").lower() in ("false", "0")
-    if _jaxlib_release() not in FAST_COMPILE_JAXLIB:
+    own = _EMITTERS.findall(flags)
+    if own:
+        return (own[-1] or "true").lower() in ("false", "0")
+    if _jaxlib_release() not in FAST_COMPILE_JAXLIB or _backend_started():
         return False
     os.environ["XLA_FLAGS"] = f"{flags} {FAST_COMPILE_FLAG}".strip()
     return True

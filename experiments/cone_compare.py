@@ -71,6 +71,9 @@ def main(samples: int = 64):
 
 
 if __name__ == "__main__":
+    from aerobull_jax import devices
+
+    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=64)
     main(ap.parse_args().samples)

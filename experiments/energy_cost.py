@@ -97,4 +97,7 @@ def render(res: dict):
 
 
 if __name__ == "__main__":
+    from aerobull_jax import devices
+
+    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
     main(render_only="--render" in sys.argv)

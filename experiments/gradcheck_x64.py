@@ -73,4 +73,7 @@ def main(name, points=None):
 
 
 if __name__ == "__main__":
+    from aerobull_jax import devices
+
+    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
     main(sys.argv[1], [tuple(map(float, a.split(","))) for a in sys.argv[2:]])

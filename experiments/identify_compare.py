@@ -129,4 +129,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    from aerobull_jax import devices
+
+    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
     sys.exit(main())

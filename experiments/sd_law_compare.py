@@ -106,4 +106,7 @@ def main(a="figures/robust", b="figures/robust_guarded"):
 
 
 if __name__ == "__main__":
+    from aerobull_jax import devices
+
+    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
     main(*sys.argv[1:3])

@@ -180,4 +180,7 @@ def main():
 
 
 if __name__ == "__main__":
+    from aerobull_jax import devices
+
+    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
     main()

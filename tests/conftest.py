@@ -24,7 +24,7 @@ from aerobull_jax import devices  # noqa: E402
 # one JAX CPU device per core, as the CLI has: the subprocesses then compile the same
 # programs as this process, and find them in the cache
 devices.expose_cpu_cores()
-# and XLA's CPU fusion emitters off, as the CLI has (a third less compile time)
+# and XLA's CPU fusion emitters off, as the CLI has (0.7-0.8 of the compile time)
 devices.fast_cpu_compile()
 
 from aerobull_jax import model  # noqa: E402

@@ -123,14 +123,14 @@ def test_progress_is_a_tqdm_bar_on_a_terminal_and_plain_lines_elsewhere(monkeypa
 
     # a terminal: tqdm's bar, opened at the first report with what a resume had already done
     tty = _Terminal()
-    show = common.progress_bar("chunks", tty)
+    show = common.ProgressBar("chunks", tty)
     for done in (3, 4, 5, 6):
         show(done, 6)
     out = tty.getvalue()
     assert "\r" in out and "chunks" in out and "6/6" in out and "3/6" in out and "/s]" in out, out
     # elsewhere: a line at the first report, then at most one per PLAIN_EVERY_S, and one at the end
     log = io.StringIO()
-    show = common.progress_bar("chunks", log)
+    show = common.ProgressBar("chunks", log)
     for done in range(1, 11):
         show(done, 10)
     lines = log.getvalue().splitlines()
@@ -138,7 +138,19 @@ def test_progress_is_a_tqdm_bar_on_a_terminal_and_plain_lines_elsewhere(monkeypa
     assert "ETA unknown" in lines[0] and lines[1].endswith("ETA 0 s") and "\r" not in log.getvalue()
     monkeypatch.setattr(common, "PLAIN_EVERY_S", 0.0)
     log = io.StringIO()
-    show = common.progress_bar("chunks", log)
-    for done in range(1, 4):
+    show = common.ProgressBar("chunks", log)
+    for done in (1, 2, 3, 3):  # the end reported twice: one line for it
         show(done, 3)
     assert len(log.getvalue().splitlines()) == 3
+    # a resume whose first report is the end
+    log = io.StringIO()
+    common.ProgressBar("chunks", log)(4, 4)
+    assert log.getvalue().strip().endswith("ETA 0 s")
+    # a run that stops early closes its bar: what follows starts on a line of its own
+    tty = _Terminal()
+    with pytest.raises(KeyboardInterrupt):
+        with common.ProgressBar("chunks", tty) as show:
+            show(1, 5)
+            show(2, 5)
+            raise KeyboardInterrupt
+    assert tty.getvalue().endswith("\n") and "2/5" in tty.getvalue()

@@ -9,9 +9,9 @@ import io
 import os
 import subprocess
 
-import matplotlib.image as mpimg
 import numpy as np
 import pytest
+from PIL import Image
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: the MuJoCo renders (``render.still``): a scene that fills the image
@@ -20,15 +20,14 @@ BORDER_PX = 2
 
 
 def _touching(path) -> float:
-    """The share of the outer ``BORDER_PX`` pixels that differ from the corner's colour
-    (``path``: a file, or a PNG's bytes)."""
-    im = mpimg.imread(io.BytesIO(path) if isinstance(path, bytes) else path, format="png")
-    rgb = (im[..., None] if im.ndim == 2 else im)[..., :3]
-    bg = rgb[0, 0]
-    b = BORDER_PX
-    edge = np.concatenate([rgb[:b].reshape(-1, 3), rgb[-b:].reshape(-1, 3),
-                           rgb[:, :b].reshape(-1, 3), rgb[:, -b:].reshape(-1, 3)])
-    return float((np.abs(edge - bg).max(axis=1) > 0.1).mean())
+    """The share of the outer ``BORDER_PX`` pixels that differ from the corner's colour and
+    opacity (``path``: a file, or a PNG's bytes; any PNG mode, read as 8-bit RGBA)."""
+    with Image.open(io.BytesIO(path) if isinstance(path, bytes) else path) as im:
+        px = np.asarray(im.convert("RGBA"), dtype=np.int16)
+    bg, b = px[0, 0], BORDER_PX
+    edge = np.concatenate([px[:b].reshape(-1, 4), px[-b:].reshape(-1, 4),
+                           px[:, :b].reshape(-1, 4), px[:, -b:].reshape(-1, 4)])
+    return float((np.abs(edge - bg).max(axis=1) > 25).mean())
 
 
 def _committed():
@@ -65,3 +64,11 @@ def test_a_title_far_too_long_is_kept_whole(tmp_path):
     fig.savefig(tmp_path / "plain.png", dpi=130)
     plt.close(fig)
     assert _touching(tmp_path / "plain.png") > 0
+    # in greyscale, and a glyph cut on a transparent background, the same
+    with Image.open(tmp_path / "plain.png") as im:
+        im.convert("L").save(tmp_path / "grey.png")
+        rgba = np.asarray(im.convert("RGBA")).copy()
+    rgba[..., 3] = np.where(rgba[..., :3].min(axis=2) > 250, 0, 255)  # white made transparent
+    rgba[..., :3] = 0
+    Image.fromarray(rgba).save(tmp_path / "clear.png")
+    assert _touching(tmp_path / "grey.png") > 0 and _touching(tmp_path / "clear.png") > 0

@@ -62,7 +62,7 @@ def main(argv=None) -> int:
     from aerobull_jax import devices, outdir, render
 
     devices.expose_cpu_cores()  # before JAX starts: a CPU sweep shards over every core
-    devices.fast_cpu_compile()  # before JAX starts too: programs compile in two thirds of the time
+    devices.fast_cpu_compile()  # before JAX starts too: programs compile in 0.7-0.8 of the time
     try:
         devices.check_gl()  # one line, not mujoco's import traceback
     except ValueError as e:

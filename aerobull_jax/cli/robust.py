@@ -38,8 +38,9 @@ def main(args) -> int:
     params = checked(stack_params, args, Params())
     out = claim_out(args, "robust")
     try:
-        s = checked(job.run, out, args.samples, args.seed, params, resume=args.resume, store=args.out,
-                    progress=common.progress_bar("chunks"))
+        with common.ProgressBar("chunks") as bar:
+            s = checked(job.run, out, args.samples, args.seed, params, resume=args.resume, store=args.out,
+                        progress=bar)
     except KeyboardInterrupt:
         print(f"\nerror: interrupted; the finished chunks are kept in {os.path.join(args.out, 'chunks')}; "
               f"run the same command with --resume to go on", file=sys.stderr)

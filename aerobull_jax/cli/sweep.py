@@ -113,9 +113,10 @@ def main(args) -> int:
         started.sweep = sw
 
     try:
-        s = checked(job.run, out, spec, params, args.chunk, args.resume, store=args.out,
-                    progress=common.progress_bar("chunks"), on_start=started, ideal=args.ideal,
-                    sensitivities=args.sensitivities, task=args.task)
+        with common.ProgressBar("chunks") as bar:
+            s = checked(job.run, out, spec, params, args.chunk, args.resume, store=args.out,
+                        progress=bar, on_start=started, ideal=args.ideal,
+                        sensitivities=args.sensitivities, task=args.task)
     except KeyboardInterrupt:
         sw = getattr(started, "sweep", None)
         kept = 0 if sw is None else sw.kept_chunks

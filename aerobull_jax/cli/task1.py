@@ -42,9 +42,9 @@ def main(args) -> int:
     checked(checks.seed, opts.pop("seed"))
     checked(checks.env, **opts)
     out = claim_out(args, "task1")
-    s = job.run(out, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
-                args.engine, args.sample_hz, args.video, progress=common.progress_bar("simulating"),
-                ideal=args.ideal, env_opts=env_opts(args))
+    with common.ProgressBar("simulating") as bar:
+        s = job.run(out, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
+                    args.engine, args.sample_hz, args.video, progress=bar, ideal=args.ideal, env_opts=env_opts(args))
     rows = [("l at alpha = 89 deg [m]", "l_at_alpha90_m", "0.25"), ("l* (mean l in Zone 2) [m]", "l_star_m", "0.281"),
             ("alpha in Zone 2 [deg]", "alpha_zone2_deg", "about 90"),
             ("push force in Zone 2 [N]", "push_force_zone2_N", "-"),

@@ -60,42 +60,62 @@ def prepare_out(path: str) -> str:
 PLAIN_EVERY_S = 10.0
 
 
-def progress_bar(label, stream=None):
+class ProgressBar:
     """A ``(done, total)`` progress callback for long runs, on ``stream`` (stderr).
 
     On a terminal: a ``tqdm`` bar with its rate and ETA. Elsewhere (a log file, CI): a plain
-    line at the first report, every ``PLAIN_EVERY_S`` seconds, and at the end, with the
+    line at the first report, every ``PLAIN_EVERY_S`` seconds, and once at the end, with the
     elapsed time, the rate and the ETA. The clock starts at the first report, which comes after
-    the compile, so the rate is the run's own."""
-    stream = sys.stderr if stream is None else stream
-    state = {}
+    the compile, so the rate is the run's own. Use it in a ``with`` block: a run that stops early
+    (an error, Ctrl-C) closes the bar, so that the error starts on a line of its own."""
 
-    def plain(done, total):
-        now = time.perf_counter()
-        if "t0" not in state:
-            state.update(t0=now, d0=done, last=-math.inf)
-        el = now - state["t0"]
-        if done < total and now - state["last"] < PLAIN_EVERY_S:
+    def __init__(self, label, stream=None):
+        self.label, self.stream = label, sys.stderr if stream is None else stream
+        self.tty = getattr(self.stream, "isatty", lambda: False)()
+        self._bar, self._t0, self._last, self._finished = None, None, -math.inf, False
+
+    def __call__(self, done, total):
+        done, total = int(done), int(total)
+        if self._finished:
             return
-        state["last"] = now
-        rate = (done - state["d0"]) / el if el > 0 and done > state["d0"] else 0.0
-        eta = f"{(total - done) / rate:.0f} s" if rate else "unknown"
-        print(f"{label}: {done}/{total} after {el:.0f} s, {rate:.3g}/s, ETA {eta}", file=stream, flush=True)
+        (self._draw if self.tty else self._plain)(done, total)
+        self._finished = done >= total
+        if self._finished:
+            self.close()
 
-    def bar(done, total):
+    def _plain(self, done, total):
+        now = time.perf_counter()
+        if self._t0 is None:
+            self._t0 = (now, done)
+        t0, d0 = self._t0
+        if done < total and now - self._last < PLAIN_EVERY_S:
+            return
+        self._last = now
+        el = now - t0
+        rate = (done - d0) / el if el > 0 and done > d0 else 0.0
+        eta = "0 s" if done >= total else f"{(total - done) / rate:.0f} s" if rate else "unknown"
+        print(f"{self.label}: {done}/{total} after {el:.0f} s, {rate:.3g}/s, ETA {eta}", file=self.stream, flush=True)
+
+    def _draw(self, done, total):
         from tqdm import tqdm
 
-        if "bar" not in state:
+        if self._bar is None:
             # the bar opens at the first report, with what was already done (a resume) counted
-            state["bar"] = tqdm(total=total, initial=done, desc=label, file=stream, unit="", dynamic_ncols=True,
-                                leave=True)
-        b = state["bar"]
-        b.update(done - b.n)
-        if done >= total:
-            b.close()
+            self._bar = tqdm(total=total, initial=done, desc=self.label, file=self.stream, unit="",
+                             dynamic_ncols=True, leave=True)
+        self._bar.update(done - self._bar.n)
 
-    tty = getattr(stream, "isatty", lambda: False)()
-    return (lambda done, total: (bar if tty else plain)(int(done), int(total)))
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
 
 
 def still(path, built, qpos):
