@@ -56,6 +56,19 @@ def check_supported():
         raise RuntimeError("mujoco.mjx._src.solver.Context.create is missing; use the unrolled solver")
 
 
+def check_solver_grad(mj_model, solver_grad: str) -> None:
+    """Refuse derivatives through the unrolled solver on an elliptic cone, in one line.
+
+    There mjx.step's own forward-mode tangent is NaN (mujoco-mjx 3.x; tests/test_implicit.py
+    watches for a fix); the implicit derivative is exact on both cones
+    (experiments/results/cone_derivatives.json)."""
+    import mujoco
+
+    if solver_grad == "unrolled" and mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
+        raise ValueError("--solver-grad unrolled: mjx.step's derivative through the solver's iterations is NaN on "
+                         "the model's elliptic friction cone; use --solver-grad implicit (exact on both cones)")
+
+
 def _tangent_only(primal, x):
     """``primal``'s value with ``x``'s derivative (x and primal agree to rounding)."""
     return jax.lax.stop_gradient(primal) + (x - jax.lax.stop_gradient(x))

@@ -124,9 +124,9 @@ class Index:
     ee_pair: int  # pair id of the end effector against the wall
     base_body: int
     plate_body: int
-    # the friction cone of the model (MJCF option ``cone``): pyramidal, the default, bounds the
-    # tangential force by |f_y| + |f_z| <= mu f_n (its 4 edges' hull); elliptic by |f_t| <= mu f_n
-    elliptic_cone: bool = False
+    # the friction cone of the model (MJCF option ``cone``): elliptic, the default, bounds the
+    # tangential force by |f_t| <= mu f_n; pyramidal by |f_y| + |f_z| <= mu f_n (its 4 edges' hull)
+    elliptic_cone: bool = True
 
 
 def index(model: mujoco.MjModel) -> Index:
@@ -189,6 +189,10 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     if not wall_contacts:
         for name in WALL_PAIRS:
             spec.delete(spec.pair(name))
+    # a model with no contact pairs has no cone to choose, and MJX 3.17's elliptic-cone solver
+    # indexes with an empty float array when there are no contacts (a TypeError when traced)
+    if not wall_contacts and not floor_contacts:
+        spec.option.cone = CONES["pyramidal"]
     spec.option.timestep = p.dt
     if iterations is not None:
         spec.option.iterations = int(iterations)
@@ -196,7 +200,7 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
         spec.option.ls_iterations = int(ls_iterations)
     if tolerance is not None:
         spec.option.tolerance = float(tolerance)
-    # the friction cone (None: the MJCF's pyramidal one, impratio 1), for the cone comparison
+    # the friction cone (None: the MJCF's elliptic one, impratio 10), for the cone comparison
     if cone is not None:
         if cone not in CONES:
             raise ValueError(f"cone must be one of {', '.join(CONES)}, got {cone!r}")
@@ -299,6 +303,8 @@ def build_spec(params: Params = Params(), variant: Variant = Variant(),
     if v.mu == 0 and wall_contacts:
         for name in WALL_PAIRS:
             spec.pair(name).condim = 1
+        # without friction there is no cone, and MJX has condim 1 on the pyramidal one only
+        spec.option.cone = CONES["pyramidal"]
     return spec
 
 

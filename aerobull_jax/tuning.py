@@ -37,7 +37,7 @@ import jax.numpy as jp
 import numpy as np
 import optax
 
-from aerobull_jax import sweeps
+from aerobull_jax import implicit, sweeps
 from aerobull_jax.sweeps import derivative
 from aerobull_jax.objective import Weights, failure_penalty, objective_terms  # noqa: F401 (the API)
 from aerobull_jax.params import Params
@@ -93,6 +93,8 @@ class Tuner:
         else:
             self.sweep = sweeps.Sweep(spec, params, chunk=spec.n, sample_hz=sample_hz, solver_grad=solver_grad,
                                       ideal=ideal, forward=sweeps.GAINS)
+        # before any compile: derivatives through the unrolled solver are NaN on an elliptic cone
+        implicit.check_solver_grad(self.sweep.base.mj_model, solver_grad)
         self.ideal = bool(ideal)
         params = self.sweep.params  # the ideal vehicle's, with ideal=True
         #: the plain program, the sweep's own (``Sweep``: metrics and the metric fields' trace, no

@@ -1,13 +1,13 @@
-"""The friction cone the model uses (the MJCF's pyramidal cone, impratio 1) against an elliptic
-cone with impratio 10 (MuJoCo's advice for a cone that does not creep: the friction rows are
+"""MuJoCo's pyramidal friction cone with impratio 1 (the MJCF's until 2026-12-24) against the
+elliptic cone with impratio 10 (the MJCF's since) (MuJoCo's advice for a cone that does not creep: the friction rows are
 ten times stiffer than the normal one), on the same Task 1 samples: friction 0.15-0.9 and wind
 turbulence up to a drag of 1.5 N std (the robustness study's ranges, ``jobs.robust.RANGES``; the
 realistic vehicle, its default two-rate stack). Each model's slip test reads
 its own cone (``sim.health.friction_at_limit``).
 
 The agreement asked of the two, stated before the run: the median l* within 2 mm, the slip
-probability within 0.05 and the median self-displacement power within 1%. If they agree, the
-pyramidal cone stays the default. Writes ``experiments/results/cone_compare.md`` and
+probability within 0.05 and the median self-displacement power within 1%. If they had agreed,
+the pyramidal cone would have stayed the default; they did not, so the default is elliptic. Writes ``experiments/results/cone_compare.md`` and
 ``.json``. (2-core CPU: about 3 minutes.)
 
     python experiments/cone_compare.py [--samples 64]
@@ -59,9 +59,9 @@ def main(samples: int = 64):
         diff = "-" if tol is None else (f"{tol['difference']:.3g}" if tol["kind"] == "abs" else f"{100 * tol['difference']:.2f}%")
         t = "-" if tol is None else (f"{tol['tolerance']:g}" if tol["kind"] == "abs" else f"{100 * tol['tolerance']:g}%")
         lines.append(f"| {k} | {a[k]:.4g} | {b[k]:.4g} | {diff} | {t} |")
-    lines += ["", "They agree within every tolerance: the pyramidal cone stays the default." if verdict else
+    lines += ["", "They agree within every tolerance." if verdict else
               "They do not agree within the tolerances: " + ", ".join(k for k, v in agree.items() if not v["agree"])
-              + " differ."]
+              + " differ. The MJCF's cone is the elliptic one, which does not creep."]
     print("\n".join(lines))
     here = os.path.join(os.path.dirname(__file__), "results")
     with open(os.path.join(here, "cone_compare.md"), "w") as f:

@@ -74,7 +74,7 @@ def check(cone, impratio):
     def rel(a, b_):
         return float(np.linalg.norm(a - b_) / np.linalg.norm(b_))
 
-    out.update(push_N=-float(sim.wall_force_mjx(plain, tip)[0]),
+    out.update(push_N=-float(sim.wall_force_mjx(plain, tip, 3, elliptic=b.idx.elliptic_cone)[0]),
                primal_max_diff={f_: float(np.max(np.abs(np.asarray(getattr(plain, f_)) - np.asarray(getattr(imp, f_)))))
                                 for f_ in ("qpos", "qvel", "qacc")},
                unrolled_finite=bool(np.all(np.isfinite(tangent["unrolled"]))),

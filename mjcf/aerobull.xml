@@ -22,13 +22,19 @@
   (model.build(floor_contacts=True)): the tasks fly, and MJX pays for every pair
   on every step.
 
+  The friction cone is elliptic with impratio 10 (MuJoCo's advice for contacts that
+  must not creep: the friction rows are solved 10x stiffer than the normal one). The
+  pyramidal cone with impratio 1 let a stuck tip creep about 0.5 mm/s per N of
+  tangential load, and the studies ask exactly whether friction holds
+  (experiments/results/cone_compare.md).
+
   eulerdamp is off: the only joint damping is the arm's 0.001 N m s/rad, which
   explicit Euler integrates stably at dt = 2 ms, and the implicit form costs an
   extra factorization of the mass matrix on every step.
 -->
 <mujoco model="aerobull">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="Euler" cone="pyramidal" solver="Newton"
+  <option timestep="0.002" integrator="Euler" cone="elliptic" impratio="10" solver="Newton"
           iterations="20" ls_iterations="10" tolerance="1e-8">
     <flag eulerdamp="disable"/>
   </option>

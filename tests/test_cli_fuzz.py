@@ -79,6 +79,7 @@ BAD = [
     (["tune", "--init", "-0.05,0.1"], "gains must be > 0"),
     (["tune", "--mode", "sideways"], "invalid choice"),
     (["tune", "--solver-grad", "magic"], "invalid choice"),
+    (["tune", "--solver-grad", "unrolled"], "NaN on the model's elliptic friction cone"),
     (["tune", "--lr", "0"], "--lr must be > 0"),
     (["tune", "--seed", "-1"], "--seed must be an integer in [0, 2^32 - 1]"),
     (["tune", "--duration", "3"], "at least 5.5 s"),

@@ -1,6 +1,7 @@
-"""The slip test reads the cone the model uses: MuJoCo's pyramidal cone (the MJCF's) bounds
-the tangential force by |f_y| + |f_z| <= mu f_n, so a tip sliding along a diagonal is at the
-Coulomb limit at mu f_n / sqrt(2) of Euclidean force, where a Euclidean test never fires."""
+"""The slip test reads the cone the model uses: MuJoCo's pyramidal cone bounds the tangential
+force by |f_y| + |f_z| <= mu f_n, so a tip sliding along a diagonal is at the Coulomb limit at
+mu f_n / sqrt(2) of Euclidean force, where a Euclidean test never fires; the elliptic cone (the
+MJCF's, impratio 10) bounds the Euclidean norm."""
 
 import dataclasses
 
@@ -46,8 +47,8 @@ def test_the_pyramid_holds_the_l1_bound_and_the_test_sees_a_diagonal_slide():
     # sliding on the pyramid: the L1 norm of the friction is mu f_n, its Euclidean norm 1/sqrt(2) of it
     assert ft.sum() == pytest.approx(MU * f_n, rel=0.03)
     assert np.hypot(*ft) == pytest.approx(MU * f_n / np.sqrt(2), rel=0.03)
-    idx = model.build().idx
-    assert not idx.elliptic_cone  # the MJCF's cone
+    idx = model.build(cone="pyramidal", impratio=1.0).idx
+    assert not idx.elliptic_cone
     assert bool(friction_at_limit(idx, f, MU, f_n, 0.95))
     # a Euclidean test would have called this slide stuck
     assert np.hypot(*ft) < 0.95 * MU * f_n
@@ -58,8 +59,9 @@ def test_the_elliptic_cone_holds_the_same_pull_and_bounds_the_euclidean_norm():
     f_n = -f[0]
     assert np.all(np.abs(v) < 1e-3)  # 4 N is inside mu f_n = 5 N: it sticks
     assert np.hypot(*f[1:]) == pytest.approx(4.0, rel=0.03)
-    idx = model.build().idx
-    ell = dataclasses.replace(idx, elliptic_cone=True)
+    ell = model.build().idx
+    assert ell.elliptic_cone  # the MJCF's cone
+    idx = dataclasses.replace(ell, elliptic_cone=False)
     assert not bool(friction_at_limit(ell, f, MU, f_n, 0.95))  # 0.8 of its cone
     assert bool(friction_at_limit(ell, f * np.array([1.0, 1.2, 1.2]), MU, f_n, 0.95))  # 0.96 of it
     # the same force on the pyramid's bound: 1.13 of it

@@ -64,20 +64,45 @@ def test_same_primal_as_mjx_step_with_the_tip_loaded(built, pressing, implicit_s
     a = jax.jit(mjx.step)(built.mjx_model, pressing)
     b = implicit_step["after"]
     tip, _ = sim.contact_slots(built)
-    assert -float(sim.wall_force_mjx(a, tip)[0]) > 5.0  # the contact carries the push
+    assert -float(sim.wall_force_mjx(a, tip, 3, elliptic=built.idx.elliptic_cone)[0]) > 5.0  # the contact carries the push
     for f in ("qpos", "qvel", "qacc", "qfrc_constraint"):
         np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), err_msg=f)
     np.testing.assert_array_equal(np.asarray(a._impl.efc_force), np.asarray(b._impl.efc_force))
 
 
-def test_tangent_equals_the_converged_unrolled_tangent(built, pressing, implicit_step):
-    # d qvel / d ctrl along du after one step, through the unrolled solver's iterations (mjx.step)
-    f = _qvel_after(mjx.step, built.mjx_model, pressing)
-    du = implicit_step["du"]
-    t_unrolled = np.asarray(jax.jit(lambda u, v: jax.jvp(f, (u,), (v,))[1])(pressing.ctrl, du))
+def test_the_wall_force_decodes_the_model_cone_as_the_c_engine_does(built, pressing):
+    # the elliptic cone's 3 rows per contact against mj_contactForce at the same state: decoding
+    # them as the pyramid's 4 would read half the push (2.9 of 5.5 N here) and a wrong friction
+    import mujoco
+
+    assert built.idx.elliptic_cone
+    a = jax.jit(mjx.step)(built.mjx_model, pressing)  # its contacts and forces are those at ``pressing``
+    m = built.mj_model
+    c = mujoco.MjData(m)
+    c.qpos[:], c.ctrl[:] = np.asarray(pressing.qpos), np.asarray(pressing.ctrl)
+    mujoco.mj_step(m, c)
+    slots = sim.contact_slots(built)
+    pairs = [{int(m.pair_geom1[p]), int(m.pair_geom2[p])} for p in (built.idx.tip_pair, built.idx.ee_pair)]
+    for slot, f_c in zip(slots, sim.wall_forces_c(m, c, pairs)):
+        f_mjx = np.asarray(sim.wall_force_mjx(a, slot, 3, elliptic=True))
+        np.testing.assert_allclose(f_mjx, f_c, atol=2e-3 * max(1.0, np.abs(f_c).max()))
+    assert -sim.wall_forces_c(m, c, pairs)[0][0] > 5.0
+
+
+def test_tangent_matches_central_differences_where_the_unrolled_one_is_nan(built, pressing, implicit_step):
+    # d qvel / d ctrl along du after one step: the implicit tangent against central differences
+    # of mjx.step. On the elliptic cone the tangent through the unrolled iterations (mjx.step's
+    # forward mode) is NaN, which is why ``solver_grad="unrolled"`` is refused there: if MJX
+    # fixes it, this test fails and the refusal can go.
+    f = jax.jit(_qvel_after(mjx.step, built.mjx_model, pressing))
+    du, h = implicit_step["du"], 1e-2
+    fd = (np.asarray(f(pressing.ctrl + h * du)) - np.asarray(f(pressing.ctrl - h * du))) / (2 * h)
     t_implicit = implicit_step["tangent"]
-    assert np.all(np.isfinite(t_implicit)) and np.linalg.norm(t_unrolled) > 1e-4
-    assert np.linalg.norm(t_implicit - t_unrolled) <= 2e-3 * np.linalg.norm(t_unrolled)
+    assert np.all(np.isfinite(t_implicit)) and np.linalg.norm(fd) > 1e-4
+    assert np.linalg.norm(t_implicit - fd) <= 2e-3 * np.linalg.norm(fd)
+    t_unrolled = np.asarray(jax.jit(lambda u, v: jax.jvp(_qvel_after(mjx.step, built.mjx_model, pressing),
+                                                         (u,), (v,))[1])(pressing.ctrl, du))
+    assert not np.all(np.isfinite(t_unrolled))
 
 
 def test_reverse_mode_runs_at_full_iterations_and_transposes_the_tangent(built, implicit_step):

@@ -282,9 +282,11 @@ def test_no_two_rotor_discs_overlap_at_any_tilt_and_the_energy_model_uses_their_
 def test_the_cone_option_builds_that_cone_and_the_slip_test_reads_it(params):
     # the cone comparison's models (experiments/cone_compare.py): the engine's cone and impratio, and
     # the Index the slip test reads
-    e = model.build(params, cone="elliptic", impratio=10.0)
-    assert e.mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and e.mj_model.opt.impratio == 10.0
-    assert e.idx.elliptic_cone and not model.build(params).idx.elliptic_cone
+    e = model.build(params, cone="pyramidal", impratio=1.0)
+    assert e.mj_model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL and e.mj_model.opt.impratio == 1.0
+    d = model.build(params)  # the MJCF's: elliptic, impratio 10
+    assert d.mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and d.mj_model.opt.impratio == 10.0
+    assert d.idx.elliptic_cone and not e.idx.elliptic_cone
     for kw, msg in ((dict(cone="round"), "cone must be one of"), (dict(impratio=0.5), "impratio must be >= 1")):
         with pytest.raises(ValueError, match=msg):
             model.build(params, **kw)

@@ -19,7 +19,10 @@ NAMES = ("mu", "com_offset_x")
 # (mu, com_offset_x, com_offset_y); a CoM behind O_B would put l* at the plate's end stop,
 # where it is clipped and has no derivative
 POINTS = [(0.35, 0.0, 0.0), (0.6, 0.008, -0.005)]
-H = {"mu": 0.02, "com_offset_x": 0.001}
+# central-difference steps: on the elliptic cone l(com_offset_x) bends within a millimetre (the
+# secant over +-1 mm is 9% off the derivative of l at 89 deg, over +-0.1 mm 1.1%), and float32
+# rounding of l (1e-7 m) costs 0.1% at 0.1 mm
+H = {"mu": 0.02, "com_offset_x": 0.0001}
 FLOOR = {"mu": 0.05, "com_offset_x": 0.2}  # m per unit of the parameter
 
 
@@ -70,11 +73,13 @@ def test_sensitivities_match_central_differences_at_2_points(checked):
         assert any(abs(r[3]) > 3 * r[5] for r in rows if r[1] == q), q
 
 
-def test_the_smoothed_metrics_are_the_sampled_ones(checked):
-    # the differentiated forms equal the table's metrics to within a sample's plate motion
+def test_the_smoothed_metrics_are_the_sampled_ones(checked, params):
+    # the differentiated forms equal the table's metrics to within a sample's plate motion: the
+    # sampled l at 89 deg is the first trace sample past it, up to one sample (0.1 s, fwd_tuner's
+    # 10 Hz, at l_rate) late
     _, ad, _, _ = checked
     for m in ("l_star_m", "l_at_alpha90_m"):
-        np.testing.assert_allclose(ad[f"smooth_{m}"], ad[m], atol=2e-3, err_msg=m)
+        np.testing.assert_allclose(ad[f"smooth_{m}"], ad[m], atol=params.l_rate / 10.0, err_msg=m)
 
 
 def test_a_sweep_like_the_program_refuses_what_it_cannot_run(fwd_tuner):

@@ -101,7 +101,8 @@ def test_frictionless_contact_reports_its_own_forces(params):
     addr = np.asarray(d._impl.contact.efc_address)
     efc[addr[0]], efc[addr[1]] = 3.0, 7.0
     d = d.tree_replace({"_impl.efc_force": jax.numpy.asarray(efc, dtype=d._impl.efc_force.dtype)})
-    f_tip, f_ee = np.asarray(sim.wall_force_mjx(d, tip, 1)), np.asarray(sim.wall_force_mjx(d, ee, 1))
+    f_tip, f_ee = np.asarray(sim.wall_force_mjx(d, tip, 1, elliptic=b.idx.elliptic_cone)), \
+        np.asarray(sim.wall_force_mjx(d, ee, 1, elliptic=b.idx.elliptic_cone))
     np.testing.assert_allclose(np.abs(f_tip[0]), 3.0, rtol=1e-6)
     np.testing.assert_allclose(np.abs(f_ee[0]), 7.0, rtol=1e-6)
 

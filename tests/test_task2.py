@@ -138,7 +138,8 @@ def test_task2_moment_budget_is_measured_and_closes(task2_run):
     # its assumptions fail): gravity through the CoM past the front rotors and tip friction do
     assert a["f_g_measured_N"] < 0.05 and abs(a["moment_budget_Nm"]["back_thrust"]) < 0.01
     assert a["com_ahead_of_front_rotors_m"] > 0.002 and a["moment_budget_Nm"]["gravity"] > 0.1
-    assert a["moment_budget_Nm"]["tip_friction"] > 0.03
+    # and the tip friction carries a part of it (about a tenth)
+    assert a["moment_budget_Nm"]["tip_friction"] > 0.05 * a["moment_budget_Nm"]["arm"]
     assert a["eq67"]["f_g_eq6_N"] > 1.5  # what eq. (6) would have asked of the back thrust
     # (b): the CoM is far behind: the back thrust carries its weight share and the arm's moment
     assert b["com_ahead_of_front_rotors_m"] < -0.05

@@ -63,6 +63,9 @@ class TuneConfig:
         sweeps.SweepSpec(ranges=dict(self.ranges), samples=self.samples, seed=self.seed, duration=self.duration)
         if self.ideal and "motor_tau" in self.ranges:
             raise ValueError("--motor-tau cannot be trained on the ideal vehicle (its rotors have no lag)")
+        from aerobull_jax import implicit, model
+
+        implicit.check_solver_grad(model.build_spec(self.params()).compile(), self.solver_grad)
 
     def params(self) -> Params:
         return Params() if self.l_rate is None else Params(l_rate=self.l_rate)

@@ -66,12 +66,15 @@ def _world_force(frame, fc):
     return jp.where(frame[0, 0] > 0, -f, f)
 
 
-def wall_force_mjx(d: mjx.Data, slot: int, dim: int = 3):
+def wall_force_mjx(d: mjx.Data, slot: int, dim: int, *, elliptic: bool):
     """Wall force on the geom of contact ``slot`` (world axes, N).
 
-    ``dim`` is the contact's condim (static): 3 is a pyramidal cone of 4 rows,
-    decoded into normal and friction forces; 1 is a frictionless contact of one row. A slot
-    of None (no wall pairs) has no force.
+    ``dim`` is the contact's condim and ``elliptic`` the model's cone (both static; an
+    ``Index.elliptic_cone``). A condim-3 contact is 3 rows on an elliptic cone, the normal and
+    the two friction forces in the contact frame, and 4 rows on a pyramidal one, its edges'
+    forces, decoded into normal and friction; 1 is a frictionless contact of one row. The cone
+    has no default: reading one cone's rows as the other's gives a wrong force, not an error.
+    A slot of None (no wall pairs) has no force.
     """
     if slot is None:
         return jp.zeros(3, d.qpos.dtype)
@@ -79,6 +82,8 @@ def wall_force_mjx(d: mjx.Data, slot: int, dim: int = 3):
     addr = jp.maximum(c.efc_address[slot], 0)
     if dim == 1:
         fc = jp.array([d._impl.efc_force[addr], 0.0, 0.0])
+    elif elliptic:
+        fc = jax.lax.dynamic_slice(d._impl.efc_force, (addr,), (3,))
     else:
         f = jax.lax.dynamic_slice(d._impl.efc_force, (addr,), (4,))
         mu = c.friction[slot]

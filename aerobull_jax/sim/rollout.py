@@ -147,6 +147,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
     idx = built.idx
     tip_slot, ee_slot = contact_slots(built)
     tip_dim, ee_dim = contact_dims(built)
+    ell = idx.elliptic_cone  # the efc rows' layout of a contact (static)
     tip_pair = idx.tip_pair
 
     base = idx.base_body
@@ -165,8 +166,8 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
         def tick(pp, carry):
             d, pstate, flags, k, key, wind, line = carry
             t = k * p.control_dt
-            f_tip = wall_force_mjx(d, tip_slot, tip_dim)
-            f_ee = wall_force_mjx(d, ee_slot, ee_dim)
+            f_tip = wall_force_mjx(d, tip_slot, tip_dim, elliptic=ell)
+            f_ee = wall_force_mjx(d, ee_slot, ee_dim, elliptic=ell)
             key, k_tick = jax.random.split(key)
             zero = jp.zeros((), jp.int32)
             if two_rate:  # the attitude loop reads the IMU, on this step and every later one of the tick
@@ -225,9 +226,9 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
                 return carry, jax.tree.map(lambda x: x[-1], recs)
             return jax.lax.scan(chunk, carry, first + jp.arange(n))
 
-        f_tip0 = wall_force_mjx(data0, tip_slot, tip_dim)
+        f_tip0 = wall_force_mjx(data0, tip_slot, tip_dim, elliptic=ell)
         line0 = sensing.DelayLine.filled(measure(idx, data0.qpos, data0.qvel, f_tip0,
-                                                 wall_force_mjx(data0, ee_slot, ee_dim)))
+                                                 wall_force_mjx(data0, ee_slot, ee_dim, elliptic=ell)))
         if two_rate:
             line0 = (line0, sensing.DelayLine.filled(sensing.Imu(*body_attitude(idx, data0.qpos, data0.qvel)),
                                                      sensing.MAX_IMU_DELAY))

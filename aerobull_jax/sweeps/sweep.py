@@ -20,7 +20,7 @@ import jax.numpy as jp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from aerobull_jax import axes, model_fields, programs, sim
+from aerobull_jax import axes, implicit, model_fields, programs, sim
 from aerobull_jax import model as model_mod
 from aerobull_jax._mjx import mjx
 from aerobull_jax.params import Params
@@ -95,6 +95,8 @@ class Sweep:
         self.devices = auto_devices(spec.n, jax.devices()) if devices is None else list(devices)
         nd = len(self.devices)
         self.base = model_mod.build(params, model_mod.Variant(), **self.options)
+        if forward:  # derivatives through the unrolled solver are NaN on an elliptic cone
+            implicit.check_solver_grad(self.base.mj_model, solver_grad)
         platform = self.devices[0].platform
         self.bytes_per_env = BYTES_PER_ENV_FACTOR * sum(
             x.nbytes for x in jax.tree.leaves(mjx.make_data(self.base.mjx_model)) if hasattr(x, "nbytes"))
