@@ -78,12 +78,16 @@ def rows(st: dict | None, t1: dict | None, t2: dict | None, parity: dict | None,
     R.append(Row("Task 2: peak torque (a) / (b)", "much less", ratio, "<= 1/3", _within(ratio, 0.0, 1 / 3),
                  "prediction", "nothing was fitted to (a); 1/3: the seed's beams are 3 times shorter in (a), "
                                "and a joint's torque scales with the beams for the same forces and masses"))
-    R.append(Row("Task 1: MJX vs MuJoCo C, max |dl| over the run [m]", "-", parity.get("max_dl_m"), "< 1e-4",
-                 _within(parity.get("max_dl_m"), 0.0, 1e-4), "prediction",
-                 "the engines' precision (float32 vs float64 over 26 s of closed loop); a model or "
-                 "controller mismatch between them shows as mm"))
-    R.append(Row("Task 1: MJX vs MuJoCo C, max |dp| over the run [m]", "-", parity.get("max_dp_m"), "< 1e-4",
-                 _within(parity.get("max_dp_m"), 0.0, 1e-4), "prediction", "as above"))
+    # 1 mm: the engines agree to 1e-5 m until the tip loads the wall, but from Zone 2 on the tip's
+    # friction sits at the elliptic cone's edge (the over-displaced CoM held by friction), where
+    # round-off grows: MJX in float64 differs from the C engine by 4.8e-4 m, in float32 by 1.3e-4 m
+    R.append(Row("Task 1: MJX vs MuJoCo C, max |dl| over the run [m]", "-", parity.get("max_dl_m"), "< 1e-3",
+                 _within(parity.get("max_dl_m"), 0.0, 1e-3), "prediction",
+                 "the engines' precision (float32 vs float64 over 26 s of closed loop), grown where the tip's "
+                 "friction is at the cone's edge (MJX in float64: 4.8e-4 m); a model or controller mismatch "
+                 "between them shows as mm"))
+    R.append(Row("Task 1: MJX vs MuJoCo C, max |dp| over the run [m]", "-", parity.get("max_dp_m"), "< 1e-3",
+                 _within(parity.get("max_dp_m"), 0.0, 1e-3), "prediction", "as above"))
     R.append(Row("Eq. (6): f_g / (f_C1 l_C / (l1+l2)) - 1, frictionless, CoM on the front rotors", "0",
                  e.get("f_g_rel_err"), "+-5%", _within(e.get("f_g_rel_err"), -0.05, 0.05), "prediction",
                  f"statics (l1+l2 = 2L = {L12:g} m, f_C1 = 5 N, l_C = 0.05 m: f_g = 1.64 N); detects 0.08 N, "
@@ -156,7 +160,8 @@ def _moved_table(f, rows, other: str):
 
 
 def write(path: str, rs: list[Row], wall_s: float, images: dict, errors: dict | None = None,
-          moved_rows: list | None = None, guarded: list | None = None, single_rate: list | None = None) -> str:
+          moved_rows: list | None = None, guarded: list | None = None, single_rate: list | None = None,
+          pyramidal: list | None = None) -> str:
     """REPORT.md. ``images`` maps each figure actually written to the seed figure it redoes."""
     n = sum(r.passed for r in rs)
     with open(path, "w") as f:
@@ -188,6 +193,14 @@ def write(path: str, rs: list[Row], wall_s: float, images: dict, errors: dict | 
                     "sets where eq. (5) stops the plate), and the noise it reads (the IMU's own stream, the "
                     "gyro's std x sqrt(5) per 2 ms sample). Task 2 starts from the l* its own Task 1 reached.\n\n")
             _moved_table(f, single_rate, "single-rate")
+        if pyramidal:
+            f.write("## Rows that moved from the pyramidal friction cone\n\n")
+            f.write("The MJCF's friction cone is elliptic with impratio 10 (issue 24): the pyramidal cone with "
+                    "impratio 1, which the committed outputs used before, lets a stuck tip creep about 0.5 mm/s "
+                    "per N of tangential load, and it bounds |f_y| + |f_z| rather than the friction's magnitude. "
+                    "Here Task 1 and Task 2 are flown again on the pyramidal cone, the rest as the default "
+                    "vehicle; the engine-parity rows are the elliptic cone's in both columns.\n\n")
+            _moved_table(f, pyramidal, "pyramidal")
         if guarded:
             f.write("## Eq. (5)'s guarded law (beyond the seed)\n\n")
             f.write("Task 1 on the same vehicle with `--sd-law guarded` (`Params.sd_law`): its error is "

@@ -61,7 +61,7 @@ def main(samples: int = 64):
         lines.append(f"| {k} | {a[k]:.4g} | {b[k]:.4g} | {diff} | {t} |")
     lines += ["", "They agree within every tolerance." if verdict else
               "They do not agree within the tolerances: " + ", ".join(k for k, v in agree.items() if not v["agree"])
-              + " differ. The MJCF's cone is the elliptic one, which does not creep."]
+              + " differ. The MJCF's cone is the elliptic one, whose stuck tip creeps far less (travel)."]
     print("\n".join(lines))
     here = os.path.join(os.path.dirname(__file__), "results")
     with open(os.path.join(here, "cone_compare.md"), "w") as f:

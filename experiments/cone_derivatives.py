@@ -1,10 +1,11 @@
-"""Before the default friction cone can change (issue 24, item 5): does each cone keep the
-simulator's two promises, MJX against the MuJoCo C engine and an exact derivative?
+"""The default friction cone's change (issue 24, item 5): does each cone keep the simulator's
+two promises, MJX against the MuJoCo C engine and an exact derivative?
 
-For the pyramidal cone (impratio 1, today's default) and the elliptic one (impratio 10):
+For the pyramidal cone (impratio 1, the MJCF's before) and the elliptic one (impratio 10, the MJCF's now):
 
 - the default Task 1 on MJX and on the C engine, the same controller and sensing: the largest
-  |dl| and |dp| over the run (``aerobull reproduce`` holds the pyramidal cone's dp under 1e-4 m);
+  |dl| and |dp| over the run, in still air without sensor noise (``aerobull reproduce``'s rows,
+  with noise, hold them under 1 mm);
 - one physics step in Zone 2 (the configuration at t = 12 s of that run, at rest: alpha at 90 deg, the tip pressing): the
   implicit solver derivative (``implicit.step``) against the unrolled solver (``mjx.step``) and
   against central differences of the step (float32, h = 0.01 along the rotors' thrusts and the
@@ -21,7 +22,7 @@ import time
 import types
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-CONES = (("pyramidal", None, None), ("elliptic", "elliptic", 10.0))
+CONES = (("pyramidal", "pyramidal", 1.0), ("elliptic", "elliptic", 10.0))  # both named: the MJCF's is elliptic
 H = 1e-2  # central-difference step along du
 
 

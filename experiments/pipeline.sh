@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Re-make every committed output that depends on the physics, in the order their inputs need:
 # the figures/ folders and the experiments/results/ files the README renders. On this project's
-# 2-core CPU it takes about 70 minutes. Each stage's output and time go to LOG_DIR (default
+# 2-core CPU it takes about 100 minutes. Each stage's output and time go to LOG_DIR (default
 # /tmp/aerobull_pipeline); reproduce runs on an empty compile cache, so that its REPORT times a
 # first run. A failed stage is reported and the others still run. Stages that are
 # not here (identify_validation, identify_compare, identify_peer, safe_limit,
@@ -35,11 +35,15 @@ declare -A CMD=(
   [realism_attribution]="python experiments/realism_attribution.py"
   [tune]="aerobull tune --samples 8 --steps 30"
   [tune_fast_plate]="aerobull tune --samples 8 --steps 30 --l-rate 0.1 --out figures/tune_fast_plate"
+  [energy_posture]="aerobull task1 --posture energy --push 10 --mu-assumed 0.5 --out figures/energy_posture"
+  [energy_posture_overestimated]="aerobull task1 --posture energy --push 10 --mu-assumed 1.0 --out figures/energy_posture_overestimated"
+  [view]="aerobull view figures/task1/task1_trace.npz --frame 12"
   [tune_robust]="aerobull tune --samples 8 --steps 20 --mu-dist uniform:0.15:0.9 --com-offset-x -0.01:0.01 --motor-tau 0.02:0.05 --sensor-noise 0:3 --delay 0:30 --wind-sigma 0:6.865 --eval-samples 128 --out figures/tune_robust"
 )
 ORDER=(reproduce robust robust_guarded sd_law_compare stability_margins two_rate_check two_rate_robust gate
        energy energy_cost cone_compare cone_derivatives probe identify sweep sweep_sensitivities sweep_task2
-       sensitivity_check realism_attribution tune tune_fast_plate tune_robust)
+       sensitivity_check realism_attribution tune tune_fast_plate tune_robust energy_posture
+       energy_posture_overestimated view)
 
 stages=("$@")
 [ ${#stages[@]} -eq 0 ] && stages=("${ORDER[@]}")

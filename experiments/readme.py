@@ -105,7 +105,8 @@ def reproduce_time():
             f"Task 2 {st['task2']:.0f} s, the eqs. (6)-(7) study {st['statics_sim']:.0f} s"
             + "".join(f", {name} {st[k]:.0f} s" for k, name in (("ideal", "the ideal vehicle"),
                                                                  ("guarded", "the guarded eq. (5)"),
-                                                                 ("single_rate", "the single-rate stack"))
+                                                                 ("single_rate", "the single-rate stack"),
+                                                                 ("pyramidal", "the pyramidal cone"))
                       if k in st)
             + f"), and {sum(r['passed'] for r in s['report'])} of {len(s['report'])} checks passed.")
 
@@ -504,6 +505,29 @@ def sensitivity_check():
             f"{worst['ad']:.4g} against {worst['fd']:.4g}).")
 
 
+def energy_posture():
+    a = _load("figures/energy_posture/summary.json")
+    b = _load("figures/energy_posture_overestimated/summary.json")
+    o = a["optimum"]
+    lines = [f"Closed loop (`aerobull task1 --posture energy --push {a['push_N']:g} --mu-assumed {a['mu_assumed']:g}`, "
+             f"wall mu {a['mu']:g}, margin {a['margin']:g}; the realistic vehicle, one run each; power averaged over "
+             f"t = {a['power_window_s'][0]:.1f}-{a['power_window_s'][1]:.1f} s, the push's last {a['power_window_s'][1] - a['power_window_s'][0]:.0f} s):",
+             "", "| | statics | closed loop |", "|---|---|---|",
+             f"| plate at home (l = 0, no lean) [W] | {a['power_l0_statics_W']:.0f} | {a['power_l0_W']:.0f} |",
+             f"| energy posture (l = {o['l_m']:.3f} m, alpha {o['alpha_deg']:.1f} deg, lean {o['friction_load_N']:.1f} N) [W] "
+             f"| {o['power_W']:.0f} | {a['power_W']:.0f} ({100 * a['power_vs_optimum']:+.1f}%) |",
+             f"| saved against l = 0 [W] | {a['power_l0_statics_W'] - o['power_W']:.0f} | {a['saving_vs_l0_W']:.0f} "
+             f"({100 * a['saving_share_of_optimum']:.0f}% of the statics' saving) |",
+             f"| friction the wall carries [N] | {o['friction_load_N']:.2f} | {a['friction_carried_N']:.2f} |",
+             f"| tip travel along the wall, creep included [mm] | - | {a['travel_mm']:.2f} |", "",
+             f"With friction overestimated twice (`--mu-assumed {b['mu_assumed']:g}` on the same wall, no probe): the "
+             f"posture asks {b['optimum']['friction_load_N']:.1f} N of a wall that holds {b['mu'] * b['push_N']:.1f}; the "
+             f"slip watch {'took the lean back' if b['lean_unloaded'] else 'did not act'} and sent the plate home, after "
+             f"{b['travel_mm']:.2f} mm of tip travel; "
+             + ("no flip, no contact loss." if not (b["flipped"] or b["contact_lost"]) else f"failed: {b['fail_cause']}.")]
+    return "\n".join(lines)
+
+
 BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench_inputs_cpu2.txt"), "axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "energy_optimal": energy_optimal, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
@@ -511,7 +535,8 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           "safe_limit": results_md("safe_limit.md"),
           "identify_compare": results_md("identify_compare.md"), "sensitivities": sensitivities,
           "stability_margins": results_md("stability_margins.md"), "energy_cost": results_md("energy_cost.md"),
-          "sd_law_compare": results_md("sd_law_compare.md"), "two_rate_robust": two_rate_robust, "two_rate_check": two_rate_check, "cone_compare": results_md("cone_compare.md")}
+          "sd_law_compare": results_md("sd_law_compare.md"), "two_rate_robust": two_rate_robust, "two_rate_check": two_rate_check, "cone_compare": results_md("cone_compare.md"),
+          "energy_posture": energy_posture}
 
 
 def render(text: str) -> str:

@@ -29,9 +29,11 @@ from aerobull_jax import sweeps  # noqa: E402
 from aerobull_jax.tasks import task1  # noqa: E402
 
 POINTS = [(0.35, 0.0, 0.0), (0.6, 0.008, -0.005), (0.9, 0.004, 0.006)]
-# central-difference steps: on the elliptic cone l(com_offset) bends within a millimetre
-# (tests/test_sensitivities.py), so the CoM steps are 0.1 mm
-H = {"mu": 0.02, "com_offset_x": 0.0001, "com_offset_y": 0.0001}
+# central-difference steps: on the elliptic cone l(com_offset_x) bends within a millimetre
+# (tests/test_sensitivities.py), so that step is 0.1 mm; along y, where the derivative is near 0
+# by symmetry, float32 round-off of l (1e-6 m) over a 0.1 mm step would be as large as the
+# floor's 2%, so that step stays 1 mm
+H = {"mu": 0.02, "com_offset_x": 0.0001, "com_offset_y": 0.001}
 # m per unit of the parameter: 1 mm of l per 0.02 of friction, or per 5 mm of CoM offset,
 # below which a derivative is ~0 (by symmetry, d/d com_offset_y; friction, where the tip sticks)
 FLOOR = {"mu": 0.05, "com_offset_x": 0.2, "com_offset_y": 0.2}

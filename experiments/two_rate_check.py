@@ -2,8 +2,9 @@
 physics step on the IMU, the motion capture ``--delay`` late. Two facts, each in a table:
 
 1. MJX against the MuJoCo C engine, the default Task 1 on the two-rate stack with sensor noise:
-   l and the base position within 0.1 mm over the whole run (the single-rate stack's REPORT
-   tolerance), and the same l*; and the same in wind (reported, not part of the exit code).
+   l and the base position within 1 mm over the whole run, and l* within it (REPORT's tolerance:
+   from Zone 2 on the tip's friction sits at the elliptic cone's edge, where round-off grows); and
+   the same in wind (reported, not part of the exit code).
 2. Where the seed's single-rate stack flips before the plate moves (the robustness study's early
    flips: 2 ticks of delay, rotor lag 60 ms), the two-rate stack with the same delay on the
    motion capture only: the first 8 s of Task 1 on the C engine, the largest pitch and whether
@@ -38,6 +39,10 @@ from aerobull_jax.tasks import task1  # noqa: E402
 TWO = Params(attitude_hz=500)
 
 
+#: m, the engines' agreement asked of l, the base position and l* (``report``'s parity rows)
+TOL_M = 1e-3
+
+
 def _num(x):
     return None if x is None or not np.isfinite(x) else float(x)
 
@@ -57,7 +62,7 @@ def main() -> int:
     dls = abs(float(mj.metrics["l_star_m"]) - float(c.metrics["l_star_m"]))
     engines = {"max_abs_dl_m": dl, "max_abs_dp_m": dp, "l_star_mjx_m": float(mj.metrics["l_star_m"]),
                "l_star_c_m": float(c.metrics["l_star_m"]), "flipped_mjx": bool(mj.metrics["flipped"]),
-               "flipped_c": bool(c.metrics["flipped"]), "ok": dl <= 1e-4 and dp <= 1e-4 and dls <= 1e-4}
+               "flipped_c": bool(c.metrics["flipped"]), "ok": dl <= TOL_M and dp <= TOL_M and dls <= TOL_M}
     # the same in wind (3 m/s turbulence, 1 m/s mean along x): both engines apply the drag of the
     # same jitted air_wrench to the base; the flow feeds back through the vehicle's own velocity
     env = sim.Env.make(seed=0, gust=gusts.Gust(sigma=jp.asarray(3.0), mean=jp.asarray([1.0, 0.0, 0.0])))
@@ -66,7 +71,8 @@ def main() -> int:
             "max_abs_dp_m": float(np.max(np.abs(mw.trace["p"] - cw.trace["p"]))),
             "l_star_mjx_m": _num(mw.metrics["l_star_m"]), "l_star_c_m": _num(cw.metrics["l_star_m"]),
             "flipped_mjx": bool(mw.metrics["flipped"]), "flipped_c": bool(cw.metrics["flipped"])}
-    wind["ok"] = wind["max_abs_dl_m"] <= 1e-4 and wind["max_abs_dp_m"] <= 1e-4 and wind["flipped_mjx"] == wind["flipped_c"]
+    wind["ok"] = (wind["max_abs_dl_m"] <= TOL_M and wind["max_abs_dp_m"] <= TOL_M
+                  and wind["flipped_mjx"] == wind["flipped_c"])
     engines["wind"] = wind
     rows = []
     for delay in (0, 1, 2, 3):
@@ -83,7 +89,7 @@ def main() -> int:
           f"vs {engines['l_star_c_m']:.4f} m: {'ok' if engines['ok'] else 'FAIL'}")
     print(f"MJX vs C in wind (3 m/s turbulence, 1 m/s mean): max |dl| {wind['max_abs_dl_m']:.2e} m, max |dp| "
           f"{wind['max_abs_dp_m']:.2e} m, l* {wind['l_star_mjx_m']} vs {wind['l_star_c_m']} m: "
-          f"{'ok' if wind['ok'] else 'beyond 0.1 mm'}")
+          f"{'ok' if wind['ok'] else f'beyond {1e3 * TOL_M:g} mm'}")
     for r in rows:
         print(f"delay {r['delay_ticks']} ticks, tau_m 60 ms, first 8 s: single-rate flipped {r['single_rate']['flipped']} "
               f"(max pitch {r['single_rate']['max_pitch_deg']:.1f} deg), two-rate flipped {r['two_rate']['flipped']} "

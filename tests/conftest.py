@@ -44,13 +44,14 @@ SHARED_GROUPS = {"test_cli": "sweep_2x13s", "test_resume": "sweep_2x13s", "test_
                  "test_model": "task1_physics"}
 
 
-#: the longest groups first (about 230, 150, 60, 100, 55 and 25 s of a worker on the 2-core
+#: the longest groups first (about 230, 150, 60, 100, 55, 45 and 25 s of a worker on the 2-core
 #: machine, 2026-12-23): xdist hands groups out in this order (pyproject's --no-loadscope-reorder
 #: keeps it; xdist would otherwise sort them by test count), two to each worker at the start, so
 #: the short files fill in at the end (longest-first packing). The 2x13s sweep group comes after
 #: task1_physics: by then the forward group has compiled the plain program it shares (a sweep
 #: chunk's, conftest's fwd_tuner), and the sweep group loads it instead of compiling it beside it
-LONGEST_FIRST = ("forward", "task1_physics", "test_task2", "sweep_2x13s", "test_identify", "test_sweeps")
+LONGEST_FIRST = ("forward", "task1_physics", "test_task2", "sweep_2x13s", "test_identify", "test_energy_posture",
+                 "test_sweeps")
 
 
 def _group(item):

@@ -1,9 +1,13 @@
 """Every command refuses bad input on one line with exit status 2, before anything is
 compiled or written: a table of bad invocations, run in this process."""
 
+import os
+
 import pytest
 
 from aerobull_jax import cli
+
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 BAD = [
     # (argv, words the one line must hold)
@@ -130,6 +134,20 @@ BAD = [
     (["sweep", "--resume", "--fresh"], "give one of them"),
     (["robust", "--resume", "--fresh"], "give one of them"),
     (["probe", "--ideal", "--motor-tau", "0.05"], "cannot be hidden in the ideal vehicle"),
+    (["task1", "--posture", "energy"], "needs --mu-assumed"),
+    (["task1", "--posture", "energy", "--mu-assumed", "0"], "--mu-assumed must be > 0"),
+    (["task1", "--posture", "energy", "--mu-assumed", "0.5", "--margin", "2"], "--margin must be in (0, 1]"),
+    (["task1", "--posture", "energy", "--mu-assumed", "0.5", "--engine", "c"], "runs on MJX"),
+    (["task1", "--mu-assumed", "0.5"], "give them with --posture energy"),
+    (["task1", "--posture", "lazy"], "invalid choice"),
+    (["view", "no_such_trace.npz"], "no such trace file"),
+    (["view", os.path.join(_ROOT, "tests")], "is a folder, not a trace file"),
+    (["view", os.path.join(_ROOT, "pyproject.toml")], "is not a trace file"),
+    (["view", os.path.join(_ROOT, "figures", "identify", "identify_fit.png")], "is not a trace file"),
+    (["view", os.path.join(_ROOT, "figures", "task1", "task1_trace.npz"), "--serve", "--port", "80"], "--port must be in"),
+    (["view", os.path.join(_ROOT, "figures", "task1", "task1_trace.npz"), "--port", "9191"], "give it with --serve"),
+    (["view", os.path.join(_ROOT, "figures", "task1", "task1_trace.npz"), "--frame", "99"], "--frame must be a time"),
+    (["view", os.path.join(_ROOT, "figures", "task1", "task1_trace.npz"), "--serve", "--spawn"], "not allowed with"),
 ]
 
 

@@ -15,7 +15,7 @@ from PIL import Image
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: the MuJoCo renders (``render.still``): a scene that fills the image
-RENDERS = {"task2_frame.png"}
+RENDERS = {"task2_frame.png", "task1_trace_frame.png"}
 BORDER_PX = 2
 
 

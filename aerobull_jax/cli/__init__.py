@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import sys
 
-from aerobull_jax.cli import energy, gate, identify, probe, reproduce, robust, statics, sweep, task1, task2, tune
+from aerobull_jax.cli import energy, gate, identify, probe, reproduce, robust, statics, sweep, task1, task2, tune, view
 from aerobull_jax import axes
 from aerobull_jax.cli.common import EXIT_USAGE, RANGES, Parser, UserError, checked
 
-COMMANDS = (statics, task1, task2, sweep, tune, energy, gate, robust, probe, identify, reproduce)
+COMMANDS = (statics, task1, task2, sweep, tune, energy, gate, robust, probe, identify, reproduce, view)
 
 
 def build_parser() -> Parser:

@@ -14,8 +14,16 @@ def add(sub):
     p.add_argument("--k-alpha", type=finite_float, default=0.05, help="proportional gain of eq. (5) in m/rad")
     p.add_argument("--k-alpha-i", type=finite_float, default=0.085,
                    help="integral gain of eq. (5) in m/(rad s) (default 0.085)")
-    p.add_argument("--push-force", type=finite_float, default=10.0,
+    p.add_argument("--push-force", "--push", type=finite_float, default=10.0,
                    help="push set by the impedance set-point inside the wall, in N (default 10)")
+    p.add_argument("--posture", choices=("seed", "energy"), default="seed",
+                   help="seed (default): eq. (5) moves the plate to alpha = 90 deg; energy: the plate held at the "
+                        "posture of least rotor power for the push, leaning on the wall's friction, with a slip watch "
+                        "(writes energy_posture.png; needs --mu-assumed)")
+    p.add_argument("--mu-assumed", type=finite_float, default=None, metavar="MU",
+                   help="with --posture energy: the friction the posture trusts (the on-board probe is not built yet)")
+    p.add_argument("--margin", type=finite_float, default=0.8,
+                   help="with --posture energy: the share of mu N the lean may load (default 0.8)")
     p.add_argument("--duration", type=finite_float, default=None,
                    help="simulated time in s (default: every phase, 26 s)")
     p.add_argument("--engine", choices=("mjx", "c"), default="mjx",
@@ -25,7 +33,8 @@ def add(sub):
     p.add_argument("--video", action="store_true", help="also write task1.gif (needs offscreen GL)")
     add_vehicle_options(p)
     add_stack_options(p)
-    p.add_argument("--out", default="figures/task1", help="output folder (default: figures/task1)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default: figures/task1; with --posture energy figures/energy_posture)")
     p.set_defaults(func=main)
 
 
@@ -41,6 +50,11 @@ def main(args) -> int:
     opts = env_opts(args)
     checked(checks.seed, opts.pop("seed"))
     checked(checks.env, **opts)
+    if args.posture == "energy":
+        return _energy(args, params)
+    args.out = "figures/task1" if args.out is None else args.out
+    if args.mu_assumed is not None or args.margin != 0.8:
+        checked(_seed_only, args)
     out = claim_out(args, "task1")
     with common.ProgressBar("simulating") as bar:
         s = job.run(out, params, args.mu, args.k_alpha, args.k_alpha_i, args.push_force, args.duration,
@@ -62,3 +76,41 @@ def main(args) -> int:
     print(f"compile {s['compile_s']:.1f} s, run {s['run_s']:.2f} s")
     print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
     return 0
+
+
+def _seed_only(args):
+    raise ValueError("--mu-assumed and --margin are the energy posture's: give them with --posture energy")
+
+
+def _energy(args, params) -> int:
+    from aerobull_jax.jobs import common
+    from aerobull_jax.jobs import energy_posture as job
+
+    opts = env_opts(args)
+    checked(job.check, params, args.mu, args.push_force, args.mu_assumed, args.margin, opts.get("sensor_noise", 1.0))
+    if (args.engine != "mjx" or args.duration is not None or args.video or args.k_alpha != 0.05
+            or args.k_alpha_i != 0.085):
+        checked(_energy_options, args)
+    args.out = "figures/energy_posture" if args.out is None else args.out
+    opt = checked(job.plan, params.ideal() if args.ideal else params, args.push_force, args.mu_assumed, args.margin)
+    out = claim_out(args, "task1_energy")
+    with common.ProgressBar("simulating") as bar:
+        s = job.run(out, params, args.mu, args.push_force, args.mu_assumed, args.margin, sample_hz=args.sample_hz,
+                    ideal=args.ideal, env_opts=opts, progress=bar, opt=opt)
+    o = s["optimum"]
+    print(f"posture: l = {o['l_m']:.4f} m, alpha {o['alpha_deg']:.1f} deg, lean {o['friction_load_N']:.2f} N "
+          f"(mu assumed {s['mu_assumed']:g}, margin {s['margin']:g}; the wall's mu {s['mu']:g})")
+    ok = s["lean_started"] and not s["lean_unloaded"] and s.get("fail_cause", "none") == "none"
+    print(f"power {s['power_W']:.0f} W (statics optimum {o['power_W']:.0f} W, {100 * s['power_vs_optimum']:+.1f}%); "
+          f"plate at home {s['power_l0_W']:.0f} W" + (f": saves {s['saving_vs_l0_W']:.0f} W" if ok else ""))
+    print(f"friction carried {s['friction_carried_N']:.2f} N; tip travel {s['travel_mm']:.2f} mm"
+          + ("" if s["lean_started"] else "; the lean never began (the plate did not reach its posture)")
+          + ("; the slip watch took the lean back and sent the plate home" if s["lean_unloaded"] else "")
+          + (f"; failed: {s['fail_cause']}" if s.get("fail_cause", "none") != "none" else ""))
+    print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
+    return 0
+
+
+def _energy_options(args):
+    raise ValueError("--posture energy runs on MJX for the whole task at its own plate target: --engine c, "
+                     "--duration, --video, --k-alpha and --k-alpha-i are the seed posture's")

@@ -39,12 +39,13 @@ def desired_rotation(F_world, yaw):
     return Rz @ Rx
 
 
-def attitude(gains: AttitudeGains, p: Params, meas: Measurement, ref, e_int, dt=None):
+def attitude(gains: AttitudeGains, p: Params, meas: Measurement, ref, e_int, dt=None, tau_ff=None):
     """Body wrench (5,) [Fx, Fz, tau_x, tau_y, tau_z] and the new integral of e_R.
 
     ``ref`` is ``(F_world, yaw)``. The body force is F_world seen in the body
     frame: Fx goes to the tilting rotors, Fz to all of them. ``dt`` (s) is the loop's
-    period (default the control period).
+    period (default the control period). ``tau_ff`` (3,) N m is added to the torque (a known
+    disturbance cancelled: the lean's friction moment).
     """
     dt = p.control_dt if dt is None else dt
     F_world, yaw = ref
@@ -56,5 +57,7 @@ def attitude(gains: AttitudeGains, p: Params, meas: Measurement, ref, e_int, dt=
                     gains.i_max / jp.maximum(gains.K_I, 1e-6))
     J = gains.J
     tau = -gains.K_R * e_R - gains.K_W * e_W - gains.K_I * e_int + jp.cross(meas.omega, J * meas.omega)
+    if tau_ff is not None:
+        tau = tau + tau_ff
     f_body = R.T @ F_world
     return jp.array([f_body[0], f_body[2], tau[0], tau[1], tau[2]]), e_int

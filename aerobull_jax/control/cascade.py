@@ -13,6 +13,7 @@ from aerobull_jax.control.allocation import allocate, unclipped_tilt
 from aerobull_jax.control.arm import ArmGains
 from aerobull_jax.control.attitude import AttitudeGains, attitude
 from aerobull_jax.control.impedance import ImpedanceGains, impedance
+from aerobull_jax.control.lean import lean_moment
 from aerobull_jax.control.observer import ObserverGains, ObserverState, observe
 from aerobull_jax.control.self_displacement import (SelfDisplacementGains, SelfDisplacementState,
                                                     self_displacement)
@@ -55,6 +56,9 @@ class Setpoint:
     yaw: jax.Array  # () rad
     T_back_max: jax.Array  # () N, cap on the back group's thrust
     d: jax.Array  # () m, the CoM displacement the controller believes in, (m_S/m) l (eq. (4))
+    # (3,) N m, body torque fed forward: the lean's friction moment, cancelled (control.lean);
+    # None (static): none in the program
+    tau_ff: jax.Array | None = None
 
 
 @jax.tree_util.register_dataclass
@@ -100,14 +104,16 @@ def cascade(gains: Gains, p: Params, meas: Measurement, ref: Reference, state: C
     two-rate rollout (``Params.attitude_hz`` the physics rate) runs it again on every other
     physics step of the tick (``attitude_loop``), on the IMU, from the command's set-point."""
     F_world, z_int = impedance(gains.impedance, p, meas, ref, state.z_int)
-    wrench, e_int = attitude(gains.attitude, p, meas, (F_world, ref.yaw), state.e_int, p.attitude_dt)
     # The allocation uses the CoM the controller believes in: d = (m_S/m) l (eq. (4)).
     d = p.m_S / p.m * meas.l
+    tau_ff = None if ref.lean is None else lean_moment(p, meas.R, d, ref.lean)
+    wrench, e_int = attitude(gains.attitude, p, meas, (F_world, ref.yaw), state.e_int, p.attitude_dt, tau_ff)
     # the back pairs take yaw at the tilt the servo was last sent to (allocation.back_yaw)
     alloc = allocate(p, wrench, d, ref.T_back_max, state.alpha_ref)
     alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, p.attitude_dt)
     l_ref, sd = self_displacement(gains.sd, p, meas, ref, state.sd, unclipped_tilt(alloc.virtual))
-    sp = Setpoint(F_world=F_world, yaw=jp.asarray(ref.yaw, F_world.dtype), T_back_max=ref.T_back_max, d=d)
+    sp = Setpoint(F_world=F_world, yaw=jp.asarray(ref.yaw, F_world.dtype), T_back_max=ref.T_back_max, d=d,
+                  tau_ff=tau_ff)
     cmd = Command(thrust=alloc.thrust, alpha=alpha_ref, l=l_ref, sp=sp)
     return cmd, CascadeState(z_int=z_int, e_int=e_int, alpha_ref=alpha_ref, sd=sd, obs=state.obs,
                              thrust_prev=alloc.thrust)
@@ -120,7 +126,7 @@ def attitude_loop(gains: Gains, p: Params, R, omega, sp: Setpoint, state: Cascad
     attitude and the body rates: the IMU's, in a two-rate rollout."""
     meas = Measurement(p=jp.zeros(3), R=R, v=jp.zeros(3), omega=omega, alpha=jp.zeros(()), l=jp.zeros(()),
                        f_n=jp.zeros(()), q_arm=jp.zeros(2), qd_arm=jp.zeros(2), f_ee=jp.zeros(()))
-    wrench, e_int = attitude(gains.attitude, p, meas, (sp.F_world, sp.yaw), state.e_int, dt)
+    wrench, e_int = attitude(gains.attitude, p, meas, (sp.F_world, sp.yaw), state.e_int, dt, sp.tau_ff)
     alloc = allocate(p, wrench, sp.d, sp.T_back_max, state.alpha_ref)
     alpha_ref = rate_limit(state.alpha_ref, alloc.alpha, p.alpha_rate, dt)
     return alloc.thrust, alpha_ref, dataclasses.replace(state, e_int=e_int, alpha_ref=alpha_ref,

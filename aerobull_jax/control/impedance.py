@@ -29,10 +29,13 @@ class ImpedanceGains:
 def impedance(gains: ImpedanceGains, p: Params, meas: Measurement, ref: Reference, z_int):
     """Desired world force (N) and the new altitude-integral state (N).
 
-    ``F = K (p_ref - p) + D (v_ref - v) + m g e_z + I_z e_z``
+    ``F = K (p_ref - p) + D (v_ref - v) + (m g + I_z - lean) e_z``; while ``ref.lean`` > 0 the
+    integral is held, or it would take the lean's load back from the wall (``control.lean``).
     """
     e = ref.p - meas.p
     F = gains.K * e + gains.D * (ref.v - meas.v)
-    z_int = jp.clip(z_int + gains.K_iz * e[2] * p.control_dt, -gains.iz_max, gains.iz_max)
-    F = F + jp.array([0.0, 0.0, p.m * G]) + jp.array([0.0, 0.0, 1.0]) * z_int
-    return F, z_int
+    z_new = jp.clip(z_int + gains.K_iz * e[2] * p.control_dt, -gains.iz_max, gains.iz_max)
+    if ref.lean is None:
+        return F + jp.array([0.0, 0.0, p.m * G]) + jp.array([0.0, 0.0, 1.0]) * z_new, z_new
+    z_int = jp.where(ref.lean > 0, z_int, z_new)
+    return F + jp.array([0.0, 0.0, p.m * G]) + jp.array([0.0, 0.0, 1.0]) * (z_int - ref.lean), z_int

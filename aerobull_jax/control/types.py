@@ -39,6 +39,10 @@ class Reference:
     T_back_max: jax.Array  # () N, cap on the back group's total thrust (NO_CAP: the rotors' own limit)
     # () m, a plate limit for eq. (5) below the stroke's (an identified safe limit); 1e6: none
     l_limit: jax.Array = dataclasses.field(default_factory=lambda: jp.asarray(1e6))
+    # () N, the friction load asked of the wall (control.lean): the vertical force command drops
+    # by it and the altitude integral is held while it is > 0; None (static): no lean in the
+    # program at all, which is then the seed task's exactly
+    lean: jax.Array | None = None
 
 
 #: N, a back-thrust cap that never binds (the rotors' ``u_max`` limits them first).

@@ -88,6 +88,12 @@ def single_rate_rows(params: Params):
     return _task_rows(params.replace(attitude_hz=params.control_hz))
 
 
+def pyramidal_rows(params: Params):
+    """Task 1 and Task 2 on MuJoCo's pyramidal friction cone with impratio 1 (the MJCF's before
+    issue 24 switched it to the elliptic one with impratio 10), the rest as the default vehicle."""
+    return _task_rows(params, model_opts={"cone": "pyramidal", "impratio": 1.0})
+
+
 #: Task 1's metrics that REPORT shows for the seed's eq. (5) and the guarded one, and their units
 GUARDED_ROWS = (("l at alpha = 89 deg", "l_at_alpha90_m", "m"), ("l* (mean l in Zone 2)", "l_star_m", "m"),
                 ("l at the end of Zone 2", "l_end_zone2_m", "m"), ("alpha in Zone 2", "alpha_zone2_deg", "deg"),
@@ -109,8 +115,8 @@ def reproduce(out: str = "figures", params: Params = Params()) -> dict:
 
     The stages: the statics figures; Task 1 on MJX; Task 1 on the MuJoCo C engine
     (engine parity); Task 2 at the l* where Task 1's plate settled; the eqs.
-    (6)-(7) and Fig. 8 study; the ideal vehicle, the guarded eq. (5) and the seed's
-    single-rate stack, which REPORT sets beside the default's rows. A stage that fails is recorded (its rows FAIL, its
+    (6)-(7) and Fig. 8 study; the ideal vehicle, the guarded eq. (5), the seed's
+    single-rate stack and the pyramidal friction cone, which REPORT sets beside the default's rows. A stage that fails is recorded (its rows FAIL, its
     error is listed in REPORT.md) and the others still run. ``all_pass`` is
     False if any row fails.
     """
@@ -151,6 +157,7 @@ def reproduce(out: str = "figures", params: Params = Params()) -> dict:
     stage("guarded", lambda: guarded_task1(params))
     if params.two_rate:
         stage("single_rate", lambda: single_rate_rows(params))
+    stage("pyramidal", lambda: pyramidal_rows(params))
     frame = os.path.join(out2, "task2_frame.png")
     if os.path.exists(frame) and results.get("task2") and "task2_frame.png" in results["task2"]["files"]:
         shutil.copy(frame, os.path.join(out, "task2_frame.png"))
@@ -164,6 +171,10 @@ def reproduce(out: str = "figures", params: Params = Params()) -> dict:
     if results.get("single_rate"):
         single = report.moved(rows, report.rows(results["statics"], *results["single_rate"], results["parity"],
                                                 results["statics_sim"], params))
+    pyramidal = None
+    if results.get("pyramidal"):
+        pyramidal = report.moved(rows, report.rows(results["statics"], *results["pyramidal"], results["parity"],
+                                                   results["statics_sim"], params))
     images = {k: v for k, v in IMAGES.items() if os.path.exists(os.path.join(out, k))
               and _written_now(os.path.join(out, k), t_start)}
     total_s = time.perf_counter() - t_start
@@ -171,12 +182,12 @@ def reproduce(out: str = "figures", params: Params = Params()) -> dict:
     if results.get("task1") and results.get("guarded"):
         guarded = [(f"{name} [{unit}]", results["task1"].get(key), results["guarded"].get(key))
                    for name, key, unit in GUARDED_ROWS]
-    report.write(os.path.join(out, "REPORT.md"), rows, total_s, images, errors, moved, guarded, single)
+    report.write(os.path.join(out, "REPORT.md"), rows, total_s, images, errors, moved, guarded, single, pyramidal)
     summary = {"statics": results["statics"], "task1": results["task1"], "task2": results["task2"],
                "task1_parity": results["parity"],
                "statics_sim": {k: v for k, v in (results["statics_sim"] or {}).items() if k != "rows"},
                "report": [r._asdict() for r in rows], "all_pass": all(r.passed for r in rows),
-               "moved_from_ideal": moved, "moved_from_single_rate": single,
+               "moved_from_ideal": moved, "moved_from_single_rate": single, "moved_from_pyramidal": pyramidal,
                "task1_guarded_law": results.get("guarded"),
                "errors": errors, "stage_s": times, "wall_s": total_s, "images": images}
     summary = common.jsonable(summary)

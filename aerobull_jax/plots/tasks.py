@@ -98,3 +98,32 @@ def probe_trace(out_dir, trace):
         a.grid(alpha=0.3)
     ax[0].set_title("probe: free flight, plate out and home")
     return _save(fig, os.path.join(out_dir, "probe.png"))
+
+
+def energy_posture(out_dir, traces, act_rotor, s):
+    """The energy posture against the plate at home, same push: the rotors' power (W, top) and
+    the friction the wall carries along +z (N, bottom) against time."""
+    from aerobull_jax import energy
+
+    fig, (a, b) = plt.subplots(2, 1, figsize=(7.5, 5.0), sharex=True)
+    for name, color, label in (("energy", "tab:green", f"energy posture (l = {s['optimum']['l_m']:.3f} m, "
+                                                       f"lean {s['optimum']['friction_load_N']:.1f} N)"),
+                               ("l0", "tab:gray", "plate at home (l = 0, no lean)")):
+        tr = traces[name]
+        t = np.asarray(tr["t"])
+        thrust = np.asarray(tr["act_force"])[:, list(act_rotor)]
+        a.plot(t, np.asarray(energy.rotor_power(energy.PowerModel(), thrust)).sum(axis=1), color=color, label=label)
+        b.plot(t, np.asarray(tr["f_t"])[:, 1], color=color, label=label)
+    a.axhline(s["optimum"]["power_W"], color="tab:green", ls=":", label="statics optimum")
+    a.axvspan(*s["power_window_s"], color="#eeeeee", zorder=0, label="averaged")
+    a.set_ylabel("rotor power [W]")
+    a.grid(alpha=0.3)
+    a.legend(fontsize=7)
+    b.axhline(s["optimum"]["friction_load_N"], color="tab:green", ls=":", label="lean asked")
+    b.set_xlabel("t [s]")
+    b.set_ylabel("tip friction along +z [N]")
+    b.grid(alpha=0.3)
+    b.legend(fontsize=7)
+    a.set_title(f"{s['push_N']:g} N push, wall mu {s['mu']:g}, assumed {s['mu_assumed']:g}: "
+                f"{s['power_W']:.0f} W against {s['power_l0_W']:.0f} W at l = 0")
+    return _save(fig, os.path.join(out_dir, "energy_posture.png"))

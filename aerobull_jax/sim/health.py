@@ -43,8 +43,9 @@ SLIDE_NOTE = ("slide: the frame tip's path along the wall (y, z) while it is loa
               "the Coulomb limit of the model's cone (pyramidal: |f_y| + |f_z| >= 0.95 mu f_n; elliptic: "
               "|f_t| >= 0.95 mu f_n), summed per phase at the control rate. travel: "
               "its largest displacement along the wall from where it stood when it was loaded in that "
-              "phase. MuJoCo's soft friction lets a stuck tip creep inside the cone (about 0.5 mm/s per "
-              "N of tangential force): that creep is travel, not slide")
+              "phase. MuJoCo's soft friction lets a stuck tip creep inside the cone (on the pyramidal cone "
+              "with impratio 1 about 0.5 mm/s per N of tangential force; on the MJCF's elliptic cone with "
+              "impratio 10 about 0.1 mm/s at 3.6 N): that creep is travel, not slide")
 
 
 @jax.tree_util.register_dataclass

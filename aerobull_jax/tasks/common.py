@@ -103,13 +103,15 @@ class Case:
     duration: float
 
 
-def run_cases(cases, params: Params, policy, pstate0, sample_hz: float, still: bool = False) -> tuple:
+def run_cases(cases, params: Params, policy, pstate0, sample_hz: float, still: bool = False,
+              finals: bool = False) -> tuple:
     """Every ``Case`` (models of one structure) in one vmapped MJX rollout, as long as the longest.
 
     Returns (traces, compile s, run s): one trace per case, cut at its own duration. The loop is
     causal, so a case's trace is the one a run of its own length gives; cases of different tasks
     (Task 2's scenarios and the Fig. 8 cases) then share one compiled program. ``still``: as
-    ``sim.make_rollout``'s (the envs are then ignored)."""
+    ``sim.make_rollout``'s (the envs are then ignored). ``finals``: also each case's last policy
+    state (of the longest run)."""
     cases = list(cases)
     b0 = cases[0].built
     ticks, n = sim.sampling(params, max(c.duration for c in cases), sample_hz)
@@ -117,8 +119,11 @@ def run_cases(cases, params: Params, policy, pstate0, sample_hz: float, still: b
     batched = jax.jit(jax.vmap(rollout, in_axes=(0, None, 0, 0, None, 0)))
     stack = lambda xs: jax.tree.map(lambda *a: jp.stack(a), *xs)  # noqa: E731
     mx = model_fields.stack_models([c.built.mjx_model for c in cases])
-    (trace, _), compile_s, run_s = sim.compile_and_run(batched, mx, params, stack([c.pp for c in cases]),
-                                                       stack([c.d0 for c in cases]), pstate0,
-                                                       stack([c.env for c in cases]))
-    return ([jax.tree.map(lambda x: x[i, :sim.sampling(params, c.duration, sample_hz)[1]], trace)
-             for i, c in enumerate(cases)], compile_s, run_s)
+    (trace, (_, last, _)), compile_s, run_s = sim.compile_and_run(batched, mx, params, stack([c.pp for c in cases]),
+                                                                  stack([c.d0 for c in cases]), pstate0,
+                                                                  stack([c.env for c in cases]))
+    traces = [jax.tree.map(lambda x: x[i, :sim.sampling(params, c.duration, sample_hz)[1]], trace)
+              for i, c in enumerate(cases)]
+    if finals:
+        return traces, compile_s, run_s, [jax.tree.map(lambda x: x[i], last) for i in range(len(cases))]
+    return traces, compile_s, run_s

@@ -37,6 +37,9 @@ from aerobull_jax.params import Params
 from aerobull_jax.tasks import common
 from aerobull_jax.tasks.base import PolicyInfo, PolicyParams
 
+#: the trace's ``phase`` by number (the module's docstring)
+PHASE_NAMES = ("hover", "plate out", "hold", "plate home", "hold home")
+
 HOVER, OUT, HOLD_OUT, HOME, HOLD_HOME = 0, 1, 2, 3, 4
 
 

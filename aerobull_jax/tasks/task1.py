@@ -23,6 +23,7 @@ from aerobull_jax import model as model_mod
 from aerobull_jax import sim
 from aerobull_jax.control.arm import arm_control
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_gate
+from aerobull_jax.control.lean import LeanState, posture_lean
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
 from aerobull_jax.sim import causes
@@ -65,6 +66,11 @@ class Task1Config:
     yaw: jax.Array = _f(0.0)  # rad
     l_fixed: jax.Array = _f(-1.0)  # m, drive the plate to this l instead of eq. (5); < 0: eq. (5)
     l_limit: jax.Array = _f(-1.0)  # m, eq. (5)'s plate limit (a safe limit from identify); < 0: the stroke's
+    # the energy posture's lean with l_fixed (control.lean.posture_lean); lean_f <= 0: none (the seed's)
+    lean_f: jax.Array = _f(0.0)  # N
+    lean_ramp: jax.Array = _f(2.0)  # s
+    lean_slide_max: jax.Array = _f(0.0025)  # m
+    lean_tau: jax.Array = _f(0.3)  # s, the slip watch's low-pass on the measured tip
 
     def replace(self, **kw) -> "Task1Config":
         return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
@@ -89,11 +95,12 @@ class Task1State:
     t_sd_start: jax.Array  # s
     t_contact: jax.Array  # s
     cascade: CascadeState
+    lean: LeanState | None = None  # the energy posture's (static: None leaves the lean out of the program)
 
     @staticmethod
-    def zero():
+    def zero(lean: bool = False):
         return Task1State(phase=jp.zeros((), jp.int32), t_sd_start=jp.zeros(()),
-                          t_contact=jp.zeros(()), cascade=CascadeState.zero())
+                          t_contact=jp.zeros(()), cascade=CascadeState.zero(), lean=LeanState.zero() if lean else None)
 
 
 def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, st: Task1State):
@@ -105,10 +112,14 @@ def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, s
     to_return = (st.phase == SELF_DISPLACE) & (t >= st.t_sd_start + cfg.t_sd)
     phase = st.phase + to_press.astype(jp.int32) + to_sd.astype(jp.int32) + to_return.astype(jp.int32)
     t_sd_start = jp.where(to_sd, t, st.t_sd_start)
-    ref = Reference(p=p_ref, v=v_ref, yaw=cfg.yaw, sd_enable=phase == SELF_DISPLACE,
-                    plate_home=phase == RETURN, l_fixed=cfg.l_fixed, T_back_max=jp.asarray(NO_CAP),
-                    l_limit=jp.where(cfg.l_limit >= 0, cfg.l_limit, NO_CAP))
-    return ref, dataclasses.replace(st, phase=phase, t_sd_start=t_sd_start, t_contact=t_contact)
+    sd = phase == SELF_DISPLACE
+    # static: the energy posture's lean only where the state carries one (Task1State.zero(lean=True))
+    f_lean, lean_st, l_fixed = ((None, None, cfg.l_fixed) if st.lean is None
+                                else posture_lean(p, cfg, meas, st.lean, t, sd))
+    ref = Reference(p=p_ref, v=v_ref, yaw=cfg.yaw, sd_enable=sd,
+                    plate_home=phase == RETURN, l_fixed=l_fixed, T_back_max=jp.asarray(NO_CAP),
+                    l_limit=jp.where(cfg.l_limit >= 0, cfg.l_limit, NO_CAP), lean=f_lean)
+    return ref, dataclasses.replace(st, phase=phase, t_sd_start=t_sd_start, t_contact=t_contact, lean=lean_st)
 
 
 def policy_params(params: Params = Params(), variant: model_mod.Variant = model_mod.Variant(),
@@ -260,41 +271,6 @@ def metrics_jax(trace, p: Params) -> dict:
     return out
 
 
-#: The metrics whose derivatives ``sweep --sensitivities`` reports, and the parameters.
-SENS_METRICS = ("l_star_m", "l_at_alpha90_m", "max_over_displacement_m")
-
-
-def sensitivity_metrics(trace, p: Params):
-    """(3,) the ``SENS_METRICS`` in a form that is differentiable in the vehicle's parameters.
-
-    The sampled metrics step when the crossing of 89 deg moves from one trace sample to the
-    next, so their derivative would miss how the crossing time moves. Here the crossing is
-    interpolated between the two samples around it (l at 89 deg), and Zone 2's mean of l
-    starts at that fractional sample (each sample stands for the half-samples either side
-    of it). Both equal the sampled metrics to within a sample's motion of the plate.
-    ``max_over_displacement_m`` is the largest d - L as in ``metrics_jax``.
-    """
-    phase, l = trace["phase"], trace["l"]
-    a = jp.degrees(trace["alpha"])
-    n = l.shape[0]
-    i = jp.arange(n)
-    sd = phase == SELF_DISPLACE
-    reached = sd & (a >= ALPHA_REACHED_DEG)
-    first = jp.argmax(reached)
-    prev = jp.maximum(first - 1, 0)
-    a0, a1 = a[prev], a[first]
-    ok = sd[prev] & (first > 0) & (a1 > a0)
-    frac = jp.where(ok, jp.clip((ALPHA_REACHED_DEG - a0) / jp.where(ok, a1 - a0, 1.0), 0.0, 1.0), 1.0)
-    l90 = l[prev] + frac * (l[first] - l[prev])
-    k_star = prev + frac  # the fractional sample index of the crossing
-    w = jp.where(sd, jp.clip(i + 0.5 - k_star, 0.0, 1.0), 0.0) * (i >= prev)
-    l_star = jp.sum(w * l) / jp.maximum(jp.sum(w), 1e-9)
-    nan = jp.nan
-    any2 = reached.any()
-    over = jp.max(p.m_S / p.m * l) - p.L
-    return jp.stack([jp.where(any2, l_star, nan), jp.where(any2, l90, nan), over])
-
-
 def metrics(trace, p: Params) -> dict:
     """``metrics_jax`` of a NumPy trace, as plain Python numbers; the failure's cause by its name
     (``sim.causes.CAUSES``: "none" if the run did not fail) and its phase as an int (-1: none)."""
@@ -313,11 +289,13 @@ class Task1Run:
     compile_s: float
     run_s: float
     engine: str
+    final: object = None  # the policy's last Task1State (MJX runs; NumPy leaves)
 
 
 def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Variant(),
         gains: Gains | None = None, cfg: Task1Config | None = None, duration: float | None = None,
-        engine: str = "mjx", sample_hz: float = 50.0, progress=None, env: sim.Env | None = None) -> Task1Run:
+        engine: str = "mjx", sample_hz: float = 50.0, progress=None, env: sim.Env | None = None,
+        lean: bool | None = None, model_opts: dict | None = None) -> Task1Run:
     """Run Task 1 once, on MJX (jitted scan) or on the MuJoCo C engine.
 
     The defaults are the realistic vehicle: ``Params()`` (rotor lag, servo and plate
@@ -329,14 +307,16 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
     gains = Gains() if gains is None else gains
     cfg = Task1Config() if cfg is None else cfg
     duration = cfg.duration if duration is None else float(duration)
-    built = model_mod.build(params, variant)
+    lean = bool(np.any(np.asarray(cfg.lean_f) > 0)) if lean is None else lean  # its code only where asked
+    st0 = Task1State.zero(lean=lean)
+    built = model_mod.build(params, variant, **(model_opts or {}))  # model_opts: e.g. the friction cone
     ticks_per_sample, n_samples = sim.sampling(params, duration, sample_hz)
     policy = make_policy(built.idx, built.mj_model.nu)
     pp = policy_params(params, variant, gains, cfg)
     if engine == "c":
         t0 = time.perf_counter()
         trace = sim.rollout_c(built, policy, params, pp, initial_qpos(built, cfg, params),
-                              np.zeros(built.mj_model.nv), Task1State.zero(), n_samples,
+                              np.zeros(built.mj_model.nv), st0, n_samples,
                               ticks_per_sample, progress=progress, env=env)
         run_s = time.perf_counter() - t0
         return Task1Run(trace, metrics(trace, params), 0.0, run_s, "c")
@@ -345,9 +325,9 @@ def run(params: Params = Params(), variant: model_mod.Variant = model_mod.Varian
     hook = None if progress is None else (lambda i: progress(int(i), n_samples))
     rollout = jax.jit(sim.make_rollout(built, policy, n_samples, ticks_per_sample, progress=hook))
     d0 = initial_data(built, cfg, params)
-    (trace, _), compile_s, run_s = sim.compile_and_run(rollout, built.mjx_model, params, pp, d0,
-                                                       Task1State.zero(), env)
-    return Task1Run(trace, metrics(trace, params), compile_s, run_s, "mjx")
+    (trace, (_, final, _)), compile_s, run_s = sim.compile_and_run(rollout, built.mjx_model, params, pp, d0,
+                                                                   st0, env)
+    return Task1Run(trace, metrics(trace, params), compile_s, run_s, "mjx", final)
 
 
 # ----------------------------------------------------------------------------- the task's record
@@ -392,3 +372,7 @@ def study_config() -> Task1Config:
 TASK = Task(name="task1", config=study_config, state0=Task1State.zero, make_policy=make_policy,
             policy_params=policy_params, initial_qpos=initial_qpos, duration=lambda cfg, samples: cfg.duration,
             metric_fields=METRIC_FIELDS, metrics=metrics_jax, columns=COLUMNS, summary=study_summary)
+
+
+# the differentiable forms of the metrics (``sweep --sensitivities``), re-exported: ``task1.SENS_METRICS``
+from aerobull_jax.tasks.task1_sensitivity import SENS_METRICS, sensitivity_metrics  # noqa: E402, F401

@@ -33,6 +33,7 @@ from aerobull_jax.tasks import common, task1
 from aerobull_jax.tasks.base import PolicyInfo, PolicyParams
 
 APPROACH, PRESS, DISPLACE, EXTEND, PUSH = 0, 1, 2, 3, 4
+PHASE_NAMES = ("approach", "press", "displace", "extend", "push")
 SCENARIOS = ("a", "b")
 STEADY_S = 2.0  # s, the end of PUSH over which steady values are averaged
 T_DISPLACE_S = 9.0  # s, the default time for the plate to reach its target and settle
@@ -345,13 +346,12 @@ def scenarios(params: Params, l_star: float, mu: float = 0.5):
 
 
 def cases(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu: float = 0.5,
-          gains: Gains | None = None, env: sim.Env | None = None) -> dict:
-    """{scenario: ``common.Case``} of both scenarios (``env``: as in ``task1.run``; both share it)."""
-    env = sim.Env.make() if env is None else env
-    gains = Gains() if gains is None else gains
-    out = {}
+          gains: Gains | None = None, env: sim.Env | None = None, model_opts: dict | None = None) -> dict:
+    """{scenario: ``common.Case``} of both scenarios (``env``: as in ``task1.run``; both share it;
+    ``model_opts``: ``model.build``'s options, e.g. the friction cone)."""
+    env, gains, out = sim.Env.make() if env is None else env, Gains() if gains is None else gains, {}
     for k, (variant, cfg) in scenarios(params, l_star, mu).items():
-        built, cfg = model_mod.build(params, variant), cfg.replace(f_arm=f_arm)
+        built, cfg = model_mod.build(params, variant, **(model_opts or {})), cfg.replace(f_arm=f_arm)
         out[k] = common.Case(built, PolicyParams(gains, cfg, common.arm_model(params, variant)),
                              common.initial_data(built, cfg.flight, params), env, cfg.duration)
     return out
@@ -365,9 +365,10 @@ def results(params: Params, cs: dict, traces, compile_s: float, run_s: float, l_
 
 
 def run(params: Params = Params(), l_star: float = 0.281, f_arm: float = 5.0, mu: float = 0.5,
-        gains: Gains | None = None, sample_hz: float = 50.0, env: sim.Env | None = None) -> Task2Run:
-    """Both scenarios in one vmapped MJX rollout (``env``: as in ``task1.run``; both share it)."""
-    cs = cases(params, l_star, f_arm, mu, gains, env)
+        gains: Gains | None = None, sample_hz: float = 50.0, env: sim.Env | None = None,
+        model_opts: dict | None = None) -> Task2Run:
+    """Both scenarios in one vmapped MJX rollout (``env``, ``model_opts``: as in ``cases``)."""
+    cs = cases(params, l_star, f_arm, mu, gains, env, model_opts)
     b0 = cs["a"].built
     traces, compile_s, run_s = common.run_cases(cs.values(), params, make_policy(b0.idx, b0.mj_model.nu),
                                                 Task2State.zero(), sample_hz)
