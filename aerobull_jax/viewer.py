@@ -19,9 +19,7 @@ optional extra: ``pip install 'aerobull-jax[view]'``.
 
 from __future__ import annotations
 
-import json
 import os
-import zipfile
 
 import mujoco
 import numpy as np
@@ -67,35 +65,11 @@ def rerun_binary() -> str:
 
 
 def _arrays(path: str) -> tuple:
-    """(arrays, meta or None) of an npz trace; a one-line ``ValueError`` whatever is wrong with it."""
-    if not os.path.exists(path):
-        raise ValueError(f"no such trace file: {path}")
-    if os.path.isdir(path):
-        raise ValueError(f"{path} is a folder, not a trace file (*.npz); a study's folder takes --sample or --worst")
-    try:
-        z = np.load(path, allow_pickle=False)
-        if not hasattr(z, "files"):
-            raise ValueError("it holds one bare array, not the arrays of a trace")
-        with z:
-            arrays = {k: z[k] for k in z.files}
-    except ValueError as e:
-        why = ("it is no .npz archive (numpy could read it only as pickled Python objects, which are refused)"
-               if "pickle" in str(e) else str(e).split("\n")[0])
-        raise ValueError(f"{path} is not a trace file (*.npz written by aerobull): {why}") from None
-    except Exception as e:  # noqa: BLE001 - a truncated zip, a damaged member (zlib): one line
-        kind = "empty, truncated or damaged" if isinstance(e, (OSError, EOFError, zipfile.BadZipFile, KeyError)) \
-            else "not whole"
-        raise ValueError(f"{path} is not a trace file (*.npz written by aerobull): it is {kind} "
-                         f"({type(e).__name__})") from None
-    meta = arrays.pop("meta", None)
-    if meta is not None:
-        try:
-            meta = json.loads(str(meta))
-        except ValueError:
-            raise ValueError(f"{path}: its meta record is not JSON") from None
-        if not isinstance(meta, dict):
-            raise ValueError(f"{path}: its meta record is not a JSON object")
-    return arrays, meta
+    """(arrays, meta or None) of an npz trace; a one-line ``ValueError`` whatever is wrong with it
+    (``identify.trace_io``'s reader, which Task 2's meta-less trace passes too)."""
+    from aerobull_jax.identify.trace_io import _read
+
+    return _read(path, need_meta=False)
 
 
 def load(path: str, nq: int, nu: int) -> tuple:

@@ -36,8 +36,9 @@ def save_trace(path: str, trace: dict, meta: dict) -> str:
     return path
 
 
-def _read(path: str) -> tuple:
-    """(arrays, meta or None) of an npz, or ``ValueError`` with one line whatever is wrong with it."""
+def _read(path: str, need_meta: bool = True) -> tuple:
+    """(arrays, meta) of an npz, or ``ValueError`` with one line whatever is wrong with it; without
+    ``need_meta`` a file with no meta record gives meta None (Task 2's trace, for ``aerobull view``)."""
     import os
     import zipfile
 
@@ -61,6 +62,8 @@ def _read(path: str) -> tuple:
     except Exception as e:  # noqa: BLE001 - zlib and friends on a damaged member: one line
         raise ValueError(f"{path} is not a whole trace file: {type(e).__name__}") from None
     if meta is None:
+        if not need_meta:
+            return trace, None
         raise ValueError(f"{path} has no 'meta' record: write it with 'aerobull probe' or 'aerobull task1'")
     try:
         meta = json.loads(meta)
