@@ -141,7 +141,7 @@ BAD = [
     (["task1", "--mu-assumed", "0.5"], "give them with --posture energy"),
     (["task1", "--posture", "lazy"], "invalid choice"),
     (["view", "no_such_trace.npz"], "no such trace file"),
-    (["view", os.path.join(_ROOT, "tests")], "is a folder, not a trace file"),
+    (["view", os.path.join(_ROOT, "tests")], "is a folder, not a trace file nor a study's folder"),
     (["view", os.path.join(_ROOT, "pyproject.toml")], "is not a trace file"),
     (["view", os.path.join(_ROOT, "figures", "identify", "identify_fit.png")], "is not a trace file"),
     (["view", os.path.join(_ROOT, "figures", "task1", "task1_trace.npz"), "--serve", "--port", "80"], "--port must be in"),

@@ -84,6 +84,35 @@ def test_batched_run_equals_each_sample_alone_and_a_flip_stays_put(batched, alon
                                        err_msg=f"sample {i} {k}")
 
 
+def test_a_studys_worst_flip_runs_again_from_its_folder_and_matches_its_row(batched, tmp_path, capsys):
+    # aerobull view STUDY --worst flipped: the folder's record makes the sweep again, and B (the
+    # only flip) runs again in its chunk beside A, on the program that also records what a view
+    # shows; the same arithmetic, so every column equals the stored row exactly
+    import json
+
+    from aerobull_jax import cli, viewer
+
+    sw, res, out = batched
+    v = tmp_path / "v"
+    assert cli.main(["view", str(out), "--worst", "flipped", "--out", str(v)]) == 0
+    assert "matches the stored row in all" in capsys.readouterr().out
+    s = json.load(open(v / "summary.json"))
+    assert s["sample"] == 1 and s["engine"] == "mjx" and s["rerun"]["matches"]
+    assert all(c["abs_diff"] == 0.0 for c in s["rerun"]["columns"].values())
+    assert set(s["rerun"]["columns"]) == set(sw.metric_names)
+    assert s["vehicles"]["vehicle"]["failure"]["cause"] == "slip"
+    assert s["vehicles"]["vehicle"]["failure"]["time_s"] == pytest.approx(float(res.table["fail_time_s"][1]))
+    name = f"{out.name}_sample1"
+    assert (v / f"{name}.rrd").stat().st_size > 0
+    with np.load(v / f"{name}_trace.npz") as z:
+        trace = {k: z[k] for k in z.files}
+    assert set(viewer.FIELDS) <= set(trace) and trace["qpos"].shape == (sw.n_trace, sw.base.mj_model.nq)
+    # the trace is B's: its metrics are the table's row (l*, the flip's time, the slide)
+    m = task1.metrics(trace, sw.params)
+    for k in ("l_star_m", "fail_time_s", "slide_mm"):
+        assert float(m[k]) == pytest.approx(float(res.table[k][1]), rel=1e-6), k
+
+
 def test_a_sharded_chunk_gives_each_device_its_samples_and_every_device_the_shared_fields():
     # The closed loop sharded over two devices equals its samples alone: experiments/sharding_check.py
     # (its own compile; README). Here, what the sweep controls: where each input leaf of a chunk

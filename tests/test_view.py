@@ -248,3 +248,138 @@ def test_it_never_writes_beside_its_trace_or_over_another_run(tmp_path, capsys):
     assert cli.main(["view", TASK1, "--out", str(other)]) == 2
     assert "holds another run's results" in capsys.readouterr().err
     assert (other / "summary.json").read_text() == '{"l_star_m": 0.28}' and (folder / "task1_trace.npz").exists()
+
+
+def _fake_study(folder, finished=(0,), duration=13.0, spec=None, **kw):
+    """A study's folder as a sweep leaves it (its manifest, study.json and chunk files), without
+    running it: its rows are made up, which the checks before any compile never read."""
+    import jax
+
+    from aerobull_jax import sweeps
+    from aerobull_jax.params import Params
+    from aerobull_jax.sweeps import resume as store
+
+    spec = spec or sweeps.SweepSpec(table={"mu": [0.8, 0.1, 0.5, 0.3], "z0": [1.0, 1.2, 0.9, 1.1]}, duration=duration)
+    sw = sweeps.Sweep(spec, Params(), chunk=2, devices=jax.devices()[:1], **kw)
+    cdir = os.path.join(folder, "chunks")
+    store.write_manifest(cdir, sw.manifest(), store.study_record(sw))
+    for c in finished:
+        rows = {k: np.zeros(2, bool if k in sweeps.FLAGS else np.int32 if k.startswith("fail_") and
+                            not k.endswith("_s") else np.float32) for k in sw.metric_names}
+        store.write_chunk(cdir, c, sw.fingerprint(), sw.chunk, rows, np.arange(2 * c, 2 * c + 2))
+    return cdir, sw
+
+
+def _edit_json(path, **kw):
+    import json
+
+    d = json.load(open(path))
+    d.update(kw)
+    with open(path, "w") as f:
+        json.dump(d, f)
+
+
+@pytest.mark.parametrize("args, damage, words", [
+    ([], None, "is a folder: give --sample I or --worst KIND"),
+    (["--sample", "9"], None, "--sample must be in [0, 3] (the study has 4 samples)"),
+    (["--sample", "3"], None, "sample 3's chunk is not finished: resume the study first"),
+    (["--worst", "flipped"], None, "none of the 2 finished samples flipped"),
+    (["--worst", "nope"], None, "--worst must be one of flipped, slide, over_displacement"),
+    (["--sample", "0", "--frame", "99"], None, "--frame must be a time within the trace, [0.09, 12.99] s"),
+    (["--sample", "0"], lambda c: _edit_json(os.path.join(c, "manifest.json"), code="0123456789abcdef"),
+     "was run by other code (code hash 0123456789abcdef"),
+    (["--sample", "0"], lambda c: _edit_json(os.path.join(c, "manifest.json"), platform="gpu"), "ran on gpu"),
+    (["--sample", "0"], lambda c: os.remove(os.path.join(c, "study.json")),
+     "keeps no chunks/study.json: an aerobull older than this one wrote it"),
+    (["--sample", "0"], lambda c: open(os.path.join(c, "study.json"), "w").write("{oops"), "is damaged (not JSON)"),
+    (["--sample", "0"], lambda c: _edit_json(os.path.join(c, "study.json"), task="task9"),
+     "does not make a sweep here: unknown task 'task9'"),
+    (["--sample", "0"], lambda c: _edit_json(os.path.join(c, "study.json"), params={"m": "heavy"}),
+     "is damaged (a field is missing or of the wrong type)"),
+    (["--sample", "0"], lambda c: _edit_json(os.path.join(c, "study.json"), params={"m": -3.0}),
+     "does not make a sweep here"),
+    (["--sample", "0"], lambda c: _edit_json(os.path.join(c, "study.json"), spec=7), "is damaged (a field is missing"),
+    (["--sample", "0"], lambda c: open(os.path.join(c, "chunk_00000.npz"), "wb").write(b"PK\x03\x04junk"),
+     "chunk_00000.npz is damaged"),
+    (["--sample", "0"], lambda c: __import__("shutil").rmtree(c), "is a folder, not a trace file nor a study's folder"),
+])
+def test_a_bad_study_or_pick_is_one_line_before_any_compile(tmp_path, capsys, args, damage, words):
+    study = tmp_path / "study"
+    cdir, _ = _fake_study(str(study))
+    if damage is not None:
+        damage(cdir)
+    capsys.readouterr()
+    assert cli.main(["view", str(study), *args, "--out", str(tmp_path / "v")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and words in err[0], err
+    assert not (tmp_path / "v").exists()
+
+
+def test_a_studys_options_need_a_study(tmp_path, capsys):
+    for extra in (["--sample", "1"], ["--worst", "slide"], ["--engine", "c"]):
+        assert cli.main(["view", TASK1, *extra, "--out", str(tmp_path / "v")]) == 2
+        assert "give the study's folder, not the file" in capsys.readouterr().err
+    assert not (tmp_path / "v").exists()
+
+
+def test_the_c_engine_flies_the_samples_own_vehicle_from_its_own_start(tmp_path, capsys):
+    # --engine c on a study's sample: the vehicle MuJoCo compiles from the sample's own quantities
+    # (its friction), started where the sample starts (z0), with the study's keys; 3 s of the
+    # approach (the MJX re-run of a real study: tests/test_sweeps.py)
+    import json
+
+    from aerobull_jax.sweeps import rerun
+    from aerobull_jax.tasks import task1
+
+    study = tmp_path / "study"
+    _fake_study(str(study), finished=(1,), duration=3.0)
+    st = rerun.load(str(study))
+    built = rerun.sample_model(st, 3)
+    assert built.mj_model.pair_friction[built.idx.tip_pair, 0] == pytest.approx(0.3)
+    assert cli.main(["view", str(study), "--sample", "3", "--engine", "c", "--out", str(tmp_path / "c")]) == 0
+    assert "the C engine re-run (compared, not required to match)" in capsys.readouterr().out  # compared against the (made-up) row, not matched
+    s = json.load(open(tmp_path / "c" / "summary.json"))
+    assert s["engine"] == "c" and not s["match_required"] and s["sample_values"]["z0"] == 1.1
+    with np.load(tmp_path / "c" / "study_sample3_c_trace.npz") as z:
+        p, phase, l = z["p"], z["phase"], z["l"]
+    # it holds its own start height (1.1 m, the others start at 0.9 to 1.2) while it approaches the
+    # wall, after a sag of a few cm while its rotors spin up (their lag), the plate at home
+    assert np.all(phase == task1.APPROACH) and len(p) == st.sweep.n_trace
+    assert np.min(p[:, 2]) > 1.05 and abs(p[-1, 2] - 1.1) < 0.01 and np.max(np.abs(l)) < 1e-3
+
+
+def test_a_study_is_made_again_sample_for_sample_and_its_folder_is_never_the_output(tmp_path, capsys):
+    # a grid's samples come in its axes' order (itertools.product), which the record keeps; a
+    # task2 study's worst slide is its push's; a sensitivities study's rows are its forward-mode
+    # program's, so its primal re-run is compared but not required to match. Nothing is compiled.
+    from aerobull_jax import sweeps
+    from aerobull_jax.sweeps import rerun
+    from aerobull_jax.tasks import task2_study
+
+    grid = sweeps.SweepSpec(ranges={"mu": (0.2, 0.8), "com_offset_x": (-0.01, 0.01)}, grid={"mu": 3, "com_offset_x": 2},
+                            duration=13.0)
+    cdir, sw = _fake_study(str(tmp_path / "grid"), finished=(0, 1, 2), spec=grid)
+    st = rerun.load(str(tmp_path / "grid"))
+    for k in ("mu", "com_offset_x"):
+        np.testing.assert_array_equal(st.sweep.values(np.arange(6))[k], sw.values(np.arange(6))[k])
+    assert st.sweep.values([1])["com_offset_x"][0] == 0.01 and st.match_required and not st.notes
+    # the same axes in the other order are another study (their samples' order differs)
+    other = sweeps.SweepSpec(ranges=grid.ranges, grid={"com_offset_x": 2, "mu": 3}, duration=13.0)
+    assert other.fingerprint() != grid.fingerprint()
+    # --out inside the study's folder is refused, with --force too
+    for out in (tmp_path / "grid", tmp_path / "grid" / "v"):
+        assert cli.main(["view", str(tmp_path / "grid"), "--sample", "1", "--out", str(out), "--force"]) == 2
+        assert "is inside the study's folder" in capsys.readouterr().err
+    t2 = sweeps.SweepSpec(ranges={"m_tool": (0.02, 0.2)}, samples=4, duration=9.0)
+    _fake_study(str(tmp_path / "t2"), spec=t2, task=task2_study.TASK)
+    st2 = rerun.load(str(tmp_path / "t2"))
+    st2.rows["slide_push_mm"][:] = [0.5, 2.0, np.nan, np.nan]
+    assert rerun.pick(st2, worst="slide")[0] == 1
+    with pytest.raises(ValueError, match="a task2 study has no such column"):
+        rerun.pick(st2, worst="over_displacement")
+    st2.rows["flipped"][:] = [False, True, False, False]
+    assert rerun.pick(st2, worst="flipped")[0] == 1
+    sens = sweeps.SweepSpec(table={"mu": [0.4, 0.6], "sensor_noise": [0.0, 0.0]}, duration=13.0)
+    _fake_study(str(tmp_path / "sens"), spec=sens, sensitivities=True)
+    st3 = rerun.load(str(tmp_path / "sens"))
+    assert not st3.match_required and not st3.sweep.forward and "forward-mode program" in st3.notes[0]

@@ -1,4 +1,5 @@
-"""``aerobull view``: parse, check, write the recording (``viewer``), then serve or open it."""
+"""``aerobull view``: parse, check, write the recording (``viewer``), then serve or open it. Given a
+study's folder, it first runs one of its samples again (``sweeps.rerun``)."""
 
 import os
 import socket
@@ -14,9 +15,21 @@ def add(sub):
                                    "each rotor's thrust as arrows, and alpha, l, d, the normal force, the slide, "
                                    "the power, the phase and the failure's cause on the same timeline. Needs "
                                    "pip install 'aerobull-jax[view]'.")
-    p.add_argument("trace", help="a trace written by 'aerobull task1' (task1_trace.npz), 'aerobull task2' "
-                                 "(task2_trace.npz: both scenarios side by side) or 'aerobull probe' "
-                                 "(probe_trace.npz)")
+    p.add_argument("trace", metavar="TRACE|STUDY",
+                   help="a trace written by 'aerobull task1' (task1_trace.npz), 'aerobull task2' "
+                        "(task2_trace.npz: both scenarios side by side) or 'aerobull probe' (probe_trace.npz); or "
+                        "the folder of a study that 'aerobull sweep' or 'aerobull robust' wrote, with --sample or "
+                        "--worst: that sample is run again from the study's stored inputs and viewed")
+    pick = p.add_mutually_exclusive_group()
+    pick.add_argument("--sample", type=integer, default=None, metavar="I",
+                      help="with a study: run sample I again (its stored chunk, at the chunk's shape) and view it; "
+                           "its re-run row must match the stored one")
+    pick.add_argument("--worst", default=None, metavar="KIND",
+                      help="with a study: the worst sample by KIND: flipped (the earliest flip), slide (the largest "
+                           "tip slide) or over_displacement (the largest, Task 1)")
+    p.add_argument("--engine", choices=("mjx", "c"), default=None,
+                   help="with a study: the engine of the re-run, mjx (the study's, default) or c (the MuJoCo C "
+                        "engine, float64: it differs from the row by the engines' round-off)")
     how = p.add_mutually_exclusive_group()
     how.add_argument("--serve", action="store_true",
                      help="then serve Rerun's web viewer on http://127.0.0.1:PORT (until Ctrl-C)")
@@ -60,6 +73,11 @@ def check(args):
     # (and, with --force, remove the trace itself)
     if os.path.isfile(args.trace) and os.path.realpath(os.path.dirname(args.trace) or ".") == os.path.realpath(args.out):
         raise ValueError(f"--out {args.out} is the trace's own folder; give another (default figures/view)")
+    if os.path.isdir(args.trace):  # nor inside a study's folder, --force or not: it would replace the study's files
+        study, out = os.path.realpath(args.trace), os.path.realpath(args.out)
+        if os.path.commonpath([study, out]) == study:
+            raise ValueError(f"--out {args.out} is inside the study's folder {args.trace}; give another "
+                             "(default figures/view)")
     summary = os.path.join(args.out, "summary.json")
     if os.path.isfile(summary) and not args.force:
         try:
@@ -70,30 +88,71 @@ def check(args):
         if owner != "view":
             raise ValueError(f"--out {args.out} holds another run's results (its summary.json is not a view's); "
                              "give another folder, or --force to replace them")
+    if os.path.isdir(args.trace):
+        return _check_study(args, port)
+    if args.sample is not None or args.worst is not None or args.engine is not None:
+        raise ValueError("--sample, --worst and --engine run a sample of a study: give the study's folder, "
+                         f"not the file {args.trace}")
     # the C model only: no MJX model is made, and nothing is compiled before these checks pass
     mj = model.build_spec().compile()
     task, runs = viewer.load(args.trace, mj.nq, mj.nu)
-    if args.frame is not None:
-        t = next(iter(runs.values()))["t"]
-        if not t[0] <= args.frame <= t[-1]:
-            raise ValueError(f"--frame must be a time within the trace, [{t[0]:g}, {t[-1]:g}] s, got {args.frame:g}")
+    _check_frame(args, next(iter(runs.values()))["t"])
     return mj, task, runs, port
+
+
+def _check_frame(args, t):
+    if args.frame is not None and not t[0] <= args.frame <= t[-1]:
+        raise ValueError(f"--frame must be a time within the trace, [{t[0]:g}, {t[-1]:g}] s, got {args.frame:g}")
+
+
+def _check_study(args, port):
+    """The study made again and the sample picked (``sweeps.rerun``): nothing is compiled yet."""
+    import numpy as np
+
+    from aerobull_jax import viewer
+    from aerobull_jax.sim import causes
+    from aerobull_jax.sweeps import rerun
+
+    if not os.path.isdir(os.path.join(args.trace, "chunks")):
+        raise ValueError(f"{args.trace} is a folder, not a trace file nor a study's folder (it has no chunks/): give "
+                         "a trace, or the folder of a study that 'aerobull sweep' or 'aerobull robust' wrote")
+    if args.sample is None and args.worst is None:
+        raise ValueError(f"{args.trace} is a folder: give --sample I or --worst KIND to view one of its samples")
+    if args.worst is not None and args.worst not in rerun.WORST:
+        raise ValueError(f"--worst must be one of {', '.join(rerun.WORST)}, got {args.worst!r}")
+    study = rerun.load(args.trace, tuple(dict.fromkeys(viewer.FIELDS + causes.FIELDS)))
+    i, why = rerun.pick(study, args.sample, args.worst)
+    sw = study.sweep
+    # the trace's times: the last tick of each sample (sim.make_rollout)
+    _check_frame(args, (np.array([1, sw.n_trace]) * sw.ticks - 1) / sw.params.control_hz)
+    from aerobull_jax.jobs import view_sample
+
+    picked = view_sample.Picked(study, i, why, rerun.sample_model(study, i))
+    return picked.built.mj_model, study.sweep.task.name, picked, port
 
 
 def main(args) -> int:
     from aerobull_jax import outdir, viewer
-    from aerobull_jax.jobs import common
+    from aerobull_jax.jobs import common, view_sample
     from aerobull_jax.params import Params
 
     mj, task, runs, port = checked(check, args)
     out = claim_out(args, "view")
-    name = os.path.splitext(os.path.basename(args.trace))[0] + ".rrd"
+    params, extra = Params(), {}
+    if isinstance(runs, view_sample.Picked):  # a study's sample: run it again first
+        picked = runs
+        runs, params, extra = view_sample.run(picked, args.engine or "mjx", out)
+        name = extra.pop("name") + ".rrd"
+    else:
+        name = os.path.splitext(os.path.basename(args.trace))[0] + ".rrd"
     phase_names = _phase_names(task, runs)
-    s = viewer.record(os.path.join(out, name), runs, mj, Params(), phase_names, name=f"aerobull {task}")
-    s.update({"trace": args.trace, "task": task, "recording": name, "files": [name]})
+    s = viewer.record(os.path.join(out, name), runs, mj, params, phase_names, name=f"aerobull {task}")
+    s.update({"trace": args.trace, "task": task, "recording": name, "files": [name], **extra})
     if args.frame is not None:
         s["frame"] = _frame(out, name, mj, runs, args.frame)
         s["files"] += [s["frame"]["file"]] if s["frame"]["file"] else []
+    if "trace_file" in s:
+        s["files"].append(s["trace_file"])
     common.write_summary(out, s)
     outdir.publish(args.claim)
     outdir.release(args.claim)
@@ -105,6 +164,8 @@ def main(args) -> int:
               + ("no failure" if fail is None else f"failed: {fail['cause']} at t = {fail['time_s']:g} s"))
     print(f"wrote {rrd} and summary.json ({len(s['entities']['bodies'])} body poses, "
           f"{len(s['entities']['signals'])} signals; open it with: rerun {rrd})")
+    if "rerun" in s and not view_sample.report(s):
+        return 1  # not served: the recording is not the study's sample
     if args.serve or args.spawn:
         exe = viewer.rerun_binary()
         cmd = [exe, rrd]
@@ -142,6 +203,6 @@ def _frame(out, name, mj, runs, t) -> dict:
 def _phase_names(task: str, runs: dict) -> tuple:
     from aerobull_jax.tasks import probe, task1, task2
 
-    if task == "task2" and set(runs) == {"a", "b"}:
+    if task == "task2":  # a trace's two scenarios, or a study's sample
         return task2.PHASE_NAMES
     return {"probe": probe.PHASE_NAMES, "task1": task1.PHASE_NAMES, "task1_energy": task1.PHASE_NAMES}.get(task, ())

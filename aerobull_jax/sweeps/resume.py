@@ -188,13 +188,40 @@ def kept_chunks(out_dir: str, manifest: dict, chunks: list, columns=()) -> dict:
     return kept
 
 
-def write_manifest(cdir: str, manifest: dict):
+def _plain(x):
+    """A number as JSON writes it back (NumPy scalars as Python ones, ints kept: the spec's hash reads them)."""
+    return x.item() if hasattr(x, "item") else x
+
+
+def study_record(sw) -> dict:
+    """What a study's folder keeps to make its ``Sweep`` ``sw`` again (``sweeps.rerun``): the task,
+    the spec, the arguments the sweep was made with, its chunk, its device count and the numerics
+    it ran under (readable, where the manifest holds only their hashes). The grid is a list of
+    (name, points) pairs: its order is the order of the samples."""
+    sp = sw.spec
+    return {"task": sw.task.name, "devices": len(sw.devices), "numerics": numerics(),
+            "spec": {"table": {k: [float(x) for x in v] for k, v in sp.table.items()},
+                     "ranges": {k: [_plain(x) for x in v] for k, v in sp.ranges.items()},
+                     "grid": [[k, int(v)] for k, v in sp.grid.items()], "samples": int(sp.samples),
+                     "seed": int(sp.seed), "duration": sp.duration, "noise_group": int(sp.noise_group)},
+            **sw.made_with, "chunk": int(sw.chunk)}
+
+
+#: the file beside the manifest that says how to make the sweep again (``sweeps.rerun``)
+STUDY_FILE = "study.json"
+
+
+def write_manifest(cdir: str, manifest: dict, study: dict | None = None):
+    """The manifest (and ``study``, the sweep's own record, as ``STUDY_FILE``), each atomically."""
     os.makedirs(cdir, exist_ok=True)
-    mpath = os.path.join(cdir, "manifest.json")
-    tmp = f"{mpath}.tmp"
-    with open(tmp, "w") as f:
-        json.dump(manifest, f, indent=1, sort_keys=True)
-    os.replace(tmp, mpath)
+    for name, obj in (("manifest.json", manifest), (STUDY_FILE, study)):
+        if obj is None:
+            continue
+        path = os.path.join(cdir, name)
+        tmp = f"{path}.tmp"
+        with open(tmp, "w") as f:  # the study's record in its own order (a table's columns, a grid's axes)
+            json.dump(obj, f, indent=1, sort_keys=name == "manifest.json")
+        os.replace(tmp, path)
 
 
 def write_chunk(cdir: str, c: int, fp: str, chunk: int, results: dict, samples):

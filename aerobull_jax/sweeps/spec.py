@@ -104,6 +104,8 @@ class SweepSpec:
                            "ranges": {k: list(v) for k, v in sorted(self.ranges.items())},
                            "grid": dict(sorted(self.grid.items())), "samples": self.samples,
                            "seed": self.seed, "duration": self.duration,
-                           **({"noise_group": int(self.noise_group)} if self.noise_group != 1 else {})},
+                           **({"noise_group": int(self.noise_group)} if self.noise_group != 1 else {}),
+                           # the grid's axes in their order: it is the samples' order (itertools.product)
+                           **({"grid_order": list(self.grid)} if len(self.grid) > 1 else {})},
                           sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]

@@ -71,7 +71,14 @@ class Sweep:
                  remat: bool = False, solver_grad: str | None = None, frozen_s: float = 0.0,
                  tolerance: float | None = None, unroll: int = 1, ideal: bool = False,
                  sensitivities: bool = False, task=None, forward: tuple = (), cone: str | None = None,
-                 impratio: float | None = None):
+                 impratio: float | None = None, trace_fields: tuple = ()):
+        #: what this sweep was made with (besides the spec, the task and the devices): a study's
+        #: folder keeps it (``sweeps.rerun``), so that any of its samples can be run again
+        self.made_with = {"params": dataclasses.asdict(params), "chunk": chunk, "sample_hz": sample_hz,
+                          "iterations": iterations, "ls_iterations": ls_iterations, "floor_contacts": floor_contacts,
+                          "remat": remat, "solver_grad": solver_grad, "frozen_s": frozen_s, "tolerance": tolerance,
+                          "unroll": unroll, "ideal": bool(ideal), "sensitivities": bool(sensitivities),
+                          "forward": list(forward), "cone": cone, "impratio": impratio}
         task = derivative._task1().TASK if task is None else task
         if ideal:
             params = params.ideal()
@@ -90,6 +97,10 @@ class Sweep:
                         "floor_contacts": floor_contacts, "tolerance": tolerance,
                         **({"cone": cone, "impratio": impratio} if cone or impratio else {})}
         self._remat, self._solver_grad, self._frozen_s, self._unroll = remat, solver_grad, frozen_s, unroll
+        # trace fields besides the metrics' (a re-run to view, ``sweeps.rerun``): another program,
+        # the same numbers
+        self.trace_fields = tuple(dict.fromkeys((*task.metric_fields, *trace_fields)))
+        self._extra_fields = tuple(f for f in self.trace_fields if f not in task.metric_fields)
         self.kept_chunks = 0
         # devices=None: every local device, except that small CPU sweeps use fewer
         self.devices = auto_devices(spec.n, jax.devices()) if devices is None else list(devices)
@@ -121,7 +132,7 @@ class Sweep:
         frozen_samples = min(self.n_trace, math.ceil(frozen_s * params.control_hz - 1e-9) // self.ticks)
         policy = task.make_policy(self.base.idx, self.base.mj_model.nu)
         self.policy = policy  # the tuner builds its plain rollout from it
-        rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks, fields=task.metric_fields,
+        rollout = sim.make_rollout(self.base, policy, self.n_trace, self.ticks, fields=self.trace_fields,
                                    remat=remat, solver_grad=solver_grad, frozen_samples=frozen_samples,
                                    unroll=unroll)
         self.rollout = rollout  # (mx, params, pp, d0, state0, env) -> (trace, final); tuning reuses it
@@ -203,13 +214,21 @@ class Sweep:
         n = len(idx)
         mx, _ = inputs.model(self.base, self.params, values, n, self.ideal)
         b = self.batch(idx)
-        qpos = inputs.start_qpos(self._qpos0, self.base.idx.qpos_root,
-                                 np.asarray(self.task.start(b.pp.cfg), np.float64))
+        qpos = self.start_qpos(b)
         d0 = jax.vmap(lambda q: self._d0.replace(qpos=q))(jp.asarray(qpos, dtype=self._d0.qpos.dtype))
         args = (self._shard(mx, self.mx_axes), self._shard(b.pp, 0), self._shard(d0, 0), self._shard(b.env, 0))
         if self.forward:
             args = args + (self._shard(derivative.directions(self, values, n, self.forward), 0),)
         return args
+
+    def start_qpos(self, b: inputs.Batch) -> np.ndarray:
+        """(n, nq) the start configurations of a ``Batch``'s samples (its task's start positions)."""
+        return inputs.start_qpos(self._qpos0, self.base.idx.qpos_root, np.asarray(self.task.start(b.pp.cfg), np.float64))
+
+    def chunks(self) -> list:
+        """Each chunk's sample indices, in order (the last one may be short: it is padded)."""
+        n = self.spec.n
+        return [np.arange(i, min(i + self.chunk, n)) for i in range(0, n, self.chunk)]
 
     def _shard(self, tree, tree_axes):
         batched = NamedSharding(self.mesh, PartitionSpec("batch"))
@@ -250,8 +269,10 @@ class Sweep:
 
     def program_parts(self) -> dict:
         """What the compiled program depends on besides its arguments' shapes: the manifest
-        without the spec and the chunk size (``programs.compile``'s key)."""
-        return {k: v for k, v in self.manifest().items() if k not in ("spec", "chunk")}
+        without the spec and the chunk size, and the trace fields it records
+        (``programs.compile``'s key)."""
+        parts = {k: v for k, v in self.manifest().items() if k not in ("spec", "chunk")}
+        return {**parts, **({"trace_fields": list(self._extra_fields)} if self._extra_fields else {})}
 
     @property
     def program_source(self) -> str | None:
@@ -314,9 +335,7 @@ class Sweep:
         Raises ``StaleChunks``, naming what differs, if any chunk there comes from
         another sweep (``manifest``). Cheap: nothing is compiled.
         """
-        n = self.spec.n
-        return store.kept_chunks(out_dir, self.manifest(), [np.arange(i, min(i + self.chunk, n))
-                                                             for i in range(0, n, self.chunk)], self.metric_names)
+        return store.kept_chunks(out_dir, self.manifest(), self.chunks(), self.metric_names)
 
     def run(self, out_dir: str | None = None, resume: bool = False, progress=None) -> SweepResult:
         """Run every chunk; with ``out_dir``, keep each finished chunk on disk.
@@ -327,14 +346,13 @@ class Sweep:
         raises ``StaleChunks`` naming what differs if they do not. Without
         ``resume``, old chunks there are discarded first.
         """
-        n = self.spec.n
-        chunks = [np.arange(i, min(i + self.chunk, n)) for i in range(0, n, self.chunk)]
+        chunks = self.chunks()
         fp, manifest = self.fingerprint(), self.manifest()
         cdir = None if out_dir is None else f"{out_dir}/chunks"
         results = [None] * len(chunks)
         if cdir:
             kept = self.check_resume(out_dir) if resume else {}
-            store.write_manifest(cdir, manifest)
+            store.write_manifest(cdir, manifest, store.study_record(self))
             if not resume:
                 store.drop_chunks(cdir)
             for c, path in kept.items():
