@@ -101,35 +101,17 @@ def check(args):
 
 
 def _check_frame(args, t):
-    if args.frame is not None and not t[0] <= args.frame <= t[-1]:
-        raise ValueError(f"--frame must be a time within the trace, [{t[0]:g}, {t[-1]:g}] s, got {args.frame:g}")
+    from aerobull_jax.jobs import view_sample
+
+    view_sample.check_frame(args.frame, t)
 
 
 def _check_study(args, port):
-    """The study made again and the sample picked (``sweeps.rerun``): nothing is compiled yet."""
-    import numpy as np
-
-    from aerobull_jax import viewer
-    from aerobull_jax.sim import causes
-    from aerobull_jax.sweeps import rerun
-
-    if not os.path.isdir(os.path.join(args.trace, "chunks")):
-        raise ValueError(f"{args.trace} is a folder, not a trace file nor a study's folder (it has no chunks/): give "
-                         "a trace, or the folder of a study that 'aerobull sweep' or 'aerobull robust' wrote")
-    if args.sample is None and args.worst is None:
-        raise ValueError(f"{args.trace} is a folder: give --sample I or --worst KIND to view one of its samples")
-    if args.worst is not None and args.worst not in rerun.WORST:
-        raise ValueError(f"--worst must be one of {', '.join(rerun.WORST)}, got {args.worst!r}")
-    study = rerun.load(args.trace, tuple(dict.fromkeys(viewer.FIELDS + causes.FIELDS)))
-    i, why = rerun.pick(study, args.sample, args.worst)
-    sw = study.sweep
-    # the trace's times: the last tick of each sample (sim.make_rollout)
-    _check_frame(args, (np.array([1, sw.n_trace]) * sw.ticks - 1) / sw.params.control_hz)
+    """The study made again and the sample picked (``jobs.view_sample.prepare``): nothing is compiled yet."""
     from aerobull_jax.jobs import view_sample
 
-    picked = view_sample.Picked(study, i, why, rerun.sample_model(study, i))
-    return picked.built.mj_model, study.sweep.task.name, picked, port
-
+    picked = view_sample.prepare(args.trace, args.sample, args.worst, args.frame)
+    return picked.built.mj_model, picked.study.sweep.task.name, picked, port
 
 def main(args) -> int:
     from aerobull_jax import outdir, viewer

@@ -27,6 +27,34 @@ class Picked:
     built: object
 
 
+def check_frame(frame, t):
+    """``--frame`` must be a time within the trace's times ``t`` (s); a one-line ``ValueError``."""
+    if frame is not None and not t[0] <= frame <= t[-1]:
+        raise ValueError(f"--frame must be a time within the trace, [{t[0]:g}, {t[-1]:g}] s, got {frame:g}")
+
+
+def prepare(folder: str, sample, worst, frame) -> Picked:
+    """The study in ``folder`` made again (``sweeps.rerun.load``) and its sample picked, with the
+    sample's own vehicle; one-line ``ValueError``s, and nothing compiled."""
+    from aerobull_jax import viewer
+    from aerobull_jax.sim import causes
+    from aerobull_jax.sweeps import rerun
+
+    if not os.path.isdir(os.path.join(folder, "chunks")):
+        raise ValueError(f"{folder} is a folder, not a trace file nor a study's folder (it has no chunks/): give "
+                         "a trace, or the folder of a study that 'aerobull sweep' or 'aerobull robust' wrote")
+    if sample is None and worst is None:
+        raise ValueError(f"{folder} is a folder: give --sample I or --worst KIND to view one of its samples")
+    if worst is not None and worst not in rerun.WORST:  # before the study is made again
+        raise ValueError(f"--worst must be one of {', '.join(rerun.WORST)}, got {worst!r}")
+    study = rerun.load(folder, tuple(dict.fromkeys(viewer.FIELDS + causes.FIELDS)))
+    i, why = rerun.pick(study, sample, worst)
+    sw = study.sweep
+    # the trace's times: the last tick of each sample (sim.make_rollout)
+    check_frame(frame, (np.array([1, sw.n_trace]) * sw.ticks - 1) / sw.params.control_hz)
+    return Picked(study, i, why, rerun.sample_model(study, i))
+
+
 #: the columns the one-line comparison names, where the task has them
 HEADLINE = ("l_star_m", "max_over_displacement_m", "slide_mm", "fail_time_s", "tau_peak_Nm", "slide_push_mm")
 
