@@ -103,6 +103,33 @@ def reference(reference_dir):
     return _table(reference_dir)
 
 
+def test_a_finished_sweeps_sample_runs_again_from_its_table(reference_dir, reference, tmp_path, capsys):
+    # aerobull view on the CLI's finished study: its record and manifest in study.json, checked
+    # against the summary's checksums with the table; sample 5 runs again in its chunk (4 and 5)
+    # on the study's own program, and its row is the table's, exactly
+    import shutil
+
+    from aerobull_jax import cli
+
+    assert "study.json" in json.loads((reference_dir / "summary.json").read_text())["sha256"]
+    assert cli.main(["view", str(reference_dir), "--sample", "5", "--out", str(tmp_path / "v")]) == 0
+    v = json.loads((tmp_path / "v" / "summary.json").read_text())
+    assert v["sample"] == 5 and v["chunk"] == 2 and v["rerun"]["matches"]
+    assert all(c["abs_diff"] == 0.0 for c in v["rerun"]["columns"].values())
+    assert v["sample_values"]["mu"] == float(reference["mu"][5])
+    # a table that is not the one its run wrote is refused in one line, before anything runs
+    bad = tmp_path / "bad"
+    shutil.copytree(reference_dir, bad)
+    with open(bad / "sweep.npz", "r+b") as f:
+        f.seek(-40, os.SEEK_END)
+        f.write(b"\0" * 8)
+    capsys.readouterr()
+    assert cli.main(["view", str(bad), "--sample", "5", "--out", str(tmp_path / "v2")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sweep.npz is not the file its run wrote" in err[0], err
+    assert not (tmp_path / "v2").exists()
+
+
 def test_resume_refuses_chunks_of_another_sweep(reference_dir):
     # the chunks of the reference run (ARGS); every refusal comes before anything is compiled
     spec = sweeps.SweepSpec(ranges={"mu": (0.3, 0.9)}, samples=8, duration=13.0)

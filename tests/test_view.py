@@ -290,7 +290,7 @@ def _edit_json(path, **kw):
      "was run by other code (code hash 0123456789abcdef"),
     (["--sample", "0"], lambda c: _edit_json(os.path.join(c, "manifest.json"), platform="gpu"), "ran on gpu"),
     (["--sample", "0"], lambda c: os.remove(os.path.join(c, "study.json")),
-     "keeps no chunks/study.json: an aerobull older than this one wrote it"),
+     "keeps no study.json: an aerobull older than this one wrote it"),
     (["--sample", "0"], lambda c: open(os.path.join(c, "study.json"), "w").write("{oops"), "is damaged (not JSON)"),
     (["--sample", "0"], lambda c: _edit_json(os.path.join(c, "study.json"), task="task9"),
      "does not make a sweep here: unknown task 'task9'"),
@@ -346,6 +346,22 @@ def test_the_c_engine_flies_the_samples_own_vehicle_from_its_own_start(tmp_path,
     # wall, after a sag of a few cm while its rotors spin up (their lag), the plate at home
     assert np.all(phase == task1.APPROACH) and len(p) == st.sweep.n_trace
     assert np.min(p[:, 2]) > 1.05 and abs(p[-1, 2] - 1.1) < 0.01 and np.max(np.abs(l)) < 1e-3
+
+
+def test_a_sweeps_program_records_what_a_view_of_its_sample_needs():
+    # a study's sample runs again on the study's own program: each study task's sweep records
+    # every field the viewer reads (and the failure's)
+    import jax
+
+    from aerobull_jax import sweeps
+    from aerobull_jax.params import Params
+    from aerobull_jax.sim import causes
+    from aerobull_jax.tasks import task1, task2_study
+
+    for task in (task1.TASK, task2_study.TASK):
+        sw = sweeps.Sweep(sweeps.SweepSpec(samples=2, duration=9.0), Params(), chunk=2, devices=jax.devices()[:1],
+                          task=task)
+        assert set(viewer.FIELDS) | set(causes.FIELDS) <= set(sw.trace_fields), task.name
 
 
 def test_a_study_is_made_again_sample_for_sample_and_its_folder_is_never_the_output(tmp_path, capsys):

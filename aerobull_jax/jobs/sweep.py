@@ -111,12 +111,16 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
     res = sw.run(store, resume=resume, progress=progress)
     t0 = time.perf_counter()
     sweeps.write_table(os.path.join(out, "sweep.npz"), os.path.join(out, "sweep.csv"), res.table)
+    # what makes the sweep again, for any of its samples (aerobull view STUDY --sample I: sweeps.rerun)
+    from aerobull_jax.sweeps import resume as chunk_store
+
+    chunk_store.write_study(out, chunk_store.study_record(sw), sw.manifest())
     if task == "task1":
         figs = [plots.sweep_lstar_vs_mu(out, res.table, params.l_ideal), plots.sweep_flip_map(out, res.table),
                 plots.sweep_lstar_hist(out, res.table, params.l_ideal)]
     else:
         figs = [plots.task2_torque_distribution(out, res.table, limit=params.arm_tau_max)]
-    files = ["sweep.npz", "sweep.csv", *(os.path.basename(f) for f in figs)]
+    files = ["sweep.npz", "sweep.csv", chunk_store.STUDY_FILE, *(os.path.basename(f) for f in figs)]
     if sensitivities:
         files.append(os.path.basename(plots.sweep_sensitivities(out, res.table)))
     write_s = time.perf_counter() - t0

@@ -36,18 +36,18 @@ def check_frame(frame, t):
 def prepare(folder: str, sample, worst, frame) -> Picked:
     """The study in ``folder`` made again (``sweeps.rerun.load``) and its sample picked, with the
     sample's own vehicle; one-line ``ValueError``s, and nothing compiled."""
-    from aerobull_jax import viewer
-    from aerobull_jax.sim import causes
     from aerobull_jax.sweeps import rerun
+    from aerobull_jax.sweeps import resume as store
 
-    if not os.path.isdir(os.path.join(folder, "chunks")):
-        raise ValueError(f"{folder} is a folder, not a trace file nor a study's folder (it has no chunks/): give "
-                         "a trace, or the folder of a study that 'aerobull sweep' or 'aerobull robust' wrote")
+    if not (os.path.isdir(os.path.join(folder, "chunks")) or os.path.isfile(os.path.join(folder, store.STUDY_FILE))):
+        raise ValueError(f"{folder} is a folder, not a trace file nor a study's folder (it has no {store.STUDY_FILE} and "
+                         "no chunks/): give a trace, or the folder of a study that 'aerobull sweep' or 'aerobull robust' "
+                         "wrote")
     if sample is None and worst is None:
         raise ValueError(f"{folder} is a folder: give --sample I or --worst KIND to view one of its samples")
     if worst is not None and worst not in rerun.WORST:  # before the study is made again
         raise ValueError(f"--worst must be one of {', '.join(rerun.WORST)}, got {worst!r}")
-    study = rerun.load(folder, tuple(dict.fromkeys(viewer.FIELDS + causes.FIELDS)))
+    study = rerun.load(folder)
     i, why = rerun.pick(study, sample, worst)
     sw = study.sweep
     # the trace's times: the last tick of each sample (sim.make_rollout)

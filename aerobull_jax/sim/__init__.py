@@ -26,7 +26,7 @@ from aerobull_jax.sim.env import Env
 from aerobull_jax.sim.contact import (WALL_CONTACTS, _world_force, contact_dims, contact_slots, measure,
                                      wall_force_mjx, wall_forces_c)
 from aerobull_jax.sim.health import N_PHASES, POWER, SLIDE_NOTE, Flags, Health, update_flags
-from aerobull_jax.sim.trace import MEASURED_FIELDS, TRACE_FIELDS, rpy, sample, sampling
+from aerobull_jax.sim.trace import MEASURED_FIELDS, REPLAY_FIELDS, TRACE_FIELDS, rpy, sample, sampling
 from aerobull_jax.sim.rollout import (SOLVER_GRADS, Policy, _rotor_thrust, _tick, compile_and_run, make_rollout,
                                      with_tangent)
 from aerobull_jax.sim.oracle import rollout_c
@@ -50,6 +50,7 @@ __all__ = [
     "update_flags",
     "MEASURED_FIELDS",
     "TRACE_FIELDS",
+    "REPLAY_FIELDS",
     "rpy",
     "sample",
     "sampling",

@@ -20,6 +20,12 @@ TRACE_FIELDS = ("t", "p", "rpy", "v", "alpha", "alpha_ref", "l", "l_ref", "d", "
                 "solver_unconverged", "solver_active_changes", "energy", "phase_time")
 
 
+#: What a view of one sample needs besides its metrics (``aerobull view STUDY --sample I``): a
+#: sweep's program records them too, so that a study's sample runs again on the study's own
+#: program (``sweeps.rerun``). Per sample and trace sample about 30 numbers.
+REPLAY_FIELDS = ("qpos", "d", "f_tip_w", "f_ee_w", "act_force")
+
+
 def rpy(R):
     """Roll, pitch, yaw (rad) of a rotation matrix, ZYX convention."""
     pitch = jp.arcsin(jp.clip(-R[2, 0], -1.0, 1.0))

@@ -1,16 +1,18 @@
 """One sample of a finished study, run again from what its folder stores (``aerobull view STUDY``).
 
-Beside its chunks, a study's folder keeps ``chunks/study.json`` (``resume.study_record``): the
-task, the spec, the arguments its ``Sweep`` was made with, its chunk and device count, and the
-numerics it ran under. ``load`` makes that sweep again and refuses, naming the part, where its
-manifest differs from the stored one (other code, versions, numerics, platform): a re-run would
-then not be the study's. Its stored rows come from the chunk files, checked as a resume checks
-them.
+A study keeps its record (``resume.study_record``: the task, the spec, the arguments its
+``Sweep`` was made with, its chunk and device count, the numerics it ran under) with its
+manifest: a finished study in ``study.json`` beside its ``sweep.npz`` (both checked against its
+summary's checksums), a study that runs or was stopped in ``chunks/study.json`` beside its
+chunks. ``load`` makes that sweep again and refuses, naming the part, where its manifest differs
+from the stored one (other code, versions, numerics, platform): a re-run would then not be the
+study's. The stored rows come from the table, or from the chunk files, checked as a resume
+checks them.
 
 ``run_mjx`` runs the stored chunk that holds the sample again, at the chunk's shape, on as many
-devices, on a program that also records the fields a view shows (the same arithmetic, more
-outputs), and compares the sample's row with the stored one (``compare``). ``run_c`` flies the
-sample alone on the MuJoCo C engine, float64, from the same keys: it differs from the row by the
+devices, on the study's own program (a sweep records what a view shows, ``sim.REPLAY_FIELDS``),
+and compares the sample's row with the stored one (``compare``). ``run_c`` flies the sample
+alone on the MuJoCo C engine, float64, from the same keys: it differs from the row by the
 engines' round-off, which grows where the tip's friction sits at the cone's edge.
 """
 
@@ -48,8 +50,8 @@ class Study:
     Attributes:
       folder: the study's folder.
       record: its ``chunks/study.json``.
-      sweep: the ``Sweep`` it ran, made again (recording ``trace_fields`` too; the primal program
-        where the study ran a forward-mode one).
+      sweep: the ``Sweep`` it ran, made again (its primal program where the study ran a
+        forward-mode one).
       rows: column -> (n,) the stored rows (NaN, or 0, where a chunk is missing).
       finished: (n,) bool, the samples whose chunk is on disk.
       match_required: whether a re-run on MJX must equal the stored rows: not where the study's
@@ -106,9 +108,8 @@ def _spec(record: dict) -> SweepSpec:
     return SweepSpec(**s)
 
 
-def _make(record: dict, task, spec, devices, trace_fields=(), primal: bool = True) -> Sweep:
-    """The study's ``Sweep`` (``primal``: without its forward-mode directions, recording
-    ``trace_fields`` too), at the stored chunk."""
+def _make(record: dict, task, spec, devices, primal: bool = True) -> Sweep:
+    """The study's ``Sweep`` (``primal``: without its forward-mode directions), at the stored chunk."""
     from aerobull_jax.params import Params
 
     kw = {k: record[k] for k in ("sample_hz", "iterations", "ls_iterations", "floor_contacts", "remat",
@@ -121,7 +122,7 @@ def _make(record: dict, task, spec, devices, trace_fields=(), primal: bool = Tru
     else:
         forward, sens = tuple(record["forward"]), bool(record["sensitivities"])
     sw = Sweep(spec, Params(**record["params"]), chunk=int(record["chunk"]), devices=devices, task=task,
-               sensitivities=sens, forward=() if sens else forward, trace_fields=trace_fields, **kw)
+               sensitivities=sens, forward=() if sens else forward, **kw)
     sw.chunk = int(record["chunk"])  # the stored shape, whatever the device count here rounds it to
     return sw
 
@@ -135,7 +136,47 @@ def _devices(n_dev: int, chunk: int) -> list:
     return avail[:k]
 
 
-def load(folder: str, trace_fields: tuple = ()) -> Study:
+def _stored(folder: str) -> tuple:
+    """(record, manifest, where) of a study's folder: ``study.json`` of a finished study (its
+    files checked whole first), else ``chunks/study.json`` and ``chunks/manifest.json``."""
+    from aerobull_jax import outdir
+
+    top = os.path.join(folder, store.STUDY_FILE)
+    cdir = os.path.join(folder, "chunks")
+    if os.path.isfile(top):
+        outdir.check_whole(folder)  # a file that its summary's checksum does not match: one line
+        both = _read_json(top)
+        if not isinstance(both, dict) or not isinstance(both.get("record"), dict):
+            raise ValueError(f"{top} is damaged (no record): run the study again")
+        return both["record"], both.get("manifest"), top
+    if not os.path.isdir(cdir):
+        raise ValueError(f"{folder} is not a study's folder (it has no {store.STUDY_FILE} and no chunks/): give a "
+                         f"folder that 'aerobull sweep' or 'aerobull robust' wrote")
+    record = _read_json(os.path.join(cdir, store.STUDY_FILE))
+    if record is _MISSING:
+        raise ValueError(f"{folder} keeps no {store.STUDY_FILE}: an aerobull older than this one wrote it, and kept no "
+                         f"record to run a sample from; run the study again")
+    stored = _read_json(os.path.join(cdir, "manifest.json"))
+    if not isinstance(stored, dict) or not isinstance(record, dict):
+        raise ValueError(f"{cdir} lacks a whole manifest.json and {store.STUDY_FILE}: run the study again")
+    return record, stored, os.path.join(cdir, store.STUDY_FILE)
+
+
+def _table_rows(folder: str, columns, n: int) -> dict:
+    """A finished study's rows of ``columns`` from its sweep.npz; one line if one is missing or short."""
+    path = os.path.join(folder, "sweep.npz")
+    try:
+        with np.load(path) as z:
+            rows = {k: np.asarray(z[k]) for k in columns if k in z.files}
+    except Exception:  # noqa: BLE001 - checked whole already; anything else is one line too
+        raise ValueError(f"{path} cannot be read: run the study again") from None
+    short = [k for k in columns if k not in rows or rows[k].shape != (n,)]
+    if short:
+        raise ValueError(f"{path} lacks {n} rows of {short[0]}: run the study again")
+    return rows
+
+
+def load(folder: str) -> Study:
     """The study in ``folder`` made again; a one-line ``ValueError`` for a folder that is not a
     study's, a record that is missing or damaged, or a manifest that differs (``_differs``): the
     parts from outside the record (code, versions, numerics, platform) and the spec first, before
@@ -144,18 +185,10 @@ def load(folder: str, trace_fields: tuple = ()) -> Study:
 
     from aerobull_jax import tasks
 
-    cdir = os.path.join(folder, "chunks")
-    if not os.path.isdir(cdir):
-        raise ValueError(f"{folder} is not a study's folder (it has no chunks/): give a folder that "
-                         f"'aerobull sweep' or 'aerobull robust' wrote")
-    record = _read_json(os.path.join(cdir, store.STUDY_FILE))
-    if record is _MISSING:
-        raise ValueError(f"{folder} keeps no chunks/{store.STUDY_FILE}: an aerobull older than this one wrote it, and "
-                         f"kept no record to run a sample from; run the study again")
-    stored = _read_json(os.path.join(cdir, "manifest.json"))
-    if not isinstance(stored, dict) or not isinstance(record, dict):
-        raise ValueError(f"{cdir} lacks a whole manifest.json and {store.STUDY_FILE}: run the study again")
-    damaged = f"{cdir}/{store.STUDY_FILE} is damaged (a field is missing or of the wrong type): run the study again"
+    record, stored, where = _stored(folder)
+    if not isinstance(stored, dict):
+        raise ValueError(f"{where} has no manifest: run the study again")
+    damaged = f"{where} is damaged (a field is missing or of the wrong type): run the study again"
     try:
         spec = _spec(record)
         task = tasks.study_task(str(record["task"]))
@@ -165,7 +198,7 @@ def load(folder: str, trace_fields: tuple = ()) -> Study:
     except _DAMAGED:
         raise ValueError(damaged) from None
     except ValueError as e:
-        raise ValueError(f"{cdir}/{store.STUDY_FILE} does not make a sweep here: {e}") from None
+        raise ValueError(f"{where} does not make a sweep here: {e}") from None
     now = {"code": store.code_hash(), "versions": store.short_hash(store.versions()),
            "numerics": store.short_hash(store.numerics()), "platform": jax.devices()[0].platform}
     for part in (*OUTSIDE, "spec"):
@@ -173,40 +206,49 @@ def load(folder: str, trace_fields: tuple = ()) -> Study:
             raise ValueError(_differs(folder, part, stored, record))
     devices = _devices(n_dev, chunk)
     try:
-        sw = _make(record, task, spec, devices, trace_fields)
+        sw = _make(record, task, spec, devices)
         derivs = bool(record["forward"]) or bool(record["sensitivities"])
-        check = _make(record, task, spec, devices, primal=False) if derivs else sw  # the extra fields: the same manifest
+        check = _make(record, task, spec, devices, primal=False) if derivs else sw
     except _DAMAGED:
         raise ValueError(damaged) from None
     except ValueError as e:
-        raise ValueError(f"{cdir}/{store.STUDY_FILE} does not make a sweep here: {e}") from None
+        raise ValueError(f"{where} does not make a sweep here: {e}") from None
     mine = check.manifest()
     differ = [k for k in mine if stored.get(k) != mine[k]]
     if differ:
         raise ValueError(_differs(folder, differ[0], stored, record))
-    chunks = check.chunks()
-    try:
-        kept = store.kept_chunks(folder, mine, chunks, check.metric_names)
-    except store.StaleChunks as e:
-        raise ValueError(f"{e} (with the study's own command)") from None
-    if not kept:
-        raise ValueError(f"{folder} holds no finished chunk yet: resume the study first")
-    rows = {}
-    finished = np.zeros(spec.n, bool)
-    for ci, path in kept.items():
-        with np.load(path) as z:
-            for k in sw.metric_names:
-                v = np.asarray(z[k])
-                if k not in rows:
-                    rows[k] = np.full(spec.n, np.nan if v.dtype.kind == "f" else 0, v.dtype)
-                rows[k][chunks[ci]] = v
-        finished[chunks[ci]] = True
+    if where.endswith(os.path.join("chunks", store.STUDY_FILE)):
+        rows, finished = _chunk_rows(folder, check, mine, sw.metric_names)
+    else:
+        rows, finished = _table_rows(folder, sw.metric_names, spec.n), np.ones(spec.n, bool)
     notes = ((f"re-run on {len(devices)} device(s); the study ran on {n_dev}: each device's share of the chunk "
               f"differs, which can move round-off",) if len(devices) != n_dev else ())
     if derivs:
         notes += ("the study's rows come from its forward-mode program and its derivative columns are not run "
                   "again: the re-run's primal is compared, not required to match",)
     return Study(folder, record, sw, rows, finished, not derivs, notes)
+
+
+def _chunk_rows(folder: str, check: Sweep, manifest: dict, columns) -> tuple:
+    """(rows, finished) from the chunk files of a study that runs or was stopped, checked as a
+    resume checks them."""
+    chunks = check.chunks()
+    try:
+        kept = store.kept_chunks(folder, manifest, chunks, check.metric_names)
+    except store.StaleChunks as e:
+        raise ValueError(f"{e} (with the study's own command)") from None
+    if not kept:
+        raise ValueError(f"{folder} holds no finished chunk yet: resume the study first")
+    rows, finished = {}, np.zeros(check.spec.n, bool)
+    for ci, path in kept.items():
+        with np.load(path) as z:
+            for k in columns:
+                v = np.asarray(z[k])
+                if k not in rows:
+                    rows[k] = np.full(check.spec.n, np.nan if v.dtype.kind == "f" else 0, v.dtype)
+                rows[k][chunks[ci]] = v
+        finished[chunks[ci]] = True
+    return rows, finished
 
 
 def pick(study: Study, sample: int | None = None, worst: str | None = None) -> tuple:

@@ -211,6 +211,16 @@ def study_record(sw) -> dict:
 STUDY_FILE = "study.json"
 
 
+def write_study(out: str, record: dict, manifest: dict):
+    """A finished study's ``STUDY_FILE`` beside its table: its record and manifest, atomically and
+    compact (a design's table is most of it)."""
+    path = os.path.join(out, STUDY_FILE)
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as f:
+        json.dump({"record": record, "manifest": manifest}, f)
+    os.replace(tmp, path)
+
+
 def write_manifest(cdir: str, manifest: dict, study: dict | None = None):
     """The manifest (and ``study``, the sweep's own record, as ``STUDY_FILE``), each atomically."""
     os.makedirs(cdir, exist_ok=True)
@@ -220,7 +230,7 @@ def write_manifest(cdir: str, manifest: dict, study: dict | None = None):
         path = os.path.join(cdir, name)
         tmp = f"{path}.tmp"
         with open(tmp, "w") as f:  # the study's record in its own order (a table's columns, a grid's axes)
-            json.dump(obj, f, indent=1, sort_keys=name == "manifest.json")
+            json.dump(obj, f, indent=1 if name == "manifest.json" else None, sort_keys=name == "manifest.json")
         os.replace(tmp, path)
 
 

@@ -71,7 +71,7 @@ class Sweep:
                  remat: bool = False, solver_grad: str | None = None, frozen_s: float = 0.0,
                  tolerance: float | None = None, unroll: int = 1, ideal: bool = False,
                  sensitivities: bool = False, task=None, forward: tuple = (), cone: str | None = None,
-                 impratio: float | None = None, trace_fields: tuple = ()):
+                 impratio: float | None = None):
         #: what this sweep was made with (besides the spec, the task and the devices): a study's
         #: folder keeps it (``sweeps.rerun``), so that any of its samples can be run again
         self.made_with = {"params": dataclasses.asdict(params), "chunk": chunk, "sample_hz": sample_hz,
@@ -97,10 +97,10 @@ class Sweep:
                         "floor_contacts": floor_contacts, "tolerance": tolerance,
                         **({"cone": cone, "impratio": impratio} if cone or impratio else {})}
         self._remat, self._solver_grad, self._frozen_s, self._unroll = remat, solver_grad, frozen_s, unroll
-        # trace fields besides the metrics' (a re-run to view, ``sweeps.rerun``): another program,
-        # the same numbers
-        self.trace_fields = tuple(dict.fromkeys((*task.metric_fields, *trace_fields)))
-        self._extra_fields = tuple(f for f in self.trace_fields if f not in task.metric_fields)
+        # the metrics' fields and what a view of one sample needs (sim.REPLAY_FIELDS): a study's
+        # sample then runs again on this very program (sweeps.rerun); the forward-mode program,
+        # which keeps no trace, loses them to dead-code elimination
+        self.trace_fields = tuple(dict.fromkeys((*task.metric_fields, *sim.REPLAY_FIELDS)))
         self.kept_chunks = 0
         # devices=None: every local device, except that small CPU sweeps use fewer
         self.devices = auto_devices(spec.n, jax.devices()) if devices is None else list(devices)
@@ -269,10 +269,8 @@ class Sweep:
 
     def program_parts(self) -> dict:
         """What the compiled program depends on besides its arguments' shapes: the manifest
-        without the spec and the chunk size, and the trace fields it records
-        (``programs.compile``'s key)."""
-        parts = {k: v for k, v in self.manifest().items() if k not in ("spec", "chunk")}
-        return {**parts, **({"trace_fields": list(self._extra_fields)} if self._extra_fields else {})}
+        without the spec and the chunk size (``programs.compile``'s key)."""
+        return {k: v for k, v in self.manifest().items() if k not in ("spec", "chunk")}
 
     @property
     def program_source(self) -> str | None:
