@@ -49,16 +49,15 @@ TASK1_KEYS = ("l_at_alpha90_m", "l_star_m", "alpha_zone2_deg", "alpha_max_deg", 
               "k_alpha_i", "compile_s", "run_s")
 
 
-def test_task1_short_run_on_the_c_engine(tmp_path):
-    # 3 s of approach on the MuJoCo C engine, in a fresh process: the CLI path, its files and
-    # keys, and no warp line.
-    r = subprocess.run([sys.executable, "-m", "aerobull_jax.cli", "task1", "--engine", "c", "--duration", "3",
-                        "--sample-hz", "10", "--out", str(tmp_path)], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr[-1500:]
-    assert "warp" not in (r.stdout + r.stderr).lower()
+def test_task1_short_run_on_the_c_engine(tmp_path, capsys):
+    # 3 s of approach on the MuJoCo C engine: the CLI path, its files and keys (in this process:
+    # the console script's own quiet start is test_console_script_is_quiet_and_exits_with_its_codes)
+    assert cli.main(["task1", "--engine", "c", "--duration", "3", "--sample-hz", "10", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "warp" not in err.lower()
     # not a terminal: plain progress lines, the last one at the end (no bar, no carriage returns)
-    lines = [x for x in r.stderr.splitlines() if x.startswith("simulating: ")]
-    assert lines and re.fullmatch(r"simulating: (\d+)/\1 after \d+ s, .*", lines[-1]) and "\r" not in r.stderr, r.stderr
+    lines = [x for x in err.splitlines() if x.startswith("simulating: ")]
+    assert lines and re.fullmatch(r"simulating: (\d+)/\1 after \d+ s, .*", lines[-1]) and "\r" not in err, err
     s = json.loads((tmp_path / "summary.json").read_text())
     for k in TASK1_KEYS:
         assert k in s, k

@@ -167,12 +167,47 @@ def test_the_fingerprint_covers_every_source_file_of_the_package(tmp_path, monke
     resume.code_hash.cache_clear()
     try:
         assert resume.code_hash() == a
+        # how results are shown is not what they are: the viewer changed, the same studies
+        with open(copy / "viewer.py", "a") as f:
+            f.write("\n# a change\n")
+        resume.code_hash.cache_clear()
+        assert resume.code_hash() == a
         with open(copy / "gusts.py", "a") as f:
             f.write("\n# a change\n")
         resume.code_hash.cache_clear()
         assert resume.code_hash() != a
     finally:
         resume.code_hash.cache_clear()
+
+
+def test_the_numerical_core_imports_nothing_that_the_code_hash_leaves_out():
+    # resume.PRESENTATION is left out of the code hash: no module of the simulation, the
+    # controllers, the tasks, the sweeps (but the re-run itself), the model or the parameters may
+    # import it, at the top or inside a function
+    import ast
+
+    from aerobull_jax.sweeps import resume
+
+    root = os.path.dirname(os.path.dirname(resume.__file__))
+    core = ("sim", "control", "tasks", "sweeps", "model.py", "model_fields.py", "params.py", "axes.py", "aero.py",
+            "gusts.py", "sensing.py", "implicit.py", "setconst.py", "energy.py", "objective.py", "tuning.py")
+    checked = 0
+    for rel in resume.source_files():
+        if resume.presentation(rel) or not any(rel == c or rel.startswith(c + os.sep) for c in core):
+            continue
+        checked += 1
+        tree = ast.parse(open(os.path.join(root, rel)).read())
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [f"{node.module}.{a.name}" for a in node.names] if isinstance(node, ast.ImportFrom) and node.module
+                     else [])
+            for name in names:
+                parts = name.split(".")
+                if parts[0] != "aerobull_jax":
+                    continue
+                path = os.path.join(*parts[1:])
+                assert not any(resume.presentation(x) for x in (path, path + ".py")), f"{rel} imports {name}"
+    assert checked >= 40
 
 
 def test_two_sweeps_into_one_folder_the_second_is_refused_naming_the_first(tmp_path, capsys):

@@ -4,7 +4,8 @@ A sweep's ``manifest`` is one hash per part its numbers depend on (the spec, Par
 the options, the sampling, the chunk size, the platform, the numerics (JAX's precision
 and the XLA flags), the versions, the code).
 The code part hashes every source file of the package and the MJCF (``code_hash``):
-a module the rollout uses cannot be left off a list, because there is no list.
+a module the rollout uses cannot be left off a list, because there is no list of what is
+hashed; only what shows or reads results (``PRESENTATION``) is left out.
 Chunks are written to a temporary file and renamed, so a killed run leaves whole
 chunks only; each names the samples it holds and carries a checksum of its arrays. A
 resume keeps them only if every part matches and each chunk is whole, holds the samples
@@ -35,6 +36,21 @@ def _package_root() -> str:
 _NOT_CODE = ("__pycache__", "mjcf")
 
 
+#: What shows or reads results and never feeds a sweep's numbers, left out of ``code_hash`` so that
+#: a change to how results are shown leaves every study and stored program valid: the command
+#: line (its values reach a sweep through the spec and Params, which are hashed), the figures, the
+#: viewer and its re-run of a study's sample (which checks its row against the stored one), the
+#: offscreen renderer and the report. tests/test_resume.py checks that the numerical core (the
+#: simulation, the controllers, the tasks, the sweeps, the model) imports none of them.
+PRESENTATION = ("cli", "plots", "viewer.py", "render.py", "report.py", os.path.join("jobs", "view_sample.py"),
+                os.path.join("sweeps", "rerun.py"))
+
+
+def presentation(rel: str) -> bool:
+    """Whether the package file ``rel`` (relative to the package) is one of ``PRESENTATION``."""
+    return any(rel == p or rel.startswith(p + os.sep) for p in PRESENTATION)
+
+
 def source_files() -> list:
     """Every Python source of the package, relative to its folder, sorted (what ``code_hash`` reads)."""
     root = _package_root()
@@ -47,12 +63,12 @@ def source_files() -> list:
 
 @functools.lru_cache(maxsize=1)
 def code_hash() -> str:
-    """sha256 of the MJCF and of every source file of the package (16 hex digits)."""
+    """sha256 of the MJCF and of every source file of the package but ``PRESENTATION`` (16 hex digits)."""
     from aerobull_jax import model
 
     root = _package_root()
     h = hashlib.sha256()
-    for rel in source_files():
+    for rel in (f for f in source_files() if not presentation(f)):
         with open(os.path.join(root, rel), "rb") as f:
             h.update(rel.encode() + b"\0" + f.read())
     with open(model.mjcf_path(), "rb") as f:
