@@ -250,7 +250,7 @@ def test_it_never_writes_beside_its_trace_or_over_another_run(tmp_path, capsys):
     assert (other / "summary.json").read_text() == '{"l_star_m": 0.28}' and (folder / "task1_trace.npz").exists()
 
 
-def _fake_study(folder, finished=(0,), duration=13.0, spec=None, **kw):
+def _fake_study(folder, finished=(0,), duration=13.0, spec=None, platform=None, **kw):
     """A study's folder as a sweep leaves it (its manifest, study.json and chunk files), without
     running it: its rows are made up, which the checks before any compile never read."""
     import jax
@@ -262,11 +262,12 @@ def _fake_study(folder, finished=(0,), duration=13.0, spec=None, **kw):
     spec = spec or sweeps.SweepSpec(table={"mu": [0.8, 0.1, 0.5, 0.3], "z0": [1.0, 1.2, 0.9, 1.1]}, duration=duration)
     sw = sweeps.Sweep(spec, Params(), chunk=2, devices=jax.devices()[:1], **kw)
     cdir = os.path.join(folder, "chunks")
-    store.write_manifest(cdir, sw.manifest(), store.study_record(sw))
+    manifest = {**sw.manifest(), **({"platform": platform} if platform else {})}  # as if run there
+    store.write_manifest(cdir, manifest, store.study_record(sw))
     for c in finished:
         rows = {k: np.zeros(2, bool if k in sweeps.FLAGS else np.int32 if k.startswith("fail_") and
                             not k.endswith("_s") else np.float32) for k in sw.metric_names}
-        store.write_chunk(cdir, c, sw.fingerprint(), sw.chunk, rows, np.arange(2 * c, 2 * c + 2))
+        store.write_chunk(cdir, c, store.fingerprint(manifest), sw.chunk, rows, np.arange(2 * c, 2 * c + 2))
     return cdir, sw
 
 
@@ -302,6 +303,11 @@ def _edit_json(path, **kw):
     (["--sample", "0"], lambda c: open(os.path.join(c, "chunk_00000.npz"), "wb").write(b"PK\x03\x04junk"),
      "chunk_00000.npz is damaged"),
     (["--sample", "0"], lambda c: __import__("shutil").rmtree(c), "is a folder, not a trace file nor a study's folder"),
+    # a finished study's study.json whose summary lists no checksums for it and its table
+    (["--sample", "0"], lambda c: (__import__("shutil").copy(os.path.join(c, "study.json"), os.path.join(c, "..")),
+                                   open(os.path.join(c, "..", "summary.json"), "w").write('{"command": "sweep"}'),
+                                   __import__("shutil").rmtree(c)),
+     "summary.json does not list study.json and sweep.npz with their checksums"),
 ])
 def test_a_bad_study_or_pick_is_one_line_before_any_compile(tmp_path, capsys, args, damage, words):
     study = tmp_path / "study"
@@ -312,6 +318,18 @@ def test_a_bad_study_or_pick_is_one_line_before_any_compile(tmp_path, capsys, ar
     assert cli.main(["view", str(study), *args, "--out", str(tmp_path / "v")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and words in err[0], err
+    assert not (tmp_path / "v").exists()
+
+
+def test_a_gpu_studys_sample_flies_on_the_c_engine_here_but_not_on_mjx(tmp_path, capsys):
+    # the C engine runs on neither the study's platform nor under its XLA flags; MJX must match it
+    _fake_study(str(tmp_path / "gpu"), platform="gpu")
+    assert cli.main(["view", str(tmp_path / "gpu"), "--sample", "0", "--out", str(tmp_path / "v")]) == 2
+    assert "ran on gpu, this process on another platform" in capsys.readouterr().err
+    # past every check of the study, to the frame's (nothing flown, nothing written)
+    assert cli.main(["view", str(tmp_path / "gpu"), "--sample", "0", "--engine", "c", "--frame", "99",
+                     "--out", str(tmp_path / "v")]) == 2
+    assert "--frame must be a time within" in capsys.readouterr().err
     assert not (tmp_path / "v").exists()
 
 

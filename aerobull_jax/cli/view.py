@@ -110,7 +110,7 @@ def _check_study(args, port):
     """The study made again and the sample picked (``jobs.view_sample.prepare``): nothing is compiled yet."""
     from aerobull_jax.jobs import view_sample
 
-    picked = view_sample.prepare(args.trace, args.sample, args.worst, args.frame)
+    picked = view_sample.prepare(args.trace, args.sample, args.worst, args.frame, args.engine or "mjx")
     return picked.built.mj_model, picked.study.sweep.task.name, picked, port
 
 def main(args) -> int:

@@ -33,7 +33,7 @@ def check_frame(frame, t):
         raise ValueError(f"--frame must be a time within the trace, [{t[0]:g}, {t[-1]:g}] s, got {frame:g}")
 
 
-def prepare(folder: str, sample, worst, frame) -> Picked:
+def prepare(folder: str, sample, worst, frame, engine: str = "mjx") -> Picked:
     """The study in ``folder`` made again (``sweeps.rerun.load``) and its sample picked, with the
     sample's own vehicle; one-line ``ValueError``s, and nothing compiled."""
     from aerobull_jax.sweeps import rerun
@@ -47,7 +47,7 @@ def prepare(folder: str, sample, worst, frame) -> Picked:
         raise ValueError(f"{folder} is a folder: give --sample I or --worst KIND to view one of its samples")
     if worst is not None and worst not in rerun.WORST:  # before the study is made again
         raise ValueError(f"--worst must be one of {', '.join(rerun.WORST)}, got {worst!r}")
-    study = rerun.load(folder)
+    study = rerun.load(folder, engine)
     i, why = rerun.pick(study, sample, worst)
     sw = study.sweep
     # the trace's times: the last tick of each sample (sim.make_rollout)
@@ -68,7 +68,7 @@ def run(picked: Picked, engine: str, out: str) -> tuple:
     sw = st.sweep
     if engine == "mjx":
         print(f"running {picked.why} again: its chunk of {min(sw.chunk, sw.spec.n)} samples, on MJX "
-              f"(a compile, then the chunk's run)", file=sys.stderr, flush=True)
+              f"(the study's program, loaded where it is stored, else compiled)", file=sys.stderr, flush=True)
         row, trace = rerun.run_mjx(st, i)
     else:
         print(f"running {picked.why} again, alone, on the MuJoCo C engine", file=sys.stderr, flush=True)

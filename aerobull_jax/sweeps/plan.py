@@ -18,6 +18,23 @@ MEMORY_SHARE = 0.5
 MAX_PER_ACCELERATOR = 262144
 
 
+#: numbers per trace sample of each trace field wider than one ("nq", "nu": the model's widths,
+#: "phases": sim.N_PHASES); every other field is one number (``trace_bytes``)
+TRACE_WIDTHS = {"qpos": "nq", "act_force": "nu", "ctrl": "nu", "thrust": 8, "q_arm": 2, "tau_arm": 2, "f_t": 2,
+                "p": 3, "rpy": 3, "v": 3, "f_tip_w": 3, "f_ee_w": 3, "meas_p": 3, "meas_rpy": 3, "meas_v": 3,
+                "meas_omega": 3, "slide": "phases", "travel": "phases", "slide_scored": "phases"}
+#: chunks whose outputs are alive at once: ``Sweep.run`` starts the next before it reads the last
+CHUNKS_IN_FLIGHT = 2
+
+
+def trace_bytes(fields, n_trace: int, nq: int, nu: int, n_phases: int) -> int:
+    """Bytes of one sample's trace output (float32 or int32 numbers, ``TRACE_WIDTHS``), times the
+    chunks in flight: what a chunk's outputs hold per environment besides its Data."""
+    named = {"nq": nq, "nu": nu, "phases": n_phases}
+    width = sum(named.get(TRACE_WIDTHS.get(f, 1), TRACE_WIDTHS.get(f, 1)) for f in fields)
+    return CHUNKS_IN_FLIGHT * 4 * n_trace * width
+
+
 def per_device_chunk(platform: str, bytes_per_env: int | None = None, bytes_limit: int | None = None) -> int:
     """Samples per device in one chunk.
 

@@ -90,10 +90,10 @@ def _differs(folder: str, part: str, stored: dict, record: dict) -> str:
         now = store.numerics()
         was = record.get("numerics") if isinstance(record.get("numerics"), dict) else {}
         keys = [k for k in now if was.get(k) != now[k]]
-        if keys == ["xla_flags"]:
-            return (f"{folder} ran with XLA_FLAGS={was['xla_flags']!r}, this process with {now['xla_flags']!r} (they "
-                    f"hold the CPU device count): start it with XLA_FLAGS={was['xla_flags']!r} (the CLI adds its own "
-                    f"device count and compile flag only where XLA_FLAGS lacks them)")
+        if keys == ["xla_flags"] and isinstance(was.get("xla_flags"), str):
+            return (f"{folder} ran with XLA_FLAGS={was['xla_flags']!r}, this process with {now['xla_flags']!r} (on a "
+                    f"CPU they hold the device count): start it with XLA_FLAGS={was['xla_flags']!r} (the CLI adds its "
+                    f"own device count and compile flag only where XLA_FLAGS lacks them)")
         return f"{folder} ran under other numerics ({', '.join(f'{k} {was.get(k)!r}' for k in keys) or 'unknown'})"
     if part == "platform":
         return f"{folder} ran on {stored.get('platform')}, this process on another platform: re-run it there"
@@ -104,6 +104,8 @@ def _differs(folder: str, part: str, stored: dict, record: dict) -> str:
 
 def _spec(record: dict) -> SweepSpec:
     s = dict(record["spec"])
+    if not isinstance(s["grid"], list) or not all(isinstance(x, list) and len(x) == 2 for x in s["grid"]):
+        raise TypeError("the grid must be a list of (name, points) pairs")
     s["grid"] = {str(k): int(v) for k, v in s["grid"]}  # (name, points) pairs, in the samples' order
     return SweepSpec(**s)
 
@@ -137,29 +139,47 @@ def _devices(n_dev: int, chunk: int) -> list:
 
 
 def _stored(folder: str) -> tuple:
-    """(record, manifest, where) of a study's folder: ``study.json`` of a finished study (its
-    files checked whole first), else ``chunks/study.json`` and ``chunks/manifest.json``."""
+    """(record, manifest, where, notes) of a study's folder: the finished study's ``study.json``
+    (it and its sweep.npz checked against the checksums its summary.json lists), else
+    ``chunks/study.json`` and ``chunks/manifest.json`` (a study that runs or was stopped)."""
     from aerobull_jax import outdir
 
     top = os.path.join(folder, store.STUDY_FILE)
     cdir = os.path.join(folder, "chunks")
+    chunk_record = os.path.join(cdir, store.STUDY_FILE)
     if os.path.isfile(top):
-        outdir.check_whole(folder)  # a file that its summary's checksum does not match: one line
-        both = _read_json(top)
-        if not isinstance(both, dict) or not isinstance(both.get("record"), dict):
-            raise ValueError(f"{top} is damaged (no record): run the study again")
-        return both["record"], both.get("manifest"), top
+        summary = outdir._summary(folder) or {}
+        sums = summary.get("sha256") if isinstance(summary.get("sha256"), dict) else {}
+        listed = [f for f in (store.STUDY_FILE, "sweep.npz") if isinstance(sums.get(f), str)]
+        if len(listed) == 2:
+            for f in listed:
+                if outdir.sha256(os.path.join(folder, f)) != sums[f]:
+                    raise ValueError(f"{os.path.join(folder, f)} is not the file its run wrote (its checksum in "
+                                     f"summary.json differs): run the study again")
+            both = _read_json(top)
+            if not isinstance(both, dict) or not isinstance(both.get("record"), dict):
+                raise ValueError(f"{top} is damaged (no record): run the study again")
+            notes = ()
+            chunk_manifest = _read_json(os.path.join(cdir, "manifest.json")) if os.path.isdir(cdir) else _MISSING
+            if isinstance(chunk_manifest, dict) and chunk_manifest != both.get("manifest"):
+                notes = (f"{cdir} holds another run's chunks: this is the finished study of {top}",)
+            return both["record"], both.get("manifest"), top, notes
+        if not os.path.isfile(chunk_record):
+            raise ValueError(f"{folder}'s summary.json does not list {store.STUDY_FILE} and sweep.npz with their "
+                             f"checksums: not a whole finished study; run it again")
     if not os.path.isdir(cdir):
         raise ValueError(f"{folder} is not a study's folder (it has no {store.STUDY_FILE} and no chunks/): give a "
                          f"folder that 'aerobull sweep' or 'aerobull robust' wrote")
-    record = _read_json(os.path.join(cdir, store.STUDY_FILE))
+    record = _read_json(chunk_record)
     if record is _MISSING:
         raise ValueError(f"{folder} keeps no {store.STUDY_FILE}: an aerobull older than this one wrote it, and kept no "
                          f"record to run a sample from; run the study again")
+    if not isinstance(record, dict):
+        raise ValueError(f"{chunk_record} is damaged (not a record): run the study again")
     stored = _read_json(os.path.join(cdir, "manifest.json"))
-    if not isinstance(stored, dict) or not isinstance(record, dict):
-        raise ValueError(f"{cdir} lacks a whole manifest.json and {store.STUDY_FILE}: run the study again")
-    return record, stored, os.path.join(cdir, store.STUDY_FILE)
+    if not isinstance(stored, dict):
+        raise ValueError(f"{os.path.join(cdir, 'manifest.json')} is missing or damaged: run the study again")
+    return record, stored, chunk_record, ()
 
 
 def _table_rows(folder: str, columns, n: int) -> dict:
@@ -176,16 +196,17 @@ def _table_rows(folder: str, columns, n: int) -> dict:
     return rows
 
 
-def load(folder: str) -> Study:
+def load(folder: str, engine: str = "mjx") -> Study:
     """The study in ``folder`` made again; a one-line ``ValueError`` for a folder that is not a
     study's, a record that is missing or damaged, or a manifest that differs (``_differs``): the
     parts from outside the record (code, versions, numerics, platform) and the spec first, before
-    anything is built. Nothing is compiled."""
+    anything is built. For a re-run on the C engine (``engine="c"``) the platform and the XLA flags
+    do not matter (a GPU study's sample flies on a CPU machine too). Nothing is compiled."""
     import jax
 
     from aerobull_jax import tasks
 
-    record, stored, where = _stored(folder)
+    record, stored, where, notes = _stored(folder)
     if not isinstance(stored, dict):
         raise ValueError(f"{where} has no manifest: run the study again")
     damaged = f"{where} is damaged (a field is missing or of the wrong type): run the study again"
@@ -201,8 +222,15 @@ def load(folder: str) -> Study:
         raise ValueError(f"{where} does not make a sweep here: {e}") from None
     now = {"code": store.code_hash(), "versions": store.short_hash(store.versions()),
            "numerics": store.short_hash(store.numerics()), "platform": jax.devices()[0].platform}
+    # the C engine runs neither on the study's platform nor under its XLA flags (its keys: the rest of the numerics)
+    skip = ("numerics", "platform") if engine == "c" else ()
+    if engine == "c":
+        was = record.get("numerics") if isinstance(record.get("numerics"), dict) else {}
+        other = [k for k, v in store.numerics().items() if k != "xla_flags" and was.get(k) != v]
+        if other:
+            raise ValueError(_differs(folder, "numerics", stored, record))
     for part in (*OUTSIDE, "spec"):
-        if stored.get(part) != (now[part] if part != "spec" else spec.fingerprint()):
+        if part not in skip and stored.get(part) != (now[part] if part != "spec" else spec.fingerprint()):
             raise ValueError(_differs(folder, part, stored, record))
     devices = _devices(n_dev, chunk)
     try:
@@ -214,19 +242,28 @@ def load(folder: str) -> Study:
     except ValueError as e:
         raise ValueError(f"{where} does not make a sweep here: {e}") from None
     mine = check.manifest()
-    differ = [k for k in mine if stored.get(k) != mine[k]]
+    differ = [k for k in mine if k not in skip and stored.get(k) != mine[k]]
     if differ:
         raise ValueError(_differs(folder, differ[0], stored, record))
     if where.endswith(os.path.join("chunks", store.STUDY_FILE)):
-        rows, finished = _chunk_rows(folder, check, mine, sw.metric_names)
+        rows, finished = _chunk_rows(folder, check, stored if skip else mine, sw.metric_names)
     else:
         rows, finished = _table_rows(folder, sw.metric_names, spec.n), np.ones(spec.n, bool)
-    notes = ((f"re-run on {len(devices)} device(s); the study ran on {n_dev}: each device's share of the chunk "
-              f"differs, which can move round-off",) if len(devices) != n_dev else ())
+    required = not derivs
     if derivs:
         notes += ("the study's rows come from its forward-mode program and its derivative columns are not run "
                   "again: the re-run's primal is compared, not required to match",)
-    return Study(folder, record, sw, rows, finished, not derivs, notes)
+    if len(devices) != n_dev:
+        required = False
+        notes += (f"re-run on {len(devices)} device(s); the study ran on {n_dev}: each device holds a larger share of "
+                  f"the chunk, whose round-off can differ; compared, not required to match",)
+    if engine == "mjx" and now["platform"] != "cpu" and "xla_gpu_exclude_nondeterministic_ops" not in str(
+            store.numerics()["xla_flags"]):
+        required = False
+        notes += ("on a GPU, MJX's scatter-adds run as atomics, whose order (and round-off) can change from run to "
+                  "run: compared, not required to match (XLA_FLAGS=--xla_gpu_exclude_nondeterministic_ops=true "
+                  "for a run that is)",)
+    return Study(folder, record, sw, rows, finished, required, notes)
 
 
 def _chunk_rows(folder: str, check: Sweep, manifest: dict, columns) -> tuple:
@@ -294,8 +331,11 @@ def compare(row: dict, stored: dict, i: int) -> dict:
         if k not in stored:
             continue
         a, b = np.asarray(a).item(), np.asarray(stored[k][i]).item()
-        if a == b:
+        numbers = all(isinstance(x, (bool, int, float)) for x in (a, b))
+        if numbers and a == b:
             diff, match = 0.0, True
+        elif not numbers:
+            diff, match = None, False
         elif isinstance(a, float) or isinstance(b, float):
             both_nan = np.isnan(a) and np.isnan(b)
             diff = 0.0 if both_nan else abs(float(a) - float(b))

@@ -47,7 +47,10 @@ PRESENTATION = ("cli", "plots", "viewer.py", "render.py", "report.py", os.path.j
 
 
 def presentation(rel: str) -> bool:
-    """Whether the package file ``rel`` (relative to the package) is one of ``PRESENTATION``."""
+    """Whether the package file ``rel`` (relative to the package) is one of ``PRESENTATION``; not
+    ``cli/__init__.py``, which sets the process up (XLA flags, the compile cache) before any command."""
+    if rel == os.path.join("cli", "__init__.py"):
+        return False
     return any(rel == p or rel.startswith(p + os.sep) for p in PRESENTATION)
 
 
@@ -104,8 +107,14 @@ def numerics() -> dict:
             "xla_flags": os.environ.get("XLA_FLAGS", "")}
 
 
+def _json_default(x):
+    """NumPy scalars as the Python numbers JSON writes back (so that a study's record, read
+    again, hashes the same), anything else by its str."""
+    return x.item() if hasattr(x, "item") and getattr(x, "ndim", 0) == 0 else str(x)
+
+
 def short_hash(obj) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=_json_default).encode()).hexdigest()[:16]
 
 
 def fingerprint(manifest: dict) -> str:
@@ -215,12 +224,13 @@ def study_record(sw) -> dict:
     it ran under (readable, where the manifest holds only their hashes). The grid is a list of
     (name, points) pairs: its order is the order of the samples."""
     sp = sw.spec
+    made = json.loads(json.dumps(sw.made_with, default=_json_default))  # plain Python values, as hashed
     return {"task": sw.task.name, "devices": len(sw.devices), "numerics": numerics(),
             "spec": {"table": {k: [float(x) for x in v] for k, v in sp.table.items()},
                      "ranges": {k: [_plain(x) for x in v] for k, v in sp.ranges.items()},
                      "grid": [[k, int(v)] for k, v in sp.grid.items()], "samples": int(sp.samples),
                      "seed": int(sp.seed), "duration": sp.duration, "noise_group": int(sp.noise_group)},
-            **sw.made_with, "chunk": int(sw.chunk)}
+            **made, "chunk": int(sw.chunk)}
 
 
 #: the file beside the manifest that says how to make the sweep again (``sweeps.rerun``)

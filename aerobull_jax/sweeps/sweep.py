@@ -26,7 +26,8 @@ from aerobull_jax._mjx import mjx
 from aerobull_jax.params import Params
 from aerobull_jax.sweeps import derivative, inputs
 from aerobull_jax.sweeps import resume as store
-from aerobull_jax.sweeps.plan import BYTES_PER_ENV_FACTOR, auto_chunk, auto_devices, device_bytes_limit, round_up
+from aerobull_jax.sweeps.plan import (BYTES_PER_ENV_FACTOR, auto_chunk, auto_devices, device_bytes_limit, round_up,
+                                      trace_bytes)
 from aerobull_jax.sweeps.spec import SweepSpec
 
 def take(tree, tree_axes, i):
@@ -97,9 +98,8 @@ class Sweep:
                         "floor_contacts": floor_contacts, "tolerance": tolerance,
                         **({"cone": cone, "impratio": impratio} if cone or impratio else {})}
         self._remat, self._solver_grad, self._frozen_s, self._unroll = remat, solver_grad, frozen_s, unroll
-        # the metrics' fields and what a view of one sample needs (sim.REPLAY_FIELDS): a study's
-        # sample then runs again on this very program (sweeps.rerun); the forward-mode program,
-        # which keeps no trace, loses them to dead-code elimination
+        # the metrics' fields and what a view of one sample needs (sim.REPLAY_FIELDS): a study's sample runs
+        # again on this very program (sweeps.rerun); the forward-mode program, keeping no trace, drops them
         self.trace_fields = tuple(dict.fromkeys((*task.metric_fields, *sim.REPLAY_FIELDS)))
         self.kept_chunks = 0
         # devices=None: every local device, except that small CPU sweeps use fewer
@@ -109,15 +109,6 @@ class Sweep:
         if forward:  # derivatives through the unrolled solver are NaN on an elliptic cone
             implicit.check_solver_grad(self.base.mj_model, solver_grad)
         platform = self.devices[0].platform
-        self.bytes_per_env = BYTES_PER_ENV_FACTOR * sum(
-            x.nbytes for x in jax.tree.leaves(mjx.make_data(self.base.mjx_model)) if hasattr(x, "nbytes"))
-        self.chunk = auto_chunk(spec.n, nd, platform, self.bytes_per_env,
-                                device_bytes_limit(self.devices[0])) if chunk is None else int(chunk)
-        if self.chunk < 1:
-            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
-        self.chunk_asked = self.chunk
-        # a chunk past the samples would only simulate padding; every device gets a whole share
-        self.chunk = min(round_up(self.chunk, nd), round_up(spec.n, nd))
         # every quantity that acts in the task; one the spec leaves alone takes the task's own value
         self.samples = self._draw(spec)
         #: every model field a study can vary, batched whatever this spec varies (one program)
@@ -126,6 +117,18 @@ class Sweep:
         self.cfg = task.config()
         duration = task.duration(self.cfg, self.samples) if spec.duration is None else spec.duration
         self.ticks, self.n_trace = sim.sampling(params, duration, sample_hz)
+        mj = self.base.mj_model
+        # an environment's Data and its temporaries, and its trace (the outputs of two chunks in flight)
+        self.bytes_per_env = BYTES_PER_ENV_FACTOR * sum(
+            x.nbytes for x in jax.tree.leaves(mjx.make_data(self.base.mjx_model)) if hasattr(x, "nbytes")) + (
+            trace_bytes(self.trace_fields, self.n_trace, mj.nq, mj.nu, sim.N_PHASES))
+        self.chunk = auto_chunk(spec.n, nd, platform, self.bytes_per_env,
+                                device_bytes_limit(self.devices[0])) if chunk is None else int(chunk)
+        if self.chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
+        self.chunk_asked = self.chunk
+        # a chunk past the samples would only simulate padding; every device gets a whole share
+        self.chunk = min(round_up(self.chunk, nd), round_up(spec.n, nd))
         self.sample_hz = sample_hz
         self.steps_per_env = self.n_trace * self.ticks * params.substeps
         # trace samples whose ticks all come before frozen_s (see sim.make_rollout)
@@ -179,6 +182,7 @@ class Sweep:
             raise ValueError("the spec must run as long as this sweep's")
         other = copy.copy(self)
         other.spec, other.samples, other.kept_chunks, other._compiled_here = spec, samples, 0, False
+        other.made_with = {**self.made_with, "forward": list(forward), "sensitivities": False}
         other._set_forward(forward)
         return other
 
