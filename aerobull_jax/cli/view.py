@@ -73,11 +73,6 @@ def check(args):
     # (and, with --force, remove the trace itself)
     if os.path.isfile(args.trace) and os.path.realpath(os.path.dirname(args.trace) or ".") == os.path.realpath(args.out):
         raise ValueError(f"--out {args.out} is the trace's own folder; give another (default figures/view)")
-    if os.path.isdir(args.trace):  # nor inside a study's folder, --force or not: it would replace the study's files
-        study, out = os.path.realpath(args.trace), os.path.realpath(args.out)
-        if os.path.commonpath([study, out]) == study:
-            raise ValueError(f"--out {args.out} is inside the study's folder {args.trace}; give another "
-                             "(default figures/view)")
     summary = os.path.join(args.out, "summary.json")
     if os.path.isfile(summary) and not args.force:
         try:
@@ -88,7 +83,11 @@ def check(args):
         if owner != "view":
             raise ValueError(f"--out {args.out} holds another run's results (its summary.json is not a view's); "
                              "give another folder, or --force to replace them")
-    if os.path.isdir(args.trace):
+    if os.path.isdir(args.trace):  # nor inside a study's folder, --force or not: it would replace the study's files
+        study, out = os.path.realpath(args.trace), os.path.realpath(args.out)
+        if os.path.commonpath([study, out]) == study:
+            raise ValueError(f"--out {args.out} is inside the study's folder {args.trace}; give another "
+                             "(default figures/view)")
         return _check_study(args, port)
     if args.sample is not None or args.worst is not None or args.engine is not None:
         raise ValueError("--sample, --worst and --engine run a sample of a study: give the study's folder, "
@@ -96,14 +95,10 @@ def check(args):
     # the C model only: no MJX model is made, and nothing is compiled before these checks pass
     mj = model.build_spec().compile()
     task, runs = viewer.load(args.trace, mj.nq, mj.nu)
-    _check_frame(args, next(iter(runs.values()))["t"])
-    return mj, task, runs, port
-
-
-def _check_frame(args, t):
     from aerobull_jax.jobs import view_sample
 
-    view_sample.check_frame(args.frame, t)
+    view_sample.check_frame(args.frame, next(iter(runs.values()))["t"])
+    return mj, task, runs, port
 
 
 def _check_study(args, port):
