@@ -56,9 +56,8 @@ def main(argv=None) -> int:
     cfg = task1.Task1Config().replace(t_return=0.0)
     k_alpha, k_alpha_i = 0.05, 0.085
     gains = Gains().with_sd(k_alpha, k_alpha_i)
-    rows, fit_s = [], []
-    idf = None
     t0 = time.perf_counter()
+    loaded = []
     for i, truth in enumerate(truths):
         seed = v["seed"] + i
         run = task1.run(p, model.Variant(**truth), gains, cfg, duration=a.duration, engine="c",
@@ -66,18 +65,21 @@ def main(argv=None) -> int:
         path = os.path.join(a.traces, f"task1_vehicle_{i:02d}.npz")
         identify.save_trace(path, run.trace, task1_job.meta(cfg, (k_alpha, k_alpha_i), a.duration, a.sample_hz,
                                                             False, "c", {"sensor_noise": 1.0, "seed": seed}))
-        trace, meta = identify.load_trace(path)
-        if idf is None:
-            idf = identify.Identifier(meta)
-        t1 = time.perf_counter()
-        res = idf.identify(trace)
-        fit_s.append(time.perf_counter() - t1)
+        loaded.append(identify.load_trace(path))
+        print(f"task 1 vehicle {i + 1}/{a.vehicles} flown ({time.perf_counter() - t0:.0f} s)", file=sys.stderr,
+              flush=True)
+    # identified in one batch (Identifier.identify_many): one compile, every LM step of all of them at once
+    idf = identify.Identifier(loaded[0][1])
+    results = idf.identify_many([t for t, _ in loaded])
+    rows, fit_s = [], []
+    for i, (truth, res, (trace, _)) in enumerate(zip(truths, results, loaded)):
+        fit_s.append(res.run_s)
         rows.append({"vehicle": i, "truth": truth, "estimates": res.estimates, "std_errors": res.std_errors,
                      "identifiable": res.identifiable, "why": res.why, "lm_steps": res.steps,
                      "lm_converged": res.converged, "residual_rms": res.residual_rms,
                      "max_tip_force_N": float(np.max(trace["f_n"])), "l_end_m": float(trace["l"][-1]),
                      "compile_s": res.compile_s, "fit_s": fit_s[-1]})
-        print(f"task 1 vehicle {i + 1}/{a.vehicles} ({time.perf_counter() - t0:.0f} s): " + ", ".join(
+        print(f"task 1 vehicle {i + 1}/{a.vehicles}: " + ", ".join(
             f"{k} {res.estimates[k] - truth[k]:+.2e}" for k in res.names if res.estimates[k] is not None),
             file=sys.stderr, flush=True)
     names = idf.names
@@ -92,7 +94,7 @@ def main(argv=None) -> int:
     peer_json = os.path.join(a.out, "identify_peer.json")
     if os.path.exists(peer_json):
         with open(peer_json) as f:
-            summary["probe_fit_s_median"] = json.load(f)["ours_median_s"]
+            summary["probe_fit_s_median"] = json.load(f)["timing"]["ours_median_s"]
     val.write_json(a.out, "identify_compare", summary)
     units = {k: identify.UNKNOWNS[k].unit for k in names}
     lines = [f"# The probe against a Task 1 trace, on the same {a.vehicles} vehicles", "",
@@ -122,8 +124,10 @@ def main(argv=None) -> int:
     why_mu = sorted({r["why"]["mu"] for r in rows if not r["identifiable"]["mu"]})
     lines += ["", "Task 1, friction: " + ("; ".join(why_mu) if why_mu else "identified on every vehicle") + "."]
     probe_s = summary.get("probe_fit_s_median")
-    lines += ["", "Fit time per vehicle (median): " + (f"probe {probe_s:.0f} s (identify_peer.py), " if probe_s else "")
-              + f"Task 1 {summary['task1_fit_s_median']:.0f} s (after a compile of {summary['task1_compile_s']:.0f} s)."]
+    lines += ["", "Fit time per vehicle: " + (f"probe {probe_s:.0f} s one at a time (identify_peer.py, median), "
+                                              if probe_s else "")
+              + f"Task 1 {summary['task1_fit_s_median']:.0f} s in a batch of {a.vehicles} (after its compile of "
+              f"{summary['task1_compile_s']:.0f} s)."]
     val.write_md(a.out, "identify_compare", lines)
     return 0
 
@@ -131,5 +135,6 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     from aerobull_jax import devices
 
-    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
+    devices.expose_cpu_cores()  # a JAX device per core, and XLA's fast compile, before JAX starts: as the CLI
+    devices.fast_cpu_compile()
     sys.exit(main())

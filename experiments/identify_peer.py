@@ -17,7 +17,13 @@ vehicle by vehicle, alternating:
   logged commands through the candidate time constant. The thrust commands are its input,
   not a fitted channel.
 
-    python experiments/identify_peer.py [--vehicles 20] [--window 20]
+The peer is given its best: its window is swept (``--windows``, from 10 ticks up to where
+the open-loop replay drifts off, which its residual shows), and each parameter is compared
+with the peer at the window where that parameter's median error is least. Friction is
+left out of the peer's fit (nothing touches the wall: it would only cost it a rollout per
+Jacobian); ours reports it as not identifiable.
+
+    python experiments/identify_peer.py [--vehicles 20] [--windows 10,20,40,80,120,160]
 
 Writes experiments/results/identify_peer.{md,json}. Needs ``pip install 'mujoco[sysid]'``.
 """
@@ -37,6 +43,8 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 NAMES = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass", "mu", "motor_tau")
+#: what the peer fits: friction has no effect on a free flight's open-loop replay
+PEER_NAMES = tuple(k for k in NAMES if k != "mu")
 #: the fitted channels and their weights: the documented sensor noise (sensing.SensorNoise)
 SIGMA = {"p": 0.002, "rpy": 0.0035, "alpha": 0.0017, "l": 1e-4}
 
@@ -133,8 +141,11 @@ class Peer:
                                  np.stack([ml[s + 1:s + W + 1] for s in starts])[..., None] / SIGMA["l"]], axis=-1)
         qadr = 1  # the state vector: time, then qpos
 
+        calls = [0]  # C rollouts of every window, the finite differences' included
+
         def residual_one(x):
-            theta = dict(zip(NAMES, x.tolist()))
+            calls[0] += 1
+            theta = dict(zip(PEER_NAMES, x.tolist()))
             m = self._model(theta)
             st, _ = mujoco.rollout.rollout(m, datas, initial_states(m, theta["motor_tau"]), controls)
             st = st[:, p.substeps - 1::p.substeps]  # the state at the end of each tick
@@ -151,26 +162,53 @@ class Peer:
             return [np.stack([residual_one(x[:, i]) for i in range(x.shape[1])], axis=1)], None, None
 
         pd = sysid.ParameterDict({k: sysid.Parameter(k, identify.UNKNOWNS[k].nominal, identify.UNKNOWNS[k].lo,
-                                                     identify.UNKNOWNS[k].hi) for k in NAMES})
+                                                     identify.UNKNOWNS[k].hi) for k in PEER_NAMES})
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):  # mujoco.minimize prints every iteration
             opt, res = sysid.optimize(pd, residual_fn, optimizer="mujoco", verbose=False, max_iters=100,
-                                      x_scale=np.array([identify.UNKNOWNS[k].scale for k in NAMES]))
+                                      x_scale=np.array([identify.UNKNOWNS[k].scale for k in PEER_NAMES]))
         x = opt.as_vector()
         r = residual_one(x)
         _, half = sysid.calculate_intervals([r], np.asarray(res.jac))
         wall = time.perf_counter() - t0
-        return {"estimates": dict(zip(NAMES, x.tolist())), "half_width_95": dict(zip(NAMES, np.asarray(half).tolist())),
-                "residual_rms": float(np.sqrt(np.mean(r * r))), "windows": int(len(starts)), "wall_s": wall}
+        return {"estimates": dict(zip(PEER_NAMES, x.tolist())),
+                "half_width_95": dict(zip(PEER_NAMES, np.asarray(half).tolist())),
+                "residual_rms": float(np.sqrt(np.mean(r * r))), "windows": int(len(starts)), "rollouts": calls[0],
+                "wall_s": wall}
+
+
+def _row_stats(rows, k, est_of, ok_of, half_of) -> dict:
+    """Parameter ``k``'s entry over ``rows``: identified count, median |error|, 95% coverage."""
+    err, cov = [], []
+    for r in rows:
+        if not ok_of(r):
+            continue
+        e = abs(est_of(r) - r["truth"][k])
+        err.append(e)
+        cov.append(e <= half_of(r))
+    return {"identified": len(err), "median_abs_error": float(np.median(err)) if err else None,
+            "coverage_95": float(np.mean(cov)) if cov else None,
+            "coverage_n": len(cov)}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--vehicles", type=int, default=20)
-    ap.add_argument("--window", type=int, default=20, help="ticks per open-loop window of the peer (default 20)")
+    ap.add_argument("--windows", default="10,20,40,80,120,160",
+                    help="the peer's open-loop window lengths to sweep, ticks (default 10,20,40,80,120,160)")
     ap.add_argument("--traces", default="/tmp/aerobull_identify_traces")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
+    ap.add_argument("--dump", default=None, help="a folder for each vehicle's final Jacobian and residual (ours), "
+                    "for offline checks of the interval")
     a = ap.parse_args(argv)
+    try:
+        windows = sorted({int(w) for w in a.windows.split(",")})
+    except ValueError:
+        print(f"error: --windows must be whole tick counts separated by commas, got {a.windows!r}", file=sys.stderr)
+        return 2
+    if not windows or windows[0] < 2 or a.vehicles < 1:
+        print("error: --windows needs lengths of at least 2 ticks, and --vehicles at least 1", file=sys.stderr)
+        return 2
 
     from aerobull_jax import identify
 
@@ -186,7 +224,7 @@ def main(argv=None) -> int:
     if missing:
         print(f"error: {len(missing)} traces missing; run experiments/identify_validation.py first", file=sys.stderr)
         return 2
-    peer = Peer(a.window)
+    peers = {w: Peer(w) for w in windows}
     ours_idf = None
     rows = []
     for i, (path, truth) in enumerate(zip(paths, truths)):
@@ -194,61 +232,108 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         if ours_idf is None:
             ours_idf = identify.Identifier(meta, NAMES)
+            if a.dump:
+                os.makedirs(a.dump, exist_ok=True)
+                run, last = ours_idf.fitter.run_many, []
+                ours_idf.fitter.run_many = lambda *x, **k: (lambda o: (last.append(o[0]), o)[1])(run(*x, **k))
         o = ours_idf.identify(trace)
         ours_s = time.perf_counter() - t0
-        q = peer.fit(trace)
-        rows.append({"vehicle": i, "truth": truth, "ours": {"estimates": o.estimates, "std_errors": o.std_errors,
-                                                            "identifiable": o.identifiable, "wall_s": ours_s,
-                                                            "compile_s": o.compile_s},
-                     "peer": q})
-        print(f"vehicle {i + 1}/{a.vehicles}: ours {ours_s:.1f} s, peer {q['wall_s']:.1f} s", file=sys.stderr,
-              flush=True)
-    table = {}
+        if a.dump:
+            np.savez(os.path.join(a.dump, f"vehicle_{i:02d}.npz"), J=last[-1][2], r=last[-1][1],
+                     scale=ours_idf.scale, mask=np.array([o.identifiable[k] for k in NAMES]))
+        row = {"vehicle": i, "truth": truth, "ours": {"estimates": o.estimates, "std_errors": o.std_errors,
+                                                      "identifiable": o.identifiable, "wall_s": ours_s,
+                                                      "compile_s": o.compile_s, "lm_steps": o.steps},
+               "peer": {}}
+        for w in windows:  # alternating with ours, vehicle by vehicle: the same machine load
+            row["peer"][str(w)] = peers[w].fit(trace)
+        rows.append(row)
+        print(f"vehicle {i + 1}/{a.vehicles}: ours {ours_s:.1f} s, peer " + ", ".join(
+            f"{w} ticks {row['peer'][str(w)]['wall_s']:.1f} s" for w in windows), file=sys.stderr, flush=True)
+
+    # ours again, all the vehicles in one batch (``Identifier.identify_many``: one evaluation of the
+    # batched program per LM step of all of them), after its own compile
+    t0 = time.perf_counter()
+    many = ours_idf.identify_many([identify.load_trace(q)[0] for q in paths])
+    batch_compile_s = many[0].compile_s
+    batch_s = time.perf_counter() - t0 - batch_compile_s
+    # the same estimates as one by one, to float32 round-off of the batched program
+    batch_diff = max(abs(m.estimates[k] - r["ours"]["estimates"][k]) / r["ours"]["std_errors"][k]
+                     for m, r in zip(many, rows) for k in NAMES if m.identifiable[k] and r["ours"]["identifiable"][k])
+
+    def peer_ok(k, w):
+        # the same rule as ours: identified when the 95% half-width is below the parameter's scale
+        return lambda r: np.isfinite(r["peer"][str(w)]["half_width_95"][k]) and \
+            r["peer"][str(w)]["half_width_95"][k] < identify.UNKNOWNS[k].scale
+
+    ours_t, peer_t, best = {}, {}, {}
     for k in NAMES:
-        e_o, c_o, e_p, c_p, n_o, n_p = [], [], [], [], 0, 0
-        for r in rows:
-            t = r["truth"][k]
-            if r["ours"]["identifiable"][k]:
-                n_o += 1
-                e = r["ours"]["estimates"][k] - t
-                e_o.append(abs(e))
-                c_o.append(abs(e) <= identify.Z95 * r["ours"]["std_errors"][k])
-            h = r["peer"]["half_width_95"][k]
-            if np.isfinite(h) and h < identify.UNKNOWNS[k].scale:  # the same rule as ours
-                n_p += 1
-                e = r["peer"]["estimates"][k] - t
-                e_p.append(abs(e))
-                c_p.append(abs(e) <= h)
-        med = lambda v: float(np.median(v)) if v else None  # noqa: E731
-        mean = lambda v: float(np.mean(v)) if v else None  # noqa: E731
-        table[k] = {"ours_identifiable": n_o, "peer_identifiable": n_p, "ours_median_abs_error": med(e_o),
-                    "peer_median_abs_error": med(e_p), "ours_coverage_95": mean(c_o), "peer_coverage_95": mean(c_p)}
+        ours_t[k] = _row_stats(rows, k, lambda r: r["ours"]["estimates"][k], lambda r: r["ours"]["identifiable"][k],
+                               lambda r: identify.Z95 * r["ours"]["std_errors"][k])
+        if k not in PEER_NAMES:
+            continue
+        peer_t[k] = {str(w): _row_stats(rows, k, lambda r: r["peer"][str(w)]["estimates"][k], peer_ok(k, w),
+                                        lambda r: r["peer"][str(w)]["half_width_95"][k]) for w in windows}
+        done = [w for w in windows if peer_t[k][str(w)]["median_abs_error"] is not None]
+        if done:
+            w = min(done, key=lambda w: peer_t[k][str(w)]["median_abs_error"])
+            best[k] = {"window": w, **peer_t[k][str(w)]}
     ours_s = [r["ours"]["wall_s"] for r in rows]
-    peer_s = [r["peer"]["wall_s"] for r in rows]
-    summary = {"vehicles": a.vehicles, "window_ticks": a.window, "table": table, "rows": rows,
-               "ours_first_s": ours_s[0], "ours_median_s": float(np.median(ours_s[1:] or ours_s)),
-               "ours_total_s": float(np.sum(ours_s)), "peer_median_s": float(np.median(peer_s)),
-               "peer_total_s": float(np.sum(peer_s))}
+    timing = {"ours_first_s": ours_s[0], "ours_median_s": float(np.median(ours_s[1:] or ours_s)),
+              "ours_batch_compile_s": batch_compile_s, "ours_batch_s": batch_s,
+              "ours_batch_per_vehicle_s": batch_s / len(rows),
+              "ours_batch_max_diff_in_std_errors": batch_diff,
+              "ours_total_s": float(np.sum(ours_s)),
+              "peer_median_s": {str(w): float(np.median([r["peer"][str(w)]["wall_s"] for r in rows])) for w in windows},
+              "peer_total_s": {str(w): float(np.sum([r["peer"][str(w)]["wall_s"] for r in rows])) for w in windows},
+              "peer_residual_rms_median": {str(w): float(np.median([r["peer"][str(w)]["residual_rms"] for r in rows]))
+                                           for w in windows}}
+    summary = {"vehicles": a.vehicles, "seed": seed, "windows": windows, "ours": ours_t, "peer": peer_t,
+               "peer_best": best, "timing": timing, "rows": rows}
     val.write_json(a.out, "identify_peer", summary)
     units = {k: identify.UNKNOWNS[k].unit for k in NAMES}
     g = lambda x, u: "-" if x is None else f"{x:.3g} {u}"  # noqa: E731
     pct = lambda x: "-" if x is None else f"{100 * x:.0f}%"  # noqa: E731
-    lines = [f"# identify against mujoco.sysid on {a.vehicles} C-engine probe traces (one run, alternating)", "",
-             f"Ours: the closed loop re-run on MJX, forward-mode Jacobians, Newey-West intervals. The peer: "
-             f"`mujoco.sysid.optimize` (LM, finite differences over C rollouts) on open-loop windows of "
-             f"{a.window} ticks restarted from the logged state, `calculate_intervals`. A parameter counts as "
-             "identified when its 95% half-width is below its scale, for both.", "",
-             "| parameter | identified (ours / peer) | median \\|error\\| ours | peer | 95% coverage ours | peer |",
-             "|---|---|---|---|---|---|"]
+    n = a.vehicles
+    lines = [f"# identify against mujoco.sysid at its best window, on {n} C-engine probe traces (one run)", "",
+             "Ours: the closed loop re-run on MJX, forward-mode Jacobians, Newey-West intervals. The peer: "
+             "`mujoco.sysid.optimize` (LM, finite differences over C rollouts) on open-loop windows restarted "
+             "from the logged state, `calculate_intervals`; its window swept. A parameter counts as identified "
+             f"when its 95% half-width is below its scale, for both. Errors are medians over the vehicles where "
+             f"it was identified (of {n}); coverage is how often the 95% interval holds the truth.", "",
+             "The peer's window sweep (median |error| / 95% coverage; the last row: the median RMS of the peer's "
+             "residual at its estimate, in units of the sensor noise, 1 being a replay that stays on the data):", "",
+             "| parameter | " + " | ".join(f"{w} ticks" for w in windows) + " |",
+             "|---|" + "---|" * len(windows)]
+    for k in PEER_NAMES:
+        lines.append(f"| {k} | " + " | ".join(
+            f"{g(peer_t[k][str(w)]['median_abs_error'], units[k])} / {pct(peer_t[k][str(w)]['coverage_95'])}"
+            for w in windows) + " |")
+    lines.append("| residual RMS | " + " | ".join(f"{timing['peer_residual_rms_median'][str(w)]:.2f}"
+                                                 for w in windows) + " |")
+    lines.append("| time per vehicle | " + " | ".join(f"{timing['peer_median_s'][str(w)]:.1f} s" for w in windows)
+                 + " |")
+    lines += ["", "Ours against the peer's best window for each parameter (the window of its least median error):",
+              "", "| parameter | median \\|error\\| ours | peer's best (window) | 95% coverage ours | peer at that "
+              "window | ours at or below the peer's best |", "|---|---|---|---|---|---|"]
     for k in NAMES:
-        r = table[k]
-        lines.append(f"| {k} | {r['ours_identifiable']} / {r['peer_identifiable']} | "
-                     f"{g(r['ours_median_abs_error'], units[k])} | {g(r['peer_median_abs_error'], units[k])} | "
-                     f"{pct(r['ours_coverage_95'])} | {pct(r['peer_coverage_95'])} |")
-    lines += ["", f"Wall time on this machine's 2-core CPU, same process: ours {summary['ours_first_s']:.0f} s for the "
-              f"first vehicle (the compile), then {summary['ours_median_s']:.0f} s per vehicle (median), "
-              f"{summary['ours_total_s']:.0f} s for all {a.vehicles}; the peer {summary['peer_median_s']:.1f} s per "
-              f"vehicle (median), {summary['peer_total_s']:.0f} s for all."]
+        o = ours_t[k]
+        if k not in best:
+            lines.append(f"| {k} | {g(o['median_abs_error'], units[k])} (identified on {o['identified']} of {n}) | "
+                         "- (not fitted: no wall) | " f"{pct(o['coverage_95'])} | - | - |")
+            continue
+        b = best[k]
+        holds = "-" if o["median_abs_error"] is None else ("yes" if o["median_abs_error"] <= b["median_abs_error"]
+                                                             else "no")
+        lines.append(f"| {k} | {g(o['median_abs_error'], units[k])} | {g(b['median_abs_error'], units[k])} "
+                     f"({b['window']} ticks) | {pct(o['coverage_95'])} | {pct(b['coverage_95'])} | {holds} |")
+    lines += ["", f"Wall time on this machine's 2-core CPU, in the same process, vehicle by vehicle: ours "
+              f"{timing['ours_first_s']:.0f} s for the first vehicle (the compile), then {timing['ours_median_s']:.1f} s "
+              f"per vehicle (median), one at a time; all {n} in one batch (`Identifier.identify_many`, after its "
+              f"compile of {batch_compile_s:.0f} s) {batch_s:.0f} s, **{timing['ours_batch_per_vehicle_s']:.1f} s per "
+              f"vehicle** (its estimates within {batch_diff:.2g} standard errors of the one-at-a-time ones); the peer "
+              + ", ".join(f"{timing['peer_median_s'][str(w)]:.1f} s at {w} ticks" for w in windows)
+              + " per vehicle (median)."]
     val.write_md(a.out, "identify_peer", lines)
     return 0
 
@@ -256,5 +341,6 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     from aerobull_jax import devices
 
-    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
+    devices.expose_cpu_cores()  # a JAX device per core, and XLA's fast compile, before JAX starts: as the CLI
+    devices.fast_cpu_compile()
     sys.exit(main())

@@ -98,21 +98,17 @@ def main(argv=None) -> int:
         paths.append(path)
         print(f"trace {i + 1}/{a.vehicles} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
     gen_s = time.perf_counter() - t0
-    # 2. identify each on MJX with one compiled fit
+    # 2. identify them on MJX, all in one batch (Identifier.identify_many: one compile)
+    loaded = [identify.load_trace(q) for q in paths]
+    idf = identify.Identifier(loaded[0][1])
+    t1 = time.perf_counter()
+    results = idf.identify_many([t for t, _ in loaded])
+    batch_s = time.perf_counter() - t1
     rows = []
-    idf = None
-    fit_s = []
-    for i, (path, truth) in enumerate(zip(paths, truths)):
-        trace, meta = identify.load_trace(path)
-        if idf is None:
-            idf = identify.Identifier(meta)
-        t1 = time.perf_counter()
-        res = idf.identify(trace)
-        fit_s.append(time.perf_counter() - t1)
-        row = {"vehicle": i, "truth": truth, "estimates": res.estimates, "std_errors": res.std_errors,
-               "laplace_std_errors": res.laplace_std_errors, "identifiable": res.identifiable,
-               "lm_steps": res.steps, "compile_s": res.compile_s, "fit_s": fit_s[-1]}
-        rows.append(row)
+    for i, (res, truth) in enumerate(zip(results, truths)):
+        rows.append({"vehicle": i, "truth": truth, "estimates": res.estimates, "std_errors": res.std_errors,
+                     "laplace_std_errors": res.laplace_std_errors, "identifiable": res.identifiable,
+                     "lm_steps": res.steps})
         print(f"identified {i + 1}/{a.vehicles}: " + ", ".join(
             f"{k} {res.estimates[k] - truth[k]:+.2e}" for k in res.names if res.estimates[k] is not None),
             file=sys.stderr, flush=True)
@@ -125,8 +121,8 @@ def main(argv=None) -> int:
     summary = {"vehicles": a.vehicles, "seed": a.seed, "truth_ranges": TRUTH_RANGES, "engine_of_traces": "c",
                "sensor_noise": 1.0, "table": table, "coverage_95_pooled": float(np.mean(pooled)),
                "com_offset_median_abs_error_m": float(np.median(off)) if off else None,
-               "trace_generation_s": gen_s, "compile_s": rows[0]["compile_s"],
-               "fit_s_median": float(np.median(fit_s)), "fit_s_total": float(np.sum(fit_s)), "rows": rows}
+               "trace_generation_s": gen_s, "compile_s": results[0].compile_s, "batch_s": batch_s,
+               "fit_s_per_vehicle": results[0].run_s, "rows": rows}
     write_json(a.out, "identify_validation", summary)
     units = {k: identify.UNKNOWNS[k].unit for k in names}
     lines = [f"# identify on {a.vehicles} vehicles flown on the MuJoCo C engine",
@@ -150,9 +146,9 @@ def main(argv=None) -> int:
     lines += ["", f"Pooled over the identifiable parameters: the truth is inside the 95% interval "
               f"{100 * summary['coverage_95_pooled']:.1f}% of the time. Median CoM-offset error "
               f"{1e3 * summary['com_offset_median_abs_error_m']:.4f} mm.",
-              "", f"Timing on this machine: the {a.vehicles} C traces {gen_s:.0f} s; one compile "
-              f"{summary['compile_s']:.0f} s, then {summary['fit_s_median']:.1f} s per vehicle (median), "
-              f"{summary['fit_s_total']:.0f} s for all."]
+              "", f"Timing on this machine: the {a.vehicles} C traces {gen_s:.0f} s; identified in one batch, "
+              f"{batch_s:.0f} s in all: its compile {summary['compile_s']:.0f} s, then "
+              f"{summary['fit_s_per_vehicle']:.1f} s per vehicle."]
     write_md(a.out, "identify_validation", lines)
     return 0
 
@@ -160,5 +156,6 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     from aerobull_jax import devices
 
-    devices.fast_cpu_compile()  # before JAX starts, as the CLI does
+    devices.expose_cpu_cores()  # a JAX device per core, and XLA's fast compile, before JAX starts: as the CLI
+    devices.fast_cpu_compile()
     sys.exit(main())

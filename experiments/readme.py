@@ -528,10 +528,47 @@ def energy_posture():
     return "\n".join(lines)
 
 
+def identify_claims():
+    """What holds against the peer's best window, parameter by parameter (identify_peer.json), and
+    where the CoM error comes from (identify_bias.json): the prose's numbers, rendered."""
+    d = _load("experiments/results/identify_peer.json")
+    b = _load("experiments/results/identify_bias.json")["table"]
+    mm, g, ms = (lambda x: f"{1e3 * x:.4f} mm"), (lambda x: f"{1e3 * x:.1f} g"), (lambda x: f"{1e3 * x:.2f} ms")
+    fmt = {"com_offset_x": mm, "com_offset_y": mm, "plate_mass_error": g, "extra_mass": g, "motor_tau": ms}
+    out = ["What holds against the peer's best, parameter by parameter (the table's last column), and nothing "
+           "more:", ""]
+    for k, f in fmt.items():
+        o, p = d["ours"][k], d["peer_best"][k]
+        at = "at or below" if o["median_abs_error"] <= p["median_abs_error"] else "above"
+        out.append(f"- `{k}`: ours {f(o['median_abs_error'])}, {at} the peer's best ({f(p['median_abs_error'])} at "
+                   f"{p['window']} ticks); the 95% interval holds the truth on {100 * o['coverage_95']:.0f}% of "
+                   f"ours and {100 * p['coverage_95']:.0f}% of the peer's there.")
+    t = d["timing"]
+    peer_s = t["peer_median_s"]
+    out.append(f"- time per vehicle after the compile: ours {t['ours_median_s']:.1f} s one trace at a time, "
+               f"{t['ours_batch_per_vehicle_s']:.1f} s in a batch of {d['vehicles']}; the peer "
+               f"{min(peer_s.values()):.1f} to {max(peer_s.values()):.1f} s by window.")
+    x, y = b["loop"]["com_offset_x"], b["loop"]["com_offset_y"]
+    ex, ey = b["exact"]["com_offset_x"], b["exact"]["com_offset_y"]
+    lx, ly = b["log"]["com_offset_x"], b["log"]["com_offset_y"]
+    tau, tau_loop = b["exact"]["motor_tau"], b["loop"]["motor_tau"]
+    out += ["", "From the three kinds of noise (the table below): under the validation's noise (loop) each CoM "
+            f"offset's mean error is {abs(x['mean_error']) / x['mean_error_se']:.1f} and "
+            f"{abs(y['mean_error']) / y['mean_error_se']:.1f} of its standard errors from zero; the errors' spread is "
+            f"{mm(ex['error_sd'])} and {mm(ey['error_sd'])} (x, y) with no noise at all, {mm(lx['error_sd'])} and "
+            f"{mm(ly['error_sd'])} with noise in the log only, and {mm(x['error_sd'])} and {mm(y['error_sd'])} with "
+            f"it in the loop. With the flight's IMU delay in the re-run, the rotor lag's error on the exact traces "
+            f"is {1e3 * tau['mean_error']:+.3f} ± {1e3 * tau['mean_error_se']:.3f} ms; under the noise in the loop "
+            f"it is {1e3 * tau_loop['mean_error']:+.3f} ± {1e3 * tau_loop['mean_error_se']:.3f} ms "
+            f"({tau_loop['mean_error'] / tau_loop['mean_error_se']:.1f} standard errors)."]
+    return "\n".join(out)
+
+
 BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench_inputs_cpu2.txt"), "axes": axes_table, "sweep_task2": sweep_task2, "identify": identify, "energy": energy, "energy_optimal": energy_optimal, "robust": robust, "tune_robust": tune_robust, "gate": gate, "report": report, "reproduce_time": reproduce_time, "params": params, "task1": task1, "task2": task2,
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
           "bench_cli": results("bench_cli_cpu2.txt"), "identify_peer": results_md("identify_peer.md"),
+          "identify_bias": results_md("identify_bias.md"), "identify_claims": identify_claims,
           "safe_limit": results_md("safe_limit.md"),
           "identify_compare": results_md("identify_compare.md"), "sensitivities": sensitivities,
           "stability_margins": results_md("stability_margins.md"), "energy_cost": results_md("energy_cost.md"),

@@ -9,6 +9,8 @@ gradient checks) compile the same programs as each other, and load them from it.
 import os
 import tempfile
 
+# made by this process (the run's first: xdist's workers inherit the variable), and removed at its end
+_OWN_CACHE = "AEROBULL_TEST_JAX_CACHE" not in os.environ
 _CACHE = os.environ.setdefault("AEROBULL_TEST_JAX_CACHE", tempfile.mkdtemp(prefix="aerobull-jax-cache-"))
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -52,6 +54,14 @@ SHARED_GROUPS = {"test_cli": "sweep_2x13s", "test_resume": "sweep_2x13s", "test_
 #: chunk's, conftest's fwd_tuner), and the sweep group loads it instead of compiling it beside it
 LONGEST_FIRST = ("forward", "task1_physics", "test_task2", "sweep_2x13s", "test_identify", "test_energy_posture",
                  "test_sweeps")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The run's compilation cache goes with the run (each run made one in the temporary folder)."""
+    if _OWN_CACHE:
+        import shutil
+
+        shutil.rmtree(_CACHE, ignore_errors=True)
 
 
 def _group(item):

@@ -94,7 +94,12 @@ def test_tangent_matches_central_differences_where_the_unrolled_one_is_nan(built
     # of mjx.step. On the elliptic cone the tangent through the unrolled iterations (mjx.step's
     # forward mode) is NaN, which is why ``solver_grad="unrolled"`` is refused there: if MJX
     # fixes it, this test fails and the refusal can go.
-    f = jax.jit(_qvel_after(mjx.step, built.mjx_model, pressing))
+    # on the primal test's program (jit(mjx.step) on make_data's placement), not one of its own
+    step = jax.jit(mjx.step)
+
+    def f(u):
+        return step(built.mjx_model, pressing.replace(ctrl=jax.device_put(u, pressing.qpos.sharding))).qvel
+
     du, h = implicit_step["du"], 1e-2
     fd = (np.asarray(f(pressing.ctrl + h * du)) - np.asarray(f(pressing.ctrl - h * du))) / (2 * h)
     t_implicit = implicit_step["tangent"]

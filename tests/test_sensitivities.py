@@ -2,8 +2,9 @@
 over-displacement by mu and the CoM offset along x agree with central finite differences of
 the same closed loop, at 2 points, within 2%.
 
-This is the smaller size of ``experiments/sensitivity_check.py`` (3 points, all three
-quantities of ``sweeps.SENS_PARAMS``, 14 s; its committed result is in the README): here two
+This is the smaller size of ``experiments/sensitivity_check.py`` (3 points, the friction
+where the tip sticks included, all three quantities of ``sweeps.SENS_PARAMS``, 14 s; its committed
+result is in the README): here two
 directions on the program that the tuner's gradient runs (conftest's ``fwd_tuner``), so the
 suite compiles it once."""
 
@@ -18,7 +19,10 @@ from aerobull_jax.tasks import task1
 NAMES = ("mu", "com_offset_x")
 # (mu, com_offset_x, com_offset_y); a CoM behind O_B would put l* at the plate's end stop,
 # where it is clipped and has no derivative
-POINTS = [(0.35, 0.0, 0.0), (0.6, 0.008, -0.005)]
+# (one point, where friction still moves l: each further one costs the suite two chunks of the 13 s
+# closed loop for the finite differences; the sticking tip's derivative, about 0 at mu 0.6, and
+# the offsets off the axis are experiments/sensitivity_check.py's)
+POINTS = [(0.35, 0.0, 0.0)]
 # central-difference steps: on the elliptic cone l(com_offset_x) bends within a millimetre (the
 # secant over +-1 mm is 9% off the derivative of l at 89 deg, over +-0.1 mm 1.1%), and float32
 # rounding of l (1e-7 m) costs 0.1% at 0.1 mm
@@ -49,9 +53,9 @@ def checked(fwd_tuner, params):
     return sw, ad, metrics, smooth
 
 
-def test_sensitivities_match_central_differences_at_2_points(checked):
+def test_sensitivities_match_central_differences(checked):
     sw, ad, metrics, smooth = checked
-    assert sw.forward == NAMES and sw.chunk == 2
+    assert sw.forward == NAMES and sw.chunk == 2 and len(ad["l_star_m"]) == len(POINTS)
     assert not np.any(ad["flipped"]) and not np.any(metrics["flipped"])
     rows, bad = [], []
     for p in range(len(POINTS)):

@@ -9,6 +9,7 @@ import time
 import jax
 import jax.numpy as jp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from aerobull_jax import sim
 from aerobull_jax.identify.model_map import ModelMap
@@ -42,6 +43,9 @@ class Fitter:
     params: Params
     names: tuple
     mmap: ModelMap
+    #: the indices of ``names`` that the model map moves: the Jacobian's other columns are zero
+    #: (friction without a wall, the ideal vehicle's lag) and cost no tangent
+    active: tuple = None
 
     def __post_init__(self):
         import equinox as eqx
@@ -50,10 +54,13 @@ class Fitter:
         rp, p = self.replay, self.params
         # the tip's slide only where there is a wall (it costs the probe's program a tenth of its compile)
         walls = rp.built.idx.tip_pair >= 0
+        env = rp.env
+        # without sensor delays the sensing code is left out of the program (``still``): exact readings
+        # now are what it would read; with them (the IMU's 2 ms on a real stack) it runs, noiseless
+        still = int(env.delay) == 0 and int(env.imu_delay) == 0
         rollout = sim.make_rollout(rp.built, rp.policy, rp.n_samples, rp.ticks,
                                    fields=("t",) + (("slide",) if walls else ()) + tuple(s for _, s, _, _, _ in CHANNELS),
-                                   solver_grad="implicit", still=True)
-        env = sim.Env.quiet()
+                                   solver_grad="implicit", still=still)
         mmap = self.mmap
 
         def residual(z, args):
@@ -64,13 +71,25 @@ class Fitter:
             slide = jp.sum(trace["slide"][-1]) if walls else jp.zeros(())
             return ((meas - simulated(trace)) / sigma * w).ravel(), slide
 
-        def residual_and_jacobian(z, args):
-            J, (r, slide) = jax.jacfwd(lambda zz: (lambda o: (o[0], o))(residual(zz, args)), has_aux=True)(z)
-            return r, J, slide
+        active = tuple(range(len(self.names))) if self.active is None else tuple(self.active)
+        idx = jp.asarray(active, jp.int32)
 
-        self._rj = jax.jit(residual_and_jacobian)
-        self._compiled = None
-        self.compile_s = None
+        def residual_and_jacobian(z, args):
+            # the tangents of the parameters the model map moves only; the other columns are zero
+            def of_active(za):
+                return (lambda o: (o[0], o))(residual(z.at[idx].set(za), args))
+
+            Ja, (r, slide) = jax.jacfwd(of_active, has_aux=True)(z[idx])
+            return r, jp.zeros(r.shape + z.shape, Ja.dtype).at[:, idx].set(Ja), slide
+
+        # one program per batch of traces (vmapped: on a CPU a batch of 8 evaluates in about twice
+        # one's time, the step's small operations amortized), compiled on first use; a large batch is
+        # split over the devices (a CPU's cores, ``devices.expose_cpu_cores``); the tangents of one
+        # trace stay on one device, where they cost little more than its primal alone
+        self._rj = jax.jit(jax.vmap(residual_and_jacobian))
+        self._devices = jax.devices()
+        self._compiled = {}
+        self.compile_s = {}  # batch size -> seconds
 
         def affine(y, lin):
             y0, r0, J0 = lin
@@ -86,35 +105,62 @@ class Fitter:
     def run(self, z0, args, max_steps: int = 30):
         """(z, residual, Jacobian at z, steps, converged, the re-run's tip slide at z in m): at most
         ``max_steps`` LM steps from z0."""
-        z0 = jp.asarray(z0)
-        if self._compiled is None:
+        return self.run_many([z0], [args], max_steps)[0]
+
+    def run_many(self, z0s, args_list, max_steps: int = 30) -> list:
+        """``run`` for several traces of this shape at once, in lockstep: one evaluation of the
+        batched program per LM step of all of them (a trace that has finished rides along)."""
+        n = len(z0s)
+        # a batch of 8 traces a device and more is split over the devices; a smaller one runs on one
+        # (its compile is then the single trace's, about 30 s on a CPU, not the partitioned one's 40 s)
+        nd = len(self._devices) if n >= 8 * len(self._devices) else 1
+        pad = -(-n // nd) * nd  # a whole share per device: the last trace rides along again
+        Z = jp.stack([jp.asarray(z0s[min(i, n - 1)]) for i in range(pad)])
+        A = jax.tree.map(lambda *x: jp.stack(x), *[args_list[min(i, n - 1)] for i in range(pad)])
+        if nd > 1:
+            Z, A = jax.device_put((Z, A), NamedSharding(Mesh(np.asarray(self._devices), ("batch",)),
+                                                        PartitionSpec("batch")))
+        if n not in self._compiled:
             t0 = time.perf_counter()
-            self._compiled = self._rj.lower(z0, args).compile()
-            self.compile_s = time.perf_counter() - t0
-        r_struct, J_struct, _ = self._compiled.out_info
-        lin = (z0, jp.zeros(r_struct.shape, r_struct.dtype), jp.zeros(J_struct.shape, J_struct.dtype))
-        state = self._init(z0, lin, jax.ShapeDtypeStruct(r_struct.shape, r_struct.dtype))
-        y, best, steps = z0, None, 0
-        while steps < max_steps and not bool(state.terminate):
-            ye = state.y_eval
-            r, J, slide = self._compiled(ye, args)
-            accepted = int(state.num_accepted_steps)
-            y, state, _ = self._step(y, state, (ye, r, J))
-            steps += 1
-            if int(state.num_accepted_steps) > accepted:  # the step accepted ye: y is ye now
-                best = (r, J, slide)
-            # the step criterion of MINPACK's LM (optimistix checks it only on an accepted step): at
-            # the noise floor the next proposal moves y by less than the tolerance, float32 rounding
-            # of the loss rejects it, and the rejections would go on to max_steps for nothing
-            dy = np.sqrt(np.mean((np.asarray(state.y_eval) - np.asarray(y)) ** 2))
-            if dy < ATOL + RTOL * np.sqrt(np.mean(np.asarray(y) ** 2)):
-                return self._result(y, best, steps, True)
-        return self._result(y, best, steps, bool(state.terminate))
+            self._compiled[n] = self._rj.lower(Z, A).compile()
+            self.compile_s[n] = time.perf_counter() - t0
+        compiled = self._compiled[n]
+        r_struct, J_struct, _ = (jax.ShapeDtypeStruct(o.shape[1:], o.dtype) for o in compiled.out_info)
+        ys = [jp.asarray(z, Z.dtype) for z in z0s]  # each trace's LM, on the default device
+        lin = (ys[0], jp.zeros(r_struct.shape, r_struct.dtype), jp.zeros(J_struct.shape, J_struct.dtype))
+        states = [self._init(ys[i], lin, r_struct) for i in range(n)]
+        best, steps = [None] * n, [0] * n
+        done = [None] * n  # converged, once finished
+        while not all(d is not None for d in done):
+            ye = jp.stack([states[min(i, n - 1)].y_eval for i in range(pad)])
+            if nd > 1:
+                ye = jax.device_put(ye, Z.sharding)
+            R, Jb, S = (np.asarray(x) for x in compiled(ye, A))
+            for i in range(n):
+                if done[i] is not None:
+                    continue
+                st, ye = states[i], states[i].y_eval
+                accepted = int(st.num_accepted_steps)
+                ys[i], states[i], _ = self._step(ys[i], st, (ye, jp.asarray(R[i]), jp.asarray(Jb[i])))
+                steps[i] += 1
+                if int(states[i].num_accepted_steps) > accepted:  # the step accepted ye: y is ye now
+                    best[i] = (R[i], Jb[i], S[i])
+                # the step criterion of MINPACK's LM (optimistix checks it only on an accepted step):
+                # at the noise floor the next proposal moves y by less than the tolerance, float32
+                # rounding of the loss rejects it, and the rejections would go on to max_steps for nothing
+                y = np.asarray(ys[i])
+                dy = np.sqrt(np.mean((np.asarray(states[i].y_eval) - y) ** 2))
+                if dy < ATOL + RTOL * np.sqrt(np.mean(y ** 2)):
+                    done[i] = True
+                elif bool(states[i].terminate) or steps[i] >= max_steps:
+                    done[i] = bool(states[i].terminate)
+        return [self._result(ys[i], best[i], steps[i], done[i], i if n > 1 else None) for i in range(n)]
 
     @staticmethod
-    def _result(y, best, steps, converged):
+    def _result(y, best, steps, converged, which=None):
         if best is None or not np.all(np.isfinite(best[0])):
-            raise ValueError("the closed loop's re-run is not finite at the start: the trace's task cannot be "
+            of = "" if which is None else f" of trace {which}"
+            raise ValueError(f"the closed loop's re-run{of} is not finite at the start: the trace's task cannot be "
                              "re-run from its record")
         r, J, slide = best
         return np.asarray(y), np.asarray(r), np.asarray(J), steps, converged, float(slide)

@@ -81,7 +81,8 @@ class Identifier:
         self.walls = self.replay.built.idx.tip_pair >= 0
         mmap, base, tans = ModelMap.build(self.params, self.names, self.nominal, self.walls)
         self._map0 = (base, tans)
-        self.fitter = Fitter(self.replay, self.params, self.names, mmap)
+        active = tuple(j for j in range(len(self.names)) if any(np.any(np.asarray(t[j]) != 0) for t in tans))
+        self.fitter = Fitter(self.replay, self.params, self.names, mmap, active or None)
 
     def _args(self, center, mask, meas, sigma, w):
         if center == self.nominal:
@@ -94,34 +95,59 @@ class Identifier:
         return (base, tans, f(self.scale), f(mask), f(meas), f(sigma), f(w))
 
     def identify(self, trace: dict) -> Identification:
+        return self.identify_many([trace])[0]
+
+    def identify_many(self, traces) -> list:
+        """``identify`` of several traces of this task and shape at once: each LM step evaluates
+        them all in one batched program (compiled once per batch size). Each result's ``run_s``
+        is the batch's time over its size, its ``compile_s`` the batch's compile (0 if cached)."""
         t0 = time.perf_counter()
-        compiled_before = self.fitter.compile_s is not None
+        b = len(traces)
+        if b < 1:
+            raise ValueError("identify_many needs at least one trace")
+        compiled_before = b in self.fitter.compile_s
         n = self.replay.n_samples
-        if len(trace["t"]) != n:
-            raise ValueError(f"the trace has {len(trace['t'])} samples, its task's replay {n}")
-        meas = measured(trace)
+        for i, trace in enumerate(traces):
+            if len(trace["t"]) != n:
+                of = "" if b == 1 else f" {i}"
+                raise ValueError(f"the trace{of} has {len(trace['t'])} samples, its task's replay {n}")
+        meas = [measured(trace) for trace in traces]
         w = np.ones((n, 1))
         w[0] = 0.0  # the first sample is the start state, not a measurement of the model
-        sigma = np.concatenate([np.full(k, s) for _, _, k, s, _ in CHANNELS])
+        sigma = [np.concatenate([np.full(k, s) for _, _, k, s, _ in CHANNELS])] * b
         p = len(self.names)
-        mask = np.ones(p)
-        center = dict(self.nominal)
-        steps, converged = [], []
+        mask = [np.ones(p)] * b
+        center = [dict(self.nominal)] * b
+        steps, converged = [[] for _ in range(b)], [[] for _ in range(b)]
         for pss in range(2):
-            args = self._args(center, mask, meas, sigma, w)
-            z, r, J, k, conv, slide = self.fitter.run(jp.zeros(p), args, max_steps=MAX_STEPS[pss])
-            steps.append(int(k))
-            converged.append(conv)
-            theta = np.array([center[q] for q in self.names]) + np.asarray(z, np.float64) * self.scale * mask
-            center = dict(zip(self.names, theta.tolist()))
-            # the physical residual of each channel: its RMS is the next pass's weight
-            phys = (np.asarray(r, np.float64).reshape(n, -1) * sigma)[1:]
-            rms = np.sqrt(np.mean(phys ** 2, axis=0))
-            if pss == 0:
-                free, _ = self._assess(np.asarray(J, np.float64), np.asarray(r, np.float64), mask, n)
-                mask = free.astype(float)
-                sigma = np.maximum(rms, 1e-3 * sigma)
-        compile_s = 0.0 if compiled_before else float(self.fitter.compile_s)
+            args = [self._args(center[i], mask[i], meas[i], sigma[i], w) for i in range(b)]
+            outs = self.fitter.run_many([jp.zeros(p)] * b, args, max_steps=MAX_STEPS[pss])
+            for i, (z, r, J, k, conv, slide) in enumerate(outs):
+                steps[i].append(int(k))
+                converged[i].append(conv)
+                theta = np.array([center[i][q] for q in self.names]) + np.asarray(z, np.float64) * self.scale * mask[i]
+                center[i] = dict(zip(self.names, theta.tolist()))
+                if pss == 0:
+                    # the second pass's model map is built where a model exists: a weak direction (friction
+                    # where the tip sticks) can step past its bound, where the map's difference is one-sided
+                    # to nothing and the map's varying fields would change
+                    center[i] = {q: float(np.clip(v, UNKNOWNS[q].lo, UNKNOWNS[q].hi)) for q, v in center[i].items()}
+                    # the physical residual of each channel: its RMS is the next pass's weight
+                    phys = (np.asarray(r, np.float64).reshape(n, -1) * sigma[i])[1:]
+                    rms = np.sqrt(np.mean(phys ** 2, axis=0))
+                    free, _ = self._assess(np.asarray(J, np.float64), np.asarray(r, np.float64), mask[i], n)
+                    mask[i] = free.astype(float)
+                    sigma[i] = np.maximum(rms, 1e-3 * sigma[i])
+        compile_s = 0.0 if compiled_before else float(self.fitter.compile_s[b])
+        run_s = (time.perf_counter() - t0 - compile_s) / b
+        return [self._result(np.array([center[i][q] for q in self.names]), outs[i], mask[i], sigma[i], meas[i], w,
+                             steps[i], converged[i], traces[i], compile_s, run_s) for i in range(b)]
+
+    def _result(self, theta, out, mask, sigma, meas, w, steps, converged, trace, compile_s, run_s):
+        """The Identification of one trace from its second pass's output."""
+        z, r, J, _, _, slide = out
+        n = self.replay.n_samples
+        phys = (np.asarray(r, np.float64).reshape(n, -1) * sigma)[1:]
         free, info = self._assess(np.asarray(J, np.float64), np.asarray(r, np.float64), mask, n)
         cov, lap, K, idx = info["cov"], info["laplace"], info["bandwidth"], info["free_idx"]
         est, se, lse, ok, why = {}, {}, {}, {}, {}
@@ -142,8 +168,14 @@ class Identifier:
             se[q] = float(s) if good else None
             lse[q] = float(ls) if good else None
             if not info["moves"][j]:
-                why[q] = "the trace does not depend on it (its Jacobian column is zero: " + (
-                    "nothing touches the wall)" if q == "mu" else "it does not act here)")
+                if q != "mu":
+                    cause = "it does not act here"
+                elif not self.walls:
+                    cause = "nothing touches the wall"
+                else:  # the elliptic cone's force at a sticking contact does not depend on mu at all
+                    cause = (f"the re-run's tip sticks, {1e3 * slide:.1f} mm of slide at the estimate, and a sticking "
+                             "contact's force does not depend on friction")
+                why[q] = f"the trace does not depend on it (its Jacobian column is zero: {cause})"
             elif sticks:
                 why[q] = (f"the re-run's tip never slides ({1e3 * slide:.1f} mm at the estimate): a sticking "
                           "contact's force does not depend on friction (MuJoCo's soft cone gives it a weak "
@@ -170,8 +202,7 @@ class Identifier:
             residual_rms=groups, singular_values=[float(x) for x in sv], weak_directions=weak,
             covariance=cov[np.ix_(keep, keep)].tolist(), cov_names=cov_names, bandwidth=int(K), steps=steps,
             converged=converged, rerun_slide_m=slide,
-            fitted=fitted, meas=meas, t=np.asarray(trace["t"]), compile_s=compile_s,
-            run_s=time.perf_counter() - t0 - compile_s)
+            fitted=fitted, meas=meas, t=np.asarray(trace["t"]), compile_s=compile_s, run_s=run_s)
 
     def _assess(self, J, r, mask, n_t):
         """Which parameters the trace moves, and the covariance of those it moves."""

@@ -25,6 +25,22 @@ class Replay:
     d0: object
     n_samples: int
     ticks: int
+    env: object  # sim.Env: exact sensing in still air, with the flight's own latencies (``sensing_of``)
+
+
+def sensing_of(meta: dict):
+    """The re-run's ``sim.Env``: exact sensing in still air (the noise and the wind are what the fit
+    cannot know), with the latencies the flight stack had, which it does know: the IMU's (``meta["env"]``'s
+    ``imu_delay_ms``, else the stack's default, 2 ms, none on the ideal vehicle) and the motion
+    capture's (``delay_ms``). A re-run with a faster IMU than the flight's had biased the rotors' time
+    constant by +0.17 ms (experiments/identify_bias.py, before this)."""
+    from aerobull_jax import axes
+
+    opts = meta.get("env") or {}
+    imu = opts.get("imu_delay_ms")
+    steps = (0 if meta.get("ideal") else None) if imu is None else round(float(imu) / axes.STEP_MS)
+    kw = {} if steps is None else {"imu_delay": int(steps)}
+    return sim.Env.make(0, noise_scale=0.0, delay=round(float(opts.get("delay_ms", 0.0)) / axes.TICK_MS), **kw)
 
 
 def _replay_probe(params: Params, meta: dict) -> Replay:
@@ -34,7 +50,7 @@ def _replay_probe(params: Params, meta: dict) -> Replay:
     cfg = probe.ProbeConfig().replace(**meta["config"])
     ticks, n = sim.sampling(params, cfg.duration(params), meta["sample_hz"])
     return Replay(built, probe.make_policy(built.idx, built.mj_model.nu), probe.policy_params(params, cfg=cfg),
-                  probe.ProbeState.zero(), probe.initial_data(built, cfg, params), n, ticks)
+                  probe.ProbeState.zero(), probe.initial_data(built, cfg, params), n, ticks, sensing_of(meta))
 
 
 def _replay_task1(params: Params, meta: dict) -> Replay:
@@ -47,7 +63,7 @@ def _replay_task1(params: Params, meta: dict) -> Replay:
     ticks, n = sim.sampling(params, meta["duration"], meta["sample_hz"])
     return Replay(built, task1.make_policy(built.idx, built.mj_model.nu),
                   task1.policy_params(params, model_mod.Variant(), gains, cfg), task1.Task1State.zero(),
-                  common.initial_data(built, cfg, params), n, ticks)
+                  common.initial_data(built, cfg, params), n, ticks, sensing_of(meta))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -44,10 +44,10 @@ def run(trace_path: str, out: str = "figures/identify", names=None, loaded=None)
     common.prepare_out(out)
     common.log(f"identifying {', '.join(names)} from {trace_path} ({meta['task']}, {len(trace['t'])} samples); "
                "compiling the closed loop's forward-mode Jacobian (about 1 min on a CPU)...")
-    unmodelled = {k: v for k, v in (meta.get("env") or {}).items() if k in ("delay_ms", "wind_sigma", "wind_x") and v}
+    unmodelled = {k: v for k, v in (meta.get("env") or {}).items() if k in ("wind_sigma", "wind_x") and v}
     if unmodelled:
         common.log("note: the trace was flown with " + ", ".join(f"{k} = {v:g}" for k, v in unmodelled.items())
-                   + "; the re-run has exact sensing in still air, so its estimates absorb them")
+                   + "; the re-run flies in still air (with the flight's sensor delays), so its estimates absorb them")
     if "stack" not in meta:
         common.log("note: the trace's meta names no flight stack (traces before issue 24 flew the seed's single-rate "
                    "stack): it is replayed on the default, the two-rate stack with eq. (5)'s seed law")
