@@ -34,6 +34,9 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 CONDITIONS = ("exact", "log", "loop")
+#: an ablation of the re-run on the exact traces: its IMU without the flight's 2 ms (the drag on the
+#: frame, which the flight had, kept), to show what the IMU's latency alone does to the fit
+ABLATION = "exact, re-run's IMU without delay"
 #: the logged channels that a sensor reads (the thrust is the controller's own command), and the
 #: sensing.SensorNoise standard deviation of each (the attitude's small rotation, about level, as
 #: an error of each of roll, pitch and yaw)
@@ -108,8 +111,12 @@ def main(argv=None) -> int:
         res[c] = idf.identify_many(sets[c])
         fit_s[c] = time.perf_counter() - t1
         print(f"{c}: identified {a.vehicles} in {fit_s[c]:.0f} s", file=sys.stderr, flush=True)
+    t1 = time.perf_counter()
+    res[ABLATION] = identify.Identifier(dict(exact[0][1], env={"imu_delay_ms": 0.0})).identify_many(sets["exact"])
+    fit_s[ABLATION] = time.perf_counter() - t1
+    conditions = CONDITIONS + (ABLATION,)
     table = {}
-    for c in CONDITIONS:
+    for c in conditions:
         table[c] = {}
         for k in names:
             ok = [(r.estimates[k] - t[k], r.std_errors[k]) for r, t in zip(res[c], truths) if r.identifiable[k]]
@@ -122,22 +129,24 @@ def main(argv=None) -> int:
                            "error_sd": float(e.std(ddof=1)) if len(e) > 1 else None,
                            "median_abs_error": float(np.median(np.abs(e))), "median_std_error": float(np.median(s)),
                            "coverage_95": float(np.mean(np.abs(e) <= identify.Z95 * s))}
-    summary = {"vehicles": a.vehicles, "seed": a.seed, "conditions": list(CONDITIONS), "table": table,
+    summary = {"vehicles": a.vehicles, "seed": a.seed, "conditions": list(conditions), "table": table,
                "fly_s": fly_s, "fit_s": fit_s,
                "rows": {c: [{"truth": t, "estimates": r.estimates, "std_errors": r.std_errors}
-                            for r, t in zip(res[c], truths)] for c in CONDITIONS}}
+                            for r, t in zip(res[c], truths)] for c in conditions}}
     val.write_json(a.out, "identify_bias", summary)
     units = {k: identify.UNKNOWNS[k].unit for k in names}
     lines = [f"# Where identify's error comes from: {a.vehicles} vehicles, three kinds of noise", "",
              "The validation's vehicles (seed 2026) on the C engine: **exact** no sensor noise; **log** the "
              "documented noise added to the log only; **loop** the noise in the loop and the log (the "
-             "validation's traces). Each set identified on MJX in one batch. Mean error ± its standard error "
+             "validation's traces). Each set identified on MJX in one batch; the condition \"exact, re-run's IMU "
+             "without delay\" is the exact traces re-run with an IMU that has no delay (the flight's was 2 ms). "
+             "Mean error ± its standard error "
              "over the vehicles; the errors' spread (sd); the median reported standard error; the 95% "
              "interval's coverage.", "",
              "| parameter | condition | mean error | sd of the errors | median reported std error | 95% coverage |",
              "|---|---|---|---|---|---|"]
     for k in names:
-        for c in CONDITIONS:
+        for c in conditions:
             r = table[c][k]
             if r is None:
                 continue
@@ -145,8 +154,8 @@ def main(argv=None) -> int:
             lines.append(f"| {k} | {c} | {r['mean_error']:+.3g} ± {r['mean_error_se']:.2g} {u} | "
                          f"{r['error_sd']:.3g} {u} | {r['median_std_error']:.3g} {u} | "
                          f"{100 * r['coverage_95']:.0f}% (of {r['n']}) |")
-    lines += ["", f"Flights {fly_s:.0f} s; fits " + ", ".join(f"{c} {fit_s[c]:.0f} s" for c in CONDITIONS)
-              + " (the first includes the batch's compile)."]
+    lines += ["", f"Flights {fly_s:.0f} s; fits " + ", ".join(f"{c} {fit_s[c]:.0f} s" for c in conditions)
+              + " (the first and the last include a compile)."]
     val.write_md(a.out, "identify_bias", lines)
     return 0
 

@@ -89,8 +89,7 @@ def main(argv=None) -> int:
                "sample_hz": a.sample_hz, "gains": {"k_alpha": k_alpha, "k_alpha_i": k_alpha_i}, "table": table,
                "task1_compile_s": rows[0]["compile_s"], "task1_fit_s_median": float(np.median(fit_s)),
                "rows": rows}
-    # the probe's fit time as identify_peer.py measured it, alone on the machine (the validation's
-    # own timings include its compile in the first row)
+    # the probe's fit time as identify_peer.py measured it, one trace at a time
     peer_json = os.path.join(a.out, "identify_peer.json")
     if os.path.exists(peer_json):
         with open(peer_json) as f:

@@ -2,7 +2,7 @@
 
 The traces are ``identify_validation.py``'s: vehicles with hidden parameters flying the
 probe on the MuJoCo C engine, sensor noise in the loop and in the log. Both fit the same
-parameters to the same logged channels (position, attitude, plate, tilt), in one process,
+parameters to the logged position, attitude, plate and tilt (ours to the thrust commands too), in one process,
 vehicle by vehicle, alternating:
 
 - **ours**: the closed loop re-run on MJX, forward-mode Jacobians, the Newey-West interval
@@ -11,11 +11,12 @@ vehicle by vehicle, alternating:
   finite-difference Jacobians over C rollouts) and ``mujoco.sysid.calculate_intervals``.
   The peer replays recorded controls open loop (``mujoco.rollout``); it cannot run our
   controller. A hovering vehicle replayed open loop drifts off in a fraction of a second, so
-  its best set-up here is the one its ``SystemTrajectory.split`` is for: short windows
-  (``--window`` ticks, default 0.2 s), each restarted from the logged state (position,
+  its set-up here is the one its ``SystemTrajectory.split`` is for: windows of ``--windows``
+  ticks, each restarted from the logged state (position,
   attitude, their rates, tilt and plate), with the rotors' lag state rebuilt from the
   logged commands through the candidate time constant. The thrust commands are its input,
-  not a fitted channel.
+  not a fitted channel (ours fits them too), held over each tick: the log holds one command a
+  tick, where the two-rate stack's attitude loop changed them every physics step.
 
 The peer is given its best: its window is swept (``--windows``, from 10 ticks up to where
 the open-loop replay drifts off, which its residual shows), and each parameter is compared

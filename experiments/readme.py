@@ -547,11 +547,16 @@ def identify_claims():
     peer_s = t["peer_median_s"]
     out.append(f"- time per vehicle after the compile: ours {t['ours_median_s']:.1f} s one trace at a time, "
                f"{t['ours_batch_per_vehicle_s']:.1f} s in a batch of {d['vehicles']}; the peer "
-               f"{min(peer_s.values()):.1f} to {max(peer_s.values()):.1f} s by window.")
+               f"{min(peer_s.values()):.1f} to {max(peer_s.values()):.1f} s by window. End to end for the "
+               f"{d['vehicles']} vehicles, compile included: ours {t['ours_batch_compile_s'] + t['ours_batch_s']:.0f} s "
+               f"in one batch; the peer {min(t['peer_total_s'].values()):.0f} to "
+               f"{max(t['peer_total_s'].values()):.0f} s by window (it needs no compile).")
     x, y = b["loop"]["com_offset_x"], b["loop"]["com_offset_y"]
     ex, ey = b["exact"]["com_offset_x"], b["exact"]["com_offset_y"]
     lx, ly = b["log"]["com_offset_x"], b["log"]["com_offset_y"]
     tau, tau_loop = b["exact"]["motor_tau"], b["loop"]["motor_tau"]
+    abl = next(c for c in b if c not in ("exact", "log", "loop"))
+    tau_nd = b[abl]["motor_tau"]
     out += ["", "From the three kinds of noise (the table below): under the validation's noise (loop) each CoM "
             f"offset's mean error is {abs(x['mean_error']) / x['mean_error_se']:.1f} and "
             f"{abs(y['mean_error']) / y['mean_error_se']:.1f} of its standard errors from zero; the errors' spread is "
@@ -560,7 +565,11 @@ def identify_claims():
             f"it in the loop. With the flight's IMU delay in the re-run, the rotor lag's error on the exact traces "
             f"is {1e3 * tau['mean_error']:+.3f} ± {1e3 * tau['mean_error_se']:.3f} ms; under the noise in the loop "
             f"it is {1e3 * tau_loop['mean_error']:+.3f} ± {1e3 * tau_loop['mean_error_se']:.3f} ms "
-            f"({tau_loop['mean_error'] / tau_loop['mean_error_se']:.1f} standard errors)."]
+            f"({tau_loop['mean_error'] / tau_loop['mean_error_se']:.1f} standard errors). Re-run with no IMU delay "
+            f"(the rows so named), the exact traces' rotor-lag error is {1e3 * tau_nd['mean_error']:+.3f} ± "
+            f"{1e3 * tau_nd['mean_error_se']:.3f} ms and the masses' spread "
+            f"{g(b[abl]['plate_mass_error']['error_sd'])} and {g(b[abl]['extra_mass']['error_sd'])}, against "
+            f"{g(b['exact']['plate_mass_error']['error_sd'])} and {g(b['exact']['extra_mass']['error_sd'])} with it."]
     return "\n".join(out)
 
 

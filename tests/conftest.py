@@ -11,7 +11,9 @@ import tempfile
 
 # made by this process (the run's first: xdist's workers inherit the variable), and removed at its end
 _OWN_CACHE = "AEROBULL_TEST_JAX_CACHE" not in os.environ
-_CACHE = os.environ.setdefault("AEROBULL_TEST_JAX_CACHE", tempfile.mkdtemp(prefix="aerobull-jax-cache-"))
+if _OWN_CACHE:
+    os.environ["AEROBULL_TEST_JAX_CACHE"] = tempfile.mkdtemp(prefix="aerobull-jax-cache-")
+_CACHE = os.environ["AEROBULL_TEST_JAX_CACHE"]
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
 # for this process and every subprocess a test starts (they inherit the environment)

@@ -1,7 +1,6 @@
-"""identify: probe traces flown on the MuJoCo C engine (float64, sensor noise in the loop and
-the log) are fitted on MJX, two vehicles in one batch (``identify_many``); the CoM offsets come
-back within 2 mm, and friction, which a free flight cannot show, is reported as not
-identifiable rather than given a number."""
+"""identify: a probe trace flown on the MuJoCo C engine (float64, sensor noise in the loop and
+the log) is fitted on MJX; the CoM offsets come back within 2 mm, and friction, which a
+free flight cannot show, is reported as not identifiable rather than given a number."""
 
 import numpy as np
 import pytest
@@ -11,39 +10,20 @@ from aerobull_jax.jobs import probe as probe_job
 from aerobull_jax.tasks import probe
 
 TRUTH = {"com_offset_x": 0.009, "com_offset_y": -0.006, "plate_mass_error": 0.04, "extra_mass": 0.12}
-# a second vehicle, its offsets of the other signs, in the same batch
-TRUTH_B = {"com_offset_x": -0.004, "com_offset_y": 0.011, "plate_mass_error": -0.05, "extra_mass": 0.25}
 
 
 @pytest.fixture(scope="module")
-def fits(params, tmp_path_factory):
+def fit(params, tmp_path_factory):
+    # one vehicle: a second flight and a batch program cost the suite 37 s (the batch path is
+    # identify_many's, with one trace; experiments/identify_peer.py checks a batch of 20 against one
+    # at a time)
     cfg = probe.ProbeConfig()
-    traces, flown = [], []
-    for seed, truth in ((7, TRUTH), (8, TRUTH_B)):
-        run = probe.run(params, model.Variant(**truth), cfg, engine="c", env=sim.Env.make(seed=seed))
-        path = str(tmp_path_factory.mktemp("probe") / "probe_trace.npz")
-        identify.save_trace(path, run.trace, probe_job.meta(cfg, 100.0, False, "c", 1.0, seed))
-        trace, meta = identify.load_trace(path)
-        traces.append(trace)
-        flown.append(run.trace)
+    run = probe.run(params, model.Variant(**TRUTH), cfg, engine="c", env=sim.Env.make(seed=7))
+    path = str(tmp_path_factory.mktemp("probe") / "probe_trace.npz")
+    identify.save_trace(path, run.trace, probe_job.meta(cfg, 100.0, False, "c", 1.0, 7))
+    trace, meta = identify.load_trace(path)
     names = ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass", "mu")
-    return identify.Identifier(meta, names).identify_many(traces), flown
-
-
-@pytest.fixture(scope="module")
-def fit(fits):
-    return fits[0][0], fits[1][0]
-
-
-def test_a_batch_identifies_each_vehicle_as_its_own(fits):
-    (a, b), _ = fits
-    for res, truth, other in ((a, TRUTH, TRUTH_B), (b, TRUTH_B, TRUTH)):
-        for k in ("com_offset_x", "com_offset_y", "plate_mass_error", "extra_mass"):
-            assert res.identifiable[k], res.why[k]
-            # within 4 of its own standard errors, and not the other vehicle's value: no mixing in the batch
-            assert abs(res.estimates[k] - truth[k]) < 4 * res.std_errors[k], (k, res.estimates[k], truth[k])
-            assert abs(res.estimates[k] - other[k]) > 10 * res.std_errors[k], (k, res.estimates[k], other[k])
-    assert a.compile_s == b.compile_s and a.run_s == b.run_s > 0  # one batch: its time split evenly
+    return identify.Identifier(meta, names).identify(trace), run.trace
 
 
 def test_probe_recovers_the_com_offsets_within_2_mm(fit):

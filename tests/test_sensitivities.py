@@ -1,6 +1,6 @@
 """sweep --sensitivities: the forward-mode derivatives of l*, l at 89 deg and the
 over-displacement by mu and the CoM offset along x agree with central finite differences of
-the same closed loop, at 2 points, within 2%.
+the same closed loop, at a point where every derivative is well above its tolerance, within 2%.
 
 This is the smaller size of ``experiments/sensitivity_check.py`` (3 points, the friction
 where the tip sticks included, all three quantities of ``sweeps.SENS_PARAMS``, 14 s; its committed

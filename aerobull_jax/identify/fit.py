@@ -55,9 +55,11 @@ class Fitter:
         # the tip's slide only where there is a wall (it costs the probe's program a tenth of its compile)
         walls = rp.built.idx.tip_pair >= 0
         env = rp.env
-        # without sensor delays the sensing code is left out of the program (``still``): exact readings
-        # now are what it would read; with them (the IMU's 2 ms on a real stack) it runs, noiseless
-        still = int(env.delay) == 0 and int(env.imu_delay) == 0
+        # the sensing and air code is left out of the program (``still``) only where it would change
+        # nothing: no sensor delay (the IMU's 2 ms on a real stack) and no drag on the frame (which the
+        # flight had, in still air too); otherwise it runs, noiseless and windless
+        drag = any(float(getattr(p, f"cd_area_{a}")) != 0.0 for a in "xyz")
+        still = int(env.delay) == 0 and int(env.imu_delay) == 0 and not drag
         rollout = sim.make_rollout(rp.built, rp.policy, rp.n_samples, rp.ticks,
                                    fields=("t",) + (("slide",) if walls else ()) + tuple(s for _, s, _, _, _ in CHANNELS),
                                    solver_grad="implicit", still=still)
@@ -112,7 +114,7 @@ class Fitter:
         batched program per LM step of all of them (a trace that has finished rides along)."""
         n = len(z0s)
         # a batch of 8 traces a device and more is split over the devices; a smaller one runs on one
-        # (its compile is then the single trace's, about 30 s on a CPU, not the partitioned one's 40 s)
+        # (its compile is then the single trace's, not the partitioned program's, which took longer here)
         nd = len(self._devices) if n >= 8 * len(self._devices) else 1
         pad = -(-n // nd) * nd  # a whole share per device: the last trace rides along again
         Z = jp.stack([jp.asarray(z0s[min(i, n - 1)]) for i in range(pad)])

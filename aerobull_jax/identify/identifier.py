@@ -98,7 +98,8 @@ class Identifier:
         return self.identify_many([trace])[0]
 
     def identify_many(self, traces) -> list:
-        """``identify`` of several traces of this task and shape at once: each LM step evaluates
+        """``identify`` of several traces flown as this Identifier's ``meta`` says (the same task, config,
+        stack and sensor delays: only the vehicles differ), at once: each LM step evaluates
         them all in one batched program (compiled once per batch size). Each result's ``run_s``
         is the batch's time over its size, its ``compile_s`` the batch's compile (0 if cached)."""
         t0 = time.perf_counter()
