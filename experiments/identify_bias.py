@@ -44,22 +44,6 @@ LOGGED = {"meas_p": "p", "meas_rpy": "attitude", "meas_alpha": "alpha", "meas_l"
           "meas_omega": "omega"}
 
 
-def fly(truths, seed, noise_scale):
-    """The probe traces (and their meta) of ``truths`` on the C engine, with ``noise_scale`` in the loop."""
-    from aerobull_jax import model, sim
-    from aerobull_jax.jobs import probe as probe_job
-    from aerobull_jax.params import Params
-    from aerobull_jax.tasks import probe
-
-    p, cfg = Params(), probe.ProbeConfig()
-    out = []
-    for i, truth in enumerate(truths):
-        run = probe.run(p, model.Variant(**truth), cfg, engine="c", env=sim.Env.make(seed=seed + i,
-                                                                                      noise_scale=noise_scale))
-        out.append((run.trace, probe_job.meta(cfg, 100.0, False, "c", noise_scale, seed + i)))
-    return out
-
-
 def with_log_noise(trace: dict, seed: int) -> dict:
     """``trace`` with the documented sensor noise added to what its sensors logged."""
     from aerobull_jax import sensing
@@ -93,12 +77,12 @@ def main(argv=None) -> int:
 
     truths = val.draw(a.vehicles, a.seed)
     t0 = time.perf_counter()
-    exact = fly(truths, a.seed, 0.0)
+    exact = [val.fly(t, a.seed + i, 0.0) for i, t in enumerate(truths)]
     paths = [os.path.join(a.traces, f"vehicle_{i:02d}.npz") for i in range(a.vehicles)]
     if all(os.path.exists(q) for q in paths):
         loop = [identify.load_trace(q) for q in paths]
     else:
-        loop = fly(truths, a.seed, 1.0)
+        loop = [val.fly(t, a.seed + i) for i, t in enumerate(truths)]
     sets = {"exact": [t for t, _ in exact],
             "log": [with_log_noise(t, a.seed + 1000 + i) for i, (t, _) in enumerate(exact)],
             "loop": [t for t, _ in loop]}

@@ -37,6 +37,20 @@ def draw(n: int, seed: int) -> list[dict]:
     return [{k: float(cols[k][i]) for k in TRUTH_RANGES} for i in range(n)]
 
 
+def fly(truth: dict, seed: int, noise_scale: float = 1.0) -> tuple:
+    """(trace, meta) of the probe flown on the C engine by the vehicle ``truth``, with ``noise_scale``
+    times the documented sensor noise in the loop and in the log (its seed ``seed``)."""
+    from aerobull_jax import model, sim
+    from aerobull_jax.jobs import probe as probe_job
+    from aerobull_jax.params import Params
+    from aerobull_jax.tasks import probe
+
+    cfg = probe.ProbeConfig()
+    run = probe.run(Params(), model.Variant(**truth), cfg, engine="c",
+                    env=sim.Env.make(seed=seed, noise_scale=noise_scale))
+    return run.trace, probe_job.meta(cfg, 100.0, False, "c", noise_scale, seed)
+
+
 def stats(rows, k) -> dict:
     """The table entry of parameter ``k`` over fitted ``rows`` (truth, estimates, std errors,
     identifiable; Gauss-Newton std errors if the rows have them): on how many it was
@@ -78,23 +92,17 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
     a = ap.parse_args(argv)
 
-    from aerobull_jax import identify, model, sim
-    from aerobull_jax.jobs import probe as probe_job
-    from aerobull_jax.params import Params
-    from aerobull_jax.tasks import probe
+    from aerobull_jax import identify
 
     os.makedirs(a.traces, exist_ok=True)
     os.makedirs(a.out, exist_ok=True)
-    p = Params()
-    cfg = probe.ProbeConfig()
     truths = draw(a.vehicles, a.seed)
     # 1. traces on the C engine, noise in the loop and in the log
     paths = []
     t0 = time.perf_counter()
     for i, truth in enumerate(truths):
         path = os.path.join(a.traces, f"vehicle_{i:02d}.npz")
-        run = probe.run(p, model.Variant(**truth), cfg, engine="c", env=sim.Env.make(seed=a.seed + i))
-        identify.save_trace(path, run.trace, probe_job.meta(cfg, 100.0, False, "c", 1.0, a.seed + i))
+        identify.save_trace(path, *fly(truth, a.seed + i))
         paths.append(path)
         print(f"trace {i + 1}/{a.vehicles} ({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
     gen_s = time.perf_counter() - t0
