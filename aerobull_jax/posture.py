@@ -153,6 +153,27 @@ def postures(p: Params, push, model: energy.PowerModel = energy.PowerModel()) ->
             "l_0": at(p, push, home, jp.zeros(()), model)}
 
 
+def path(p: Params, push: float, points: int, mu_max: float = 1.0,
+         model: energy.PowerModel = energy.PowerModel()) -> dict:
+    """The friction probe's path (``control.friction_probe``): the optimum for each friction capacity
+    s (N, the cone's share ``margin mu push`` that the optimum may load) from 0 up to where the
+    stroke or the thrust stops the load growing (at most ``mu_max push``), ``points`` of them: {"s",
+    "f" (the load), "l" (the plate), "alpha"} (NumPy, N, N, m, rad). Only the capacity matters, so
+    one table serves every mu and margin."""
+    import numpy as np
+
+    fine = np.linspace(0.0, mu_max * push, 4 * points + 1)
+    grid = jax.jit(jax.vmap(lambda s: optimal(p, push, s / push, 1.0, model)))
+    best = jax.tree.map(np.asarray, grid(jp.asarray(fine[1:], dtype=float)))
+    # the path ends where the load stops following the capacity (the stroke's or a thrust limit)
+    follows = best.feasible & (best.f >= fine[1:] - 1e-3 * push)
+    k = len(follows) if follows.all() else int(np.argmin(follows))  # the first capacity that it does not follow
+    s_end = float(fine[max(k, 1)])  # fine[k] is fine[1:][k - 1], the last that it follows
+    s = np.linspace(0.0, s_end, points)
+    at_s = jax.tree.map(np.asarray, grid(jp.asarray(np.maximum(s, 1e-6), dtype=float)))
+    return {"s": s, "f": np.minimum(at_s.f, s), "l": np.maximum(at_s.l, 0.0), "alpha": at_s.alpha}
+
+
 #: N, the pushes of ``table``; and its wall frictions
 PUSHES = (5.0, 10.0, 15.0)
 MUS = tuple(round(0.1 + 0.05 * i, 2) for i in range(19))  # 0.1 .. 1.0

@@ -72,7 +72,7 @@ def test_friction_overestimated_twice_the_slip_watch_takes_the_lean_back():
 
 
 @pytest.mark.parametrize("kw, words", [
-    (dict(mu_assumed=None), "needs --mu-assumed"),
+    (dict(mu_assumed=-0.1), "mu-assumed"),
     (dict(mu_assumed=0.0), "--mu-assumed must be > 0"),
     (dict(margin=1.5), "--margin must be in (0, 1]"),
     (dict(sensor_noise=2.0), "set for sensor noise up to"),

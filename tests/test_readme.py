@@ -26,9 +26,16 @@ def test_every_measured_block_is_rendered_from_the_committed_outputs():
     text = _text()
     names = [m.group(2) for m in readme.BLOCK.finditer(text)]
     assert set(names) == set(readme.BLOCKS), set(readme.BLOCKS) ^ set(names)
+    # each once: a section pasted twice keeps its blocks fresh and its prose stale (it happened)
+    assert len(names) == len(set(names)), sorted(n for n in set(names) if names.count(n) > 1)
     for m in readme.BLOCK.finditer(text):
         want = readme.BLOCKS[m.group(2)]().rstrip() + "\n"
         assert m.group(3) == want, f"README block {m.group(2)!r} is stale: run python experiments/readme.py"
+
+
+def test_no_section_heading_twice():
+    heads = re.findall(r"^#{2,4} .+$", _text(), re.M)
+    assert len(heads) == len(set(heads)), sorted(h for h in set(heads) if heads.count(h) > 1)
 
 
 def test_the_reproduce_table_is_report_md():

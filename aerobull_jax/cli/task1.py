@@ -19,9 +19,12 @@ def add(sub):
     p.add_argument("--posture", choices=("seed", "energy"), default="seed",
                    help="seed (default): eq. (5) moves the plate to alpha = 90 deg; energy: the plate held at the "
                         "posture of least rotor power for the push, leaning on the wall's friction, with a slip watch "
-                        "(writes energy_posture.png; needs --mu-assumed)")
+                        "(writes energy_posture.png). The vehicle measures mu itself first, with a probing ramp, "
+                        "unless --mu-assumed is given")
     p.add_argument("--mu-assumed", type=finite_float, default=None, metavar="MU",
-                   help="with --posture energy: the friction the posture trusts (the on-board probe is not built yet)")
+                   help="with --posture energy: skip the friction probe and trust this mu (implies --no-probe)")
+    p.add_argument("--no-probe", action="store_true",
+                   help="with --posture energy and --mu-assumed: no friction probe (the assumed mu is flown as it is)")
     p.add_argument("--margin", type=finite_float, default=0.8,
                    help="with --posture energy: the share of mu N the lean may load (default 0.8)")
     p.add_argument("--duration", type=finite_float, default=None,
@@ -53,7 +56,7 @@ def main(args) -> int:
     if args.posture == "energy":
         return _energy(args, params)
     args.out = "figures/task1" if args.out is None else args.out
-    if args.mu_assumed is not None or args.margin != 0.8:
+    if args.mu_assumed is not None or args.margin != 0.8 or args.no_probe:
         checked(_seed_only, args)
     out = claim_out(args, "task1")
     with common.ProgressBar("simulating") as bar:
@@ -79,7 +82,7 @@ def main(args) -> int:
 
 
 def _seed_only(args):
-    raise ValueError("--mu-assumed and --margin are the energy posture's: give them with --posture energy")
+    raise ValueError("--mu-assumed, --no-probe and --margin are the energy posture's: give them with --posture energy")
 
 
 def _energy(args, params) -> int:
@@ -88,18 +91,27 @@ def _energy(args, params) -> int:
 
     opts = env_opts(args)
     checked(job.check, params, args.mu, args.push_force, args.mu_assumed, args.margin, opts.get("sensor_noise", 1.0))
+    if args.no_probe and args.mu_assumed is None:
+        checked(_no_probe_needs_mu, args)
     if (args.engine != "mjx" or args.duration is not None or args.video or args.k_alpha != 0.05
             or args.k_alpha_i != 0.085):
         checked(_energy_options, args)
     args.out = "figures/energy_posture" if args.out is None else args.out
-    opt = checked(job.plan, params.ideal() if args.ideal else params, args.push_force, args.mu_assumed, args.margin)
+    opt = (None if args.mu_assumed is None else
+           checked(job.plan, params.ideal() if args.ideal else params, args.push_force, args.mu_assumed, args.margin))
     out = claim_out(args, "task1_energy")
     with common.ProgressBar("simulating") as bar:
         s = job.run(out, params, args.mu, args.push_force, args.mu_assumed, args.margin, sample_hz=args.sample_hz,
                     ideal=args.ideal, env_opts=opts, progress=bar, opt=opt)
     o = s["optimum"]
+    if s["mu_assumed"] is None:
+        est = ("the probe did not finish" if s["mu_estimate"] is None else
+               f"mu measured {'>= ' if s['mu_censored'] else ''}{s['mu_estimate']:.3f} +- {s['mu_sd']:.3f} (sd), "
+               f"lower bound {s['mu_lower']:.3f}")
+    else:
+        est = f"mu assumed {s['mu_assumed']:g}"
     print(f"posture: l = {o['l_m']:.4f} m, alpha {o['alpha_deg']:.1f} deg, lean {o['friction_load_N']:.2f} N "
-          f"(mu assumed {s['mu_assumed']:g}, margin {s['margin']:g}; the wall's mu {s['mu']:g})")
+          f"({est}, margin {s['margin']:g}; the wall's mu {s['mu']:g})")
     ok = s["lean_started"] and not s["lean_unloaded"] and s.get("fail_cause", "none") == "none"
     print(f"power {s['power_W']:.0f} W (statics optimum {o['power_W']:.0f} W, {100 * s['power_vs_optimum']:+.1f}%); "
           f"plate at home {s['power_l0_W']:.0f} W" + (f": saves {s['saving_vs_l0_W']:.0f} W" if ok else ""))
@@ -109,6 +121,10 @@ def _energy(args, params) -> int:
           + (f"; failed: {s['fail_cause']}" if s.get("fail_cause", "none") != "none" else ""))
     print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
     return 0
+
+
+def _no_probe_needs_mu(args):
+    raise ValueError("--no-probe needs --mu-assumed MU: without the probe the posture must be told the friction")
 
 
 def _energy_options(args):

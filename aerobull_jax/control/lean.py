@@ -11,7 +11,10 @@ position estimate (motion capture, ``meas.p``) and the attitude (``meas.R``) thr
 frame's geometry (the tip at ``(x_tip, 0, h_r)`` in the body frame), low-passed (``tau``) since
 the position estimate is noisy. Once the filtered tip has moved more than ``slide_max`` along
 the wall from where it was when the lean began, the lean is dropped at once and for good (a
-latch): a tip that has started to slide is not asked again.
+latch): a tip that has started to slide is not asked again. With the friction probe
+(``control.friction_probe``) the lean follows the probe's path, and the watch re-anchors on the
+measured tip for ``friction_probe.T_SETTLE_S`` after the probe ends: the probe's slip is its
+measurement, and the watch is for the posture's own.
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ import dataclasses
 import jax
 import jax.numpy as jp
 
+from aerobull_jax.control import friction_probe
+from aerobull_jax.control.friction_probe import ProbeState
 from aerobull_jax.control.types import Measurement
 from aerobull_jax.params import Params
 
@@ -37,11 +42,13 @@ class LeanState:
     primed: jax.Array  # () bool, the filter has its first reading
     started: jax.Array  # () bool, the lean has begun
     unloaded: jax.Array  # () bool, the slip watch took it back (latched)
+    probe: ProbeState  # the friction probe's (control.friction_probe; idle unless Task1Config.probe_rate > 0)
 
     @staticmethod
     def zero():
         no = jp.zeros((), bool)
-        return LeanState(tip=jp.zeros(2), tip0=jp.zeros(2), level=jp.zeros(()), primed=no, started=no, unloaded=no)
+        return LeanState(tip=jp.zeros(2), tip0=jp.zeros(2), level=jp.zeros(()), primed=no, started=no, unloaded=no,
+                         probe=ProbeState.zero())
 
 
 def tip_on_wall(p: Params, meas: Measurement):
@@ -72,8 +79,8 @@ def lean(p: Params, meas: Measurement, st: LeanState, t, f, ready, active, ramp_
     step = p.control_dt / jp.maximum(ramp_s, 1e-3)
     level = jp.clip(jp.where(up, st.level + step, st.level - 4.0 * step), 0.0, 1.0)
     force = jp.where(f > 0, f * level, 0.0)
-    return force, LeanState(tip=tip, tip0=tip0, level=level, primed=jp.ones((), bool), started=started,
-                            unloaded=unloaded)
+    return force, dataclasses.replace(st, tip=tip, tip0=tip0, level=level, primed=jp.ones((), bool), started=started,
+                                      unloaded=unloaded)
 
 
 def lean_moment(p: Params, R, d, f):
@@ -86,11 +93,24 @@ def lean_moment(p: Params, R, d, f):
     return -jp.cross(r, R.T @ jp.array([0.0, 0.0, 1.0]) * f)
 
 
-def posture_lean(p: Params, cfg, meas: Measurement, st: LeanState, t, active):
+def posture_lean(p: Params, cfg, meas: Measurement, st: LeanState, t, active, r, K_o, free_flight):
     """Task 1's energy posture (``Task1Config``: ``l_fixed``, ``lean_f``, ``lean_ramp``,
-    ``lean_slide_max``, ``lean_tau``): (lean force N, new LeanState, plate target m). The lean
-    begins once the plate is within ``READY_M`` of ``l_fixed`` and acts while ``active``. A tip that
-    slid is not asked again, nor to hold a CoM that needs friction: the plate then goes home."""
-    ready = active & (cfg.l_fixed >= 0) & (jp.abs(meas.l - cfg.l_fixed) < READY_M)
-    f, st = lean(p, meas, st, t, cfg.lean_f, ready, active, cfg.lean_ramp, cfg.lean_slide_max, cfg.lean_tau)
-    return f, st, jp.where(st.unloaded, 0.0, cfg.l_fixed)
+    ``lean_slide_max``, ``lean_tau``; with ``probe_rate`` > 0 the friction probe's path and estimate
+    instead of ``l_fixed`` and ``lean_f``): (lean force N, new LeanState, plate target m). The lean
+    begins once the plate is within ``READY_M`` of its target and acts while ``active``. A tip that
+    slid is not asked again, nor to hold a CoM that needs friction: the plate then goes home.
+    ``r``, ``K_o``, ``free_flight``: the observer's external force (N), its bandwidth (1/s), and
+    whether nothing touches yet, for the probe (``friction_probe.step``)."""
+    probing = cfg.probe_rate > 0
+    s, probe = friction_probe.step(p, cfg, K_o, r, meas, st.probe, free_flight, active & probing)
+    f_path, l_path = friction_probe.path_at(cfg, s)
+    f_target = jp.where(probing, f_path, cfg.lean_f)
+    l_target = jp.where(probing, l_path, cfg.l_fixed)
+    ready = active & (l_target >= 0) & (jp.abs(meas.l - l_target) < READY_M)
+    # the slip watch measures the posture's own slide from where the probe left the tip (the probe's
+    # slip is its measurement, reported in its estimate)
+    settling = (probe.stage == friction_probe.DONE) & (probe.t_done <= friction_probe.T_SETTLE_S)
+    st = dataclasses.replace(st, tip0=jp.where(settling, st.tip, st.tip0))
+    f, st = lean(p, meas, st, t, f_target, ready, active, cfg.lean_ramp, cfg.lean_slide_max, cfg.lean_tau)
+    st = dataclasses.replace(st, probe=dataclasses.replace(probe, asked=f))
+    return f, st, jp.where(st.unloaded, 0.0, l_target)

@@ -8,10 +8,13 @@ slip watch on the measured tip takes the lean back (and the plate home) once the
 same vehicle, noise and push is flown again with the plate at home and no lean (``power_l0_W``).
 
 Power is the rotors' electrical power (``energy.rotor_power`` of each rotor's actual thrust, the
-engine's actuator force after its lag), averaged over the last ``WINDOW_S`` of the push. The friction is assumed (``--mu-assumed``): the on-board probe that would
-measure it is not built yet, so ``mu_estimate`` is that assumption. ``travel_mm`` is the tip's
-real travel along the wall (the engine's, creep included); ``slide_mm`` Task 1's slide at the
-Coulomb limit.
+engine's actuator force after its lag), averaged over the last ``WINDOW_S`` of the push.
+
+The friction is measured on board (``control.friction_probe``: the vehicle walks the optimum's
+path until its tip slips, and flies the optimum at the margin of the estimate's lower bound), or
+assumed (``--mu-assumed``, no probe: the plan is made before the flight). ``travel_mm`` is the tip's
+real travel along the wall since it was loaded (the engine's, creep and the probe's slip included);
+``slide_mm`` Task 1's slide at the Coulomb limit.
 """
 
 from __future__ import annotations
@@ -32,15 +35,21 @@ WINDOW_S = 4.0
 MAX_NOISE = 1.0
 
 
+#: N/s, the probe's friction ramp along the optimum's path (its plate then moves at up to 0.036 m/s of
+#: the lead screw's 0.04)
+PROBE_RATE = 0.85
+#: s, the push after the probe: the plate's move to the posture, the settle, and the power window
+T_AFTER_PROBE_S = 8.0
+
+
 def check(params: Params, mu: float, push: float, mu_assumed, margin: float, sensor_noise: float = 1.0):
+    """``mu_assumed`` None: the probe measures mu."""
     checks.mu(mu)
     checks.push_force(push, params)
-    if mu_assumed is None:
-        raise ValueError("--posture energy needs --mu-assumed MU (the friction the posture trusts; the on-board "
-                         "probe that would measure it is not built yet)")
-    checks.mu(mu_assumed, "--mu-assumed")
-    if not mu_assumed > 0:
-        raise ValueError("--mu-assumed must be > 0: without friction the posture is the plate at home")
+    if mu_assumed is not None:
+        checks.mu(mu_assumed, "--mu-assumed")
+        if not mu_assumed > 0:
+            raise ValueError("--mu-assumed must be > 0: without friction the posture is the plate at home")
     if not 0.0 < margin <= 1.0:
         raise ValueError(f"--margin must be in (0, 1] (the share of mu N the lean may load), got {margin:g}")
     if sensor_noise > MAX_NOISE:
@@ -67,11 +76,31 @@ def _power(trace, act_rotor, t0, t1) -> float:
     return float(np.mean(np.asarray(energy.rotor_power(energy.PowerModel(), thrust)).sum(axis=1)[w]))
 
 
-def run(out: str, params: Params, mu: float, push: float, mu_assumed: float, margin: float = 0.8,
+def configs(params: Params, push: float, mu_assumed, margin: float, opt=None) -> dict:
+    """{"energy", "l0"}: the Task1Configs of the energy posture (the probe's where ``mu_assumed`` is
+    None, else the plan ``opt`` flown as it is) and of the plate at home, for one batch."""
+    from aerobull_jax import posture
+    from aerobull_jax.control import friction_probe
+    from aerobull_jax.tasks import task1
+
+    if mu_assumed is None:
+        path = posture.path(params, push, friction_probe.PATH_POINTS)
+        # the probe's longest ramp, then the posture's own push
+        t_sd = max(float(path["s"][-1] / PROBE_RATE + T_AFTER_PROBE_S), task1.T_SD_S)
+        energy = task1.Task1Config().replace(f_push=push, probe_rate=PROBE_RATE, probe_s=path["s"], probe_f=path["f"],
+                                             probe_l=path["l"], margin=margin, lean_ramp=0.5, t_sd=t_sd)
+        return {"energy": energy, "l0": task1.Task1Config().replace(f_push=push, l_fixed=0.0, t_sd=t_sd)}
+    l_opt = max(float(opt.l), 0.0)  # at the l >= 0 bound float32 may leave -1e-7, which would mean eq. (5)
+    return {"energy": task1.Task1Config().replace(f_push=push, l_fixed=l_opt, lean_f=float(opt.f)),
+            "l0": task1.Task1Config().replace(f_push=push, l_fixed=0.0)}
+
+
+def run(out: str, params: Params, mu: float, push: float, mu_assumed, margin: float = 0.8,
         engine: str = "mjx", sample_hz: float = 50.0, ideal: bool = False, env_opts: dict | None = None,
         progress=None, opt=None) -> dict:
     """Fly the energy posture and the plate-at-home posture; write task1_trace.npz (the energy
-    posture's), energy_posture.png and summary.json. Returns the summary."""
+    posture's), energy_posture.png and summary.json. Returns the summary. ``mu_assumed`` None: the
+    probe measures mu in flight, and the optimum is the one it flew."""
     from aerobull_jax import identify, model, plots, posture
     from aerobull_jax.jobs import task1 as task1_job
     from aerobull_jax.tasks import common as tcommon
@@ -80,16 +109,20 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed: float, mar
     env_opts = dict(env_opts or {})
     check(params, mu, push, mu_assumed, margin, env_opts.get("sensor_noise", 1.0))
     params = params.ideal() if ideal else params
-    opt = plan(params, push, mu_assumed, margin) if opt is None else opt
+    probing = mu_assumed is None
+    if not probing:
+        opt = plan(params, push, mu_assumed, margin) if opt is None else opt
     common.prepare_out(out)
     ref = posture.postures(params, push)
-    l_opt = max(float(opt.l), 0.0)  # at the l >= 0 bound float32 may leave -1e-7, which would mean eq. (5)
-    cfgs = {"energy": task1.Task1Config().replace(f_push=push, l_fixed=l_opt, lean_f=float(opt.f)),
-            "l0": task1.Task1Config().replace(f_push=push, l_fixed=0.0)}
+    cfgs = configs(params, push, mu_assumed, margin, opt)
     variant = model.Variant(mu=mu)
     gains = task1.Gains().with_gate(load_cell=ideal)
-    common.log(f"energy posture for {push:g} N at assumed mu {mu_assumed:g} (margin {margin:g}): l = "
-               f"{float(opt.l):.4f} m, friction load {float(opt.f):.2f} N; the wall's mu is {mu:g}")
+    if probing:
+        common.log(f"energy posture for {push:g} N, mu measured by the probe (margin {margin:g}); the wall's mu is "
+                   f"{mu:g}")
+    else:
+        common.log(f"energy posture for {push:g} N at assumed mu {mu_assumed:g} (margin {margin:g}): l = "
+                   f"{float(opt.l):.4f} m, friction load {float(opt.f):.2f} N; the wall's mu is {mu:g}")
     # both postures in one vmapped rollout, on the lean's program (at home its lean is 0)
     built = model.build(params, variant)
     env = checks.make_env(ideal=ideal, **env_opts)
@@ -107,10 +140,19 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed: float, mar
     m = runs["energy"].metrics
     lean = runs["energy"].final.lean  # the policy's own record (control.lean.LeanState)
     started, unloaded = bool(lean.started), bool(lean.unloaded)
-    s = {"posture": "energy", "push_N": push, "mu": mu, "mu_assumed": mu_assumed, "mu_estimate": mu_assumed,
-         "mu_source": "assumed (--mu-assumed; no probe)", "margin": margin,
+    if probing:
+        est = probe_record(lean.probe, float(cfgs["energy"].duration))
+        # the optimum the vehicle flew: at the margin of its estimate's lower bound
+        opt = posture.optimal(params, push, max(est["mu_lower"], 1e-6), margin)
+    else:
+        est = {"mu_estimate": mu_assumed, "mu_source": "assumed (--mu-assumed; no probe)"}
+    true_opt = posture.optimal(params, push, mu, margin)
+    s = {"posture": "energy", "push_N": push, "mu": mu, "mu_assumed": mu_assumed, **est, "margin": margin,
          "optimum": {"l_m": float(opt.l), "alpha_deg": float(np.degrees(opt.alpha)), "friction_load_N": float(opt.f),
                      "power_W": float(opt.power), "feasible": bool(opt.feasible)},
+         # sanity: the optimum at the wall's true mu, which a vehicle that knew it would fly
+         "optimum_true_mu": {"l_m": float(true_opt.l), "friction_load_N": float(true_opt.f),
+                             "power_W": float(true_opt.power), "feasible": bool(true_opt.feasible)},
          "power_W": _power(tr, act_rotor, *window), "power_l0_W": _power(runs["l0"].trace, act_rotor, *window),
          "power_l0_statics_W": float(ref["l_0"].power), "power_alpha90_statics_W": float(ref["alpha_90"].power),
          "power_window_s": list(window), "travel_mm": m["travel_mm"], "slide_mm": m["slide_mm"],
@@ -133,3 +175,19 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed: float, mar
     s = common.jsonable(s)
     common.write_summary(out, s)
     return s
+
+
+def probe_record(probe, t_run: float) -> dict:
+    """The summary's record of the friction probe's state at the end of a run of ``t_run`` s
+    (``friction_probe.ProbeState``)."""
+    from aerobull_jax.control import friction_probe
+
+    if int(probe.stage) != friction_probe.DONE:
+        return {"mu_estimate": None, "mu_sd": None, "mu_lower": 0.0, "mu_censored": None, "probe_end_s": None,
+                "mu_source": "probe (control.friction_probe): it never finished, so the posture loaded nothing"}
+    censored = bool(probe.censored)
+    return {"mu_estimate": float(probe.mu_hat), "mu_sd": float(probe.mu_sd), "mu_lower": float(probe.lower()),
+            "mu_censored": censored, "probe_end_s": float(t_run - float(probe.t_done)),
+            "mu_source": ("probe (control.friction_probe): no slip by the path's end, so mu_estimate is a lower bound"
+                          if censored else "probe (control.friction_probe): the friction the observer saw where the "
+                          "tip began to slip, over the normal force")}

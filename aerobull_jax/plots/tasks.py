@@ -120,10 +120,20 @@ def energy_posture(out_dir, traces, act_rotor, s):
     a.grid(alpha=0.3)
     a.legend(fontsize=7)
     b.axhline(s["optimum"]["friction_load_N"], color="tab:green", ls=":", label="lean asked")
+    b.axhline(s["mu"] * s["push_N"], color="tab:red", ls="--", lw=0.8, label="the wall's mu x push")
+    if s.get("probe_end_s") is not None:
+        for x in (a, b):
+            x.axvline(s["probe_end_s"], color="tab:purple", lw=0.8, label="probe ends" if x is b else None)
     b.set_xlabel("t [s]")
     b.set_ylabel("tip friction along +z [N]")
     b.grid(alpha=0.3)
     b.legend(fontsize=7)
-    a.set_title(f"{s['push_N']:g} N push, wall mu {s['mu']:g}, assumed {s['mu_assumed']:g}: "
-                f"{s['power_W']:.0f} W against {s['power_l0_W']:.0f} W at l = 0")
+    if s["mu_assumed"] is not None:
+        known = f"assumed {s['mu_assumed']:g}"
+    elif s.get("mu_estimate") is None:
+        known = "the probe did not finish"
+    else:
+        known = f"probed {s['mu_estimate']:.3f} (lower {s['mu_lower']:.3f})"
+    a.set_title(f"{s['push_N']:g} N push, wall mu {s['mu']:g}, {known}: "
+                f"{s['power_W']:.0f} W against {s['power_l0_W']:.0f} W at l = 0", fontsize=9)
     return _save(fig, os.path.join(out_dir, "energy_posture.png"))

@@ -23,6 +23,7 @@ from aerobull_jax import model as model_mod
 from aerobull_jax import sim
 from aerobull_jax.control.arm import arm_control
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_gate
+from aerobull_jax.control.friction_probe import PATH_POINTS
 from aerobull_jax.control.lean import LeanState, posture_lean
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
@@ -71,6 +72,13 @@ class Task1Config:
     lean_ramp: jax.Array = _f(2.0)  # s
     lean_slide_max: jax.Array = _f(0.0025)  # m
     lean_tau: jax.Array = _f(0.3)  # s, the slip watch's low-pass on the measured tip
+    # the friction probe (control.friction_probe) before the lean: probe_rate <= 0: none (lean_f and
+    # l_fixed are flown as given); the path's table (posture.path) and the margin on mu's lower bound
+    probe_rate: jax.Array = _f(0.0)  # N/s
+    probe_s: jax.Array = _f(np.linspace(0.0, 1.0, PATH_POINTS))  # N, friction capacities (increasing)
+    probe_f: jax.Array = _f(np.zeros(PATH_POINTS))  # N, the optimum's friction load at each
+    probe_l: jax.Array = _f(np.zeros(PATH_POINTS))  # m, its plate position
+    margin: jax.Array = _f(0.8)  # -, the share of mu's lower bound the posture loads
 
     def replace(self, **kw) -> "Task1Config":
         return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
@@ -115,7 +123,8 @@ def reference(cfg: Task1Config, gains: Gains, p: Params, t, meas: Measurement, s
     sd = phase == SELF_DISPLACE
     # static: the energy posture's lean only where the state carries one (Task1State.zero(lean=True))
     f_lean, lean_st, l_fixed = ((None, None, cfg.l_fixed) if st.lean is None
-                                else posture_lean(p, cfg, meas, st.lean, t, sd))
+                                else posture_lean(p, cfg, meas, st.lean, t, sd, st.cascade.obs.r,
+                                                  gains.observer.K_o, phase == APPROACH))
     ref = Reference(p=p_ref, v=v_ref, yaw=cfg.yaw, sd_enable=sd,
                     plate_home=phase == RETURN, l_fixed=l_fixed, T_back_max=jp.asarray(NO_CAP),
                     l_limit=jp.where(cfg.l_limit >= 0, cfg.l_limit, NO_CAP), lean=f_lean)

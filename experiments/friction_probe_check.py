@@ -1,0 +1,124 @@
+"""The friction probe in closed loop (``control.friction_probe``, issue 25 part 3): does the vehicle
+measure the wall's mu, and what does measuring it cost in slide?
+
+``aerobull task1 --posture energy`` with the probe (``jobs.energy_posture.configs``), 10 N push, margin
+0.8, the realistic vehicle with its sensor noise, on walls of mu 0.2, 0.35, 0.5, 0.65 and 0.8, each
+with ``--seeds`` noise seeds, all in one batch on MJX. Per flight: the estimate, its sd and lower
+bound against the wall's mu; the tip's real travel along the wall (the engine's, creep included)
+when the probe ended and at the end of the push, so that the probe's slip and the creep of the hold
+that follows are apart; the power against the statics optimum at the wall's true mu. Writes
+``experiments/results/friction_probe_check.{md,json}``. (2-core CPU: about 2 minutes.)
+
+    python experiments/friction_probe_check.py [--seeds 4]
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+MUS = (0.2, 0.35, 0.5, 0.65, 0.8)
+PUSH, MARGIN = 10.0, 0.8
+
+
+def main(seeds: int = 4, impratio=None):
+    import jax
+
+    from aerobull_jax import model, posture
+    from aerobull_jax.jobs import checks, energy_posture
+    from aerobull_jax.params import Params
+    from aerobull_jax.tasks import common as tcommon
+    from aerobull_jax.tasks import task1
+
+    p = Params()
+    cfg = energy_posture.configs(p, PUSH, None, MARGIN)["energy"]
+    gains = task1.Gains().with_gate(load_cell=False)
+    cases, rows = [], []
+    for mu in MUS:
+        v = model.Variant(mu=mu)
+        b = model.build(p, v, impratio=impratio)
+        for seed in range(seeds):
+            cases.append(tcommon.Case(b, task1.policy_params(p, v, gains, cfg), task1.initial_data(b, cfg, p),
+                                      checks.make_env(seed=seed), cfg.duration))
+            rows.append({"mu": mu, "seed": seed})
+    t0 = time.perf_counter()
+    traces, compile_s, run_s, finals = tcommon.run_cases(cases, p, task1.make_policy(b.idx, b.mj_model.nu),
+                                                         task1.Task1State.zero(lean=True), 50.0, finals=True)
+    for r, tr, fin in zip(rows, traces, finals):
+        tr = jax.tree.map(np.asarray, tr)
+        m = task1.metrics(tr, p)
+        est = energy_posture.probe_record(fin.lean.probe, float(cfg.duration))
+        sd = tr["phase"] == task1.SELF_DISPLACE
+        t_sd = tr["t"][sd]
+        travel = 1e3 * tr["travel"][sd, task1.SELF_DISPLACE]
+        at_probe = float(travel[np.searchsorted(t_sd, est["probe_end_s"]) - 1]) if est["probe_end_s"] else None
+        window = (t_sd[-1] - energy_posture.WINDOW_S, t_sd[-1])
+        power = energy_posture._power(tr, b.idx.act_rotor, *window)
+        opt_true = posture.optimal(p, PUSH, r["mu"], MARGIN)
+        r.update(est)
+        r.update({"covered": (None if est["mu_estimate"] is None or est["mu_censored"] else
+                              bool(abs(est["mu_estimate"] - r["mu"]) <= 2 * est["mu_sd"])),
+                  "lower_below_mu": bool(est["mu_lower"] < r["mu"]),
+                  "travel_at_probe_end_mm": at_probe, "travel_mm": m["travel_mm"], "slide_mm": m["slide_mm"],
+                  "unloaded": bool(fin.lean.unloaded), "fail_cause": m["fail_cause"], "power_W": power,
+                  "power_optimum_true_mu_W": float(opt_true.power),
+                  "power_vs_optimum_true_mu": power / float(opt_true.power) - 1.0})
+    wall_s = time.perf_counter() - t0
+    out = {"impratio": impratio, "push_N": PUSH, "margin": MARGIN, "seeds": seeds, "probe_rate_N_per_s": energy_posture.PROBE_RATE,
+           "compile_s": compile_s, "run_s": run_s, "wall_s": wall_s, "flights": rows}
+    lines = ["# The friction probe in closed loop (`experiments/friction_probe_check.py`)", "",
+             f"`aerobull task1 --posture energy --push {PUSH:g}` with the probe, margin {MARGIN:g}, the realistic vehicle "
+             f"and its sensor noise; {seeds} noise seeds a wall, {len(rows)} flights in one batch "
+             + ("" if impratio is None else f"the contact's impratio {impratio:g} (the MJCF's is 10), ")
+             + f"(compile {compile_s:.0f} s, run {run_s:.0f} s). Travel is the tip's real travel along the wall since "
+             "it was loaded (the engine's, creep included): at the probe's end (its slip and the creep of its ramp) "
+             "and at the end of the push (with the creep of the hold). The power is against the statics optimum "
+             "at the wall's true mu, which a vehicle that knew mu would fly. Kind: prediction.", "",
+             "| wall mu | estimate, median (range) | sd, median | lower bound < mu | estimate within 2 sd | "
+             "travel at the probe's end, median (max) | travel at the end, median (max) | unloaded | failed | "
+             "power vs the optimum at the true mu, median |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for mu in MUS:
+        g = [r for r in rows if r["mu"] == mu]
+        est = np.array([np.nan if r["mu_estimate"] is None else r["mu_estimate"] for r in g])
+        cov = [r["covered"] for r in g if r["covered"] is not None]
+        tp = np.array([np.nan if r["travel_at_probe_end_mm"] is None else r["travel_at_probe_end_mm"] for r in g])
+        te = np.array([r["travel_mm"] for r in g])
+        cens = sum(bool(r["mu_censored"]) for r in g)
+        lines.append(
+            f"| {mu:g} | {np.nanmedian(est):.3f} ({np.nanmin(est):.3f}-{np.nanmax(est):.3f})"
+            + (f", {cens} censored" if cens else "")
+            + f" | {np.nanmedian([r['mu_sd'] or np.nan for r in g]):.3f} | "
+            f"{sum(r['lower_below_mu'] for r in g)}/{len(g)} | {sum(cov)}/{len(cov)} | "
+            f"{np.nanmedian(tp):.2f} ({np.nanmax(tp):.2f}) mm | {np.median(te):.2f} ({np.max(te):.2f}) mm | "
+            f"{sum(r['unloaded'] for r in g)}/{len(g)} | {sum(r['fail_cause'] != 'none' for r in g)}/{len(g)} | "
+            f"{100 * np.median([r['power_vs_optimum_true_mu'] for r in g]):+.1f}% |")
+    allp = np.array([r["travel_mm"] for r in rows])
+    lines += ["", f"Over all {len(rows)} flights the travel at the end was at most 2 mm in "
+              f"{int(np.sum(allp <= 2.0))} ({100 * np.mean(allp <= 2.0):.0f}%)."]
+    res = os.path.join(os.path.dirname(__file__), "results")
+    name = "friction_probe_check" + ("" if impratio is None else f"_impratio{impratio:g}")
+    with open(os.path.join(res, name + ".json"), "w") as f:
+        json.dump(out, f, indent=1)
+    with open(os.path.join(res, name + ".md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--impratio", type=float, default=None,
+                    help="the contact's friction-to-normal impedance ratio (default: the MJCF's, 10), for the creep's "
+                         "ablation; writes friction_probe_check_impratio<R>.{md,json}")
+    a = ap.parse_args()
+    if a.seeds < 1:
+        ap.error("--seeds must be at least 1")
+    if a.impratio is not None and not a.impratio >= 1.0:
+        ap.error("--impratio must be >= 1")
+    main(a.seeds, a.impratio)
