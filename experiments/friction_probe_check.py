@@ -1,7 +1,8 @@
 """The friction probe in closed loop (``control.friction_probe``, issue 25 part 3): does the vehicle
 measure the wall's mu, and what does measuring it cost in slide?
 
-``aerobull task1 --posture energy`` with the probe (``jobs.energy_posture.configs``), 10 N push, margin
+``aerobull task1 --posture energy`` with the probe (``jobs.energy_posture.configs``), a push of
+``--push`` N (10 by default, where the probe's bias was calibrated; 5 and 15 N are held out), margin
 0.8, the realistic vehicle with its sensor noise, on walls of mu 0.2, 0.35, 0.5, 0.65 and 0.8, each
 with ``--seeds`` noise seeds, all in one batch on MJX. Per flight: the estimate, its sd and lower
 bound against the wall's mu; the tip's real travel along the wall (the engine's, creep included)
@@ -9,7 +10,7 @@ when the probe ended and at the end of the push, so that the probe's slip and th
 that follows are apart; the power against the statics optimum at the wall's true mu. Writes
 ``experiments/results/friction_probe_check.{md,json}``. (2-core CPU: about 2 minutes.)
 
-    python experiments/friction_probe_check.py [--seeds 4]
+    python experiments/friction_probe_check.py [--seeds 4] [--push 10] [--impratio R]
 """
 
 import argparse
@@ -23,20 +24,21 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 MUS = (0.2, 0.35, 0.5, 0.65, 0.8)
-PUSH, MARGIN = 10.0, 0.8
+MARGIN = 0.8
 
 
-def main(seeds: int = 4, impratio=None):
+def main(seeds: int = 4, impratio=None, push: float = 10.0):
     import jax
 
     from aerobull_jax import model, posture
+    from aerobull_jax.control import friction_probe
     from aerobull_jax.jobs import checks, energy_posture
     from aerobull_jax.params import Params
     from aerobull_jax.tasks import common as tcommon
     from aerobull_jax.tasks import task1
 
     p = Params()
-    cfg = energy_posture.configs(p, PUSH, None, MARGIN)["energy"]
+    cfg = energy_posture.configs(p, push, None, MARGIN)["energy"]
     gains = task1.Gains().with_gate(load_cell=False)
     cases, rows = [], []
     for mu in MUS:
@@ -52,33 +54,40 @@ def main(seeds: int = 4, impratio=None):
     for r, tr, fin in zip(rows, traces, finals):
         tr = jax.tree.map(np.asarray, tr)
         m = task1.metrics(tr, p)
-        est = energy_posture.probe_record(fin.lean.probe, float(cfg.duration))
+        est = energy_posture.probe_record(fin.lean.probe, float(cfg.duration), bool(fin.lean.unloaded))
         sd = tr["phase"] == task1.SELF_DISPLACE
         t_sd = tr["t"][sd]
         travel = 1e3 * tr["travel"][sd, task1.SELF_DISPLACE]
-        at_probe = float(travel[np.searchsorted(t_sd, est["probe_end_s"]) - 1]) if est["probe_end_s"] else None
+        k = int(np.searchsorted(t_sd, est["probe_end_s"])) if est["probe_end_s"] is not None else 0
+        at_probe = float(travel[k - 1]) if k >= 1 else None
         window = (t_sd[-1] - energy_posture.WINDOW_S, t_sd[-1])
         power = energy_posture._power(tr, b.idx.act_rotor, *window)
-        opt_true = posture.optimal(p, PUSH, r["mu"], MARGIN)
+        opt_true = posture.optimal(p, push, r["mu"], MARGIN)
         r.update(est)
+        # the estimate before its calibrated bias correction, over the wall's mu (what BIAS is fitted to)
+        r["raw_ratio"] = (None if est["mu_estimate"] is None else
+                          est["mu_estimate"] * (1.0 + friction_probe.BIAS) / r["mu"])
         r.update({"covered": (None if est["mu_estimate"] is None or est["mu_censored"] else
                               bool(abs(est["mu_estimate"] - r["mu"]) <= 2 * est["mu_sd"])),
-                  "lower_below_mu": bool(est["mu_lower"] < r["mu"]),
+                  "lower_below_mu": est["mu_lower"] is not None and bool(est["mu_lower"] < r["mu"]),
                   "travel_at_probe_end_mm": at_probe, "travel_mm": m["travel_mm"], "slide_mm": m["slide_mm"],
-                  "unloaded": bool(fin.lean.unloaded), "fail_cause": m["fail_cause"], "power_W": power,
+                  "unloaded": bool(fin.lean.unloaded), "slip_after_probe": bool(fin.lean.probe.slipped_after),
+                  "fail_cause": m["fail_cause"], "power_W": power,
                   "power_optimum_true_mu_W": float(opt_true.power),
                   "power_vs_optimum_true_mu": power / float(opt_true.power) - 1.0})
     wall_s = time.perf_counter() - t0
-    out = {"impratio": impratio, "push_N": PUSH, "margin": MARGIN, "seeds": seeds, "probe_rate_N_per_s": energy_posture.PROBE_RATE,
+    out = {"impratio": impratio, "push_N": push, "bias": friction_probe.BIAS, "rel_sd": friction_probe.REL_SD, "margin": MARGIN, "seeds": seeds, "probe_rate_N_per_s": energy_posture.PROBE_RATE,
            "compile_s": compile_s, "run_s": run_s, "wall_s": wall_s, "flights": rows}
     lines = ["# The friction probe in closed loop (`experiments/friction_probe_check.py`)", "",
-             f"`aerobull task1 --posture energy --push {PUSH:g}` with the probe, margin {MARGIN:g}, the realistic vehicle "
+             f"`aerobull task1 --posture energy --push {push:g}` with the probe, margin {MARGIN:g}, the realistic vehicle "
              f"and its sensor noise; {seeds} noise seeds a wall, {len(rows)} flights in one batch "
              + ("" if impratio is None else f"the contact's impratio {impratio:g} (the MJCF's is 10), ")
              + f"(compile {compile_s:.0f} s, run {run_s:.0f} s). Travel is the tip's real travel along the wall since "
              "it was loaded (the engine's, creep included): at the probe's end (its slip and the creep of its ramp) "
              "and at the end of the push (with the creep of the hold). The power is against the statics optimum "
-             "at the wall's true mu, which a vehicle that knew mu would fly. Kind: prediction.", "",
+             "at the wall's true mu, which a vehicle that knew mu would fly. Kind: "
+             + ("calibrated (the probe's BIAS and REL_SD were fitted to this run's estimates)." if push == 10.0 and
+                impratio is None else "prediction (held out from the probe's calibration at 10 N)."), "",
              "| wall mu | estimate, median (range) | sd, median | lower bound < mu | estimate within 2 sd | "
              "travel at the probe's end, median (max) | travel at the end, median (max) | unloaded | failed | "
              "power vs the optimum at the true mu, median |",
@@ -102,7 +111,8 @@ def main(seeds: int = 4, impratio=None):
     lines += ["", f"Over all {len(rows)} flights the travel at the end was at most 2 mm in "
               f"{int(np.sum(allp <= 2.0))} ({100 * np.mean(allp <= 2.0):.0f}%)."]
     res = os.path.join(os.path.dirname(__file__), "results")
-    name = "friction_probe_check" + ("" if impratio is None else f"_impratio{impratio:g}")
+    name = ("friction_probe_check" + ("" if impratio is None else f"_impratio{impratio:g}")
+            + ("" if push == 10.0 else f"_push{push:g}"))
     with open(os.path.join(res, name + ".json"), "w") as f:
         json.dump(out, f, indent=1)
     with open(os.path.join(res, name + ".md"), "w") as f:
@@ -113,6 +123,9 @@ def main(seeds: int = 4, impratio=None):
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--push", type=float, default=10.0,
+                    help="N (default 10, where the probe's bias was calibrated; 5 and 15 are its held-out checks); "
+                         "writes friction_probe_check_push<P>.{md,json}")
     ap.add_argument("--impratio", type=float, default=None,
                     help="the contact's friction-to-normal impedance ratio (default: the MJCF's, 10), for the creep's "
                          "ablation; writes friction_probe_check_impratio<R>.{md,json}")
@@ -121,4 +134,6 @@ if __name__ == "__main__":
         ap.error("--seeds must be at least 1")
     if a.impratio is not None and not a.impratio >= 1.0:
         ap.error("--impratio must be >= 1")
-    main(a.seeds, a.impratio)
+    if not 1.0 <= a.push <= 20.0:
+        ap.error("--push must be within [1, 20] N")
+    main(a.seeds, a.impratio, a.push)

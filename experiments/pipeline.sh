@@ -40,13 +40,16 @@ declare -A CMD=(
   [energy_posture_probe]="aerobull task1 --posture energy --push 10 --out figures/energy_posture_probe"
   [friction_probe_check]="python experiments/friction_probe_check.py"
   [friction_probe_check_impratio]="python experiments/friction_probe_check.py --impratio 100"
+  [friction_probe_check_push5]="python experiments/friction_probe_check.py --push 5"
+  [friction_probe_check_push15]="python experiments/friction_probe_check.py --push 15"
   [view]="aerobull view figures/task1/task1_trace.npz --frame 12"
   [tune_robust]="aerobull tune --samples 8 --steps 20 --mu-dist uniform:0.15:0.9 --com-offset-x -0.01:0.01 --motor-tau 0.02:0.05 --sensor-noise 0:3 --delay 0:30 --wind-sigma 0:6.865 --eval-samples 128 --out figures/tune_robust"
 )
 ORDER=(reproduce robust robust_guarded sd_law_compare stability_margins two_rate_check two_rate_robust gate
        energy energy_cost cone_compare cone_derivatives probe identify sweep sweep_sensitivities sweep_task2
        sensitivity_check realism_attribution tune tune_fast_plate tune_robust energy_posture
-       energy_posture_overestimated energy_posture_probe friction_probe_check friction_probe_check_impratio view)
+       energy_posture_overestimated energy_posture_probe friction_probe_check friction_probe_check_impratio
+       friction_probe_check_push5 friction_probe_check_push15 view)
 
 stages=("$@")
 [ ${#stages[@]} -eq 0 ] && stages=("${ORDER[@]}")

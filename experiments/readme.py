@@ -530,36 +530,57 @@ def energy_posture():
 
 def energy_probe():
     """The friction probe: the committed run (figures/energy_posture_probe) and the closed-loop check
-    over walls and seeds, with the contact's creep ablated (friction_probe_check*.json)."""
+    over walls and seeds: at 10 N (where its bias was calibrated), at 5 and 15 N (held out), and at
+    10 N with the contact's creep ablated (friction_probe_check*.json)."""
     import numpy as np
 
     a = _load("figures/energy_posture_probe/summary.json")
     o, t = a["optimum"], a["optimum_true_mu"]
-    out = [f"One run (`aerobull task1 --posture energy --push {a['push_N']:g}`, wall mu {a['mu']:g}, margin "
-           f"{a['margin']:g}): the probe measured mu {a['mu_estimate']:.3f} +- {a['mu_sd']:.3f} (sd), lower bound "
-           f"{a['mu_lower']:.3f}, and ended at t = {a['probe_end_s']:.1f} s; the posture then flown (l = {o['l_m']:.3f} m, "
-           f"lean {o['friction_load_N']:.2f} N, against {t['friction_load_N']:.2f} N at the wall's true mu) took "
-           f"{a['power_W']:.0f} W, {100 * a['power_vs_optimum']:+.1f}% of its statics optimum and "
-           f"{100 * (a['power_W'] / t['power_W'] - 1):+.1f}% of the optimum at the true mu; the plate at home took "
-           f"{a['power_l0_W']:.0f} W. The tip travelled {a['travel_mm']:.2f} mm along the wall; "
-           + ("no flip, no contact loss, the lean held." if a["fail_cause"] == "none" and not a["lean_unloaded"] else
-              f"lean unloaded {a['lean_unloaded']}, failure: {a['fail_cause']}."), ""]
-    for name, what in (("friction_probe_check", "the MJCF's contact (impratio 10)"),
-                       ("friction_probe_check_impratio100", "the creep's ablation: impratio 100")):
+    if o is None:  # the probe did not finish: nothing was flown after it
+        out = [f"One run (`aerobull task1 --posture energy --push {a['push_N']:g}`, wall mu {a['mu']:g}): "
+               f"{a['mu_source']}.", ""]
+    else:
+        out = [f"One run (`aerobull task1 --posture energy --push {a['push_N']:g}`, wall mu {a['mu']:g}, margin "
+               f"{a['margin']:g}): the probe measured mu {a['mu_estimate']:.3f} +- {a['mu_sd']:.3f} (sd), lower bound "
+               f"{a['mu_lower']:.3f}, and ended at t = {a['probe_end_s']:.1f} s; the posture then flown (l = {o['l_m']:.3f} m, "
+               f"lean {o['friction_load_N']:.2f} N, against {t['friction_load_N']:.2f} N at the wall's true mu) took "
+               f"{a['power_W']:.0f} W, {100 * a['power_vs_optimum']:+.1f}% of its statics optimum and "
+               f"{100 * (a['power_W'] / t['power_W'] - 1):+.1f}% of the optimum at the true mu; the plate at home took "
+               f"{a['power_l0_W']:.0f} W. The tip travelled {a['travel_mm']:.2f} mm along the wall; "
+               + ("no flip, no contact loss, the lean held." if a["fail_cause"] == "none" and not a["lean_unloaded"] else
+                  f"lean unloaded {a['lean_unloaded']}, failure: {a['fail_cause']}."), ""]
+    cal = _load("experiments/results/friction_probe_check.json")
+    raw = np.array([r["raw_ratio"] - 1 for r in cal["flights"] if r["raw_ratio"] is not None])
+    out += [f"Calibrated at 10 N: the estimate's error before its correction, over the {len(raw)} flights of the "
+            f"first table, was {100 * raw.mean():+.1f}% on average with an sd of {100 * raw.std(ddof=1):.1f}% "
+            f"(from {100 * raw.min():+.1f}% to {100 * raw.max():+.1f}%); the probe divides by "
+            f"1 + BIAS = {1 + cal['bias']:.3f} and adds REL_SD = {100 * cal['rel_sd']:.1f}% to its sd. "
+            "The pushes of 5 and 15 N are held out (prediction).", ""]
+    for name, what in (("friction_probe_check", "10 N, the MJCF's contact (impratio 10); calibrated"),
+                       ("friction_probe_check_push5", "5 N, held out; prediction"),
+                       ("friction_probe_check_push15", "15 N, held out; prediction"),
+                       ("friction_probe_check_impratio100", "10 N, the creep's ablation: impratio 100")):
         d = _load(f"experiments/results/{name}.json")
         rows = d["flights"]
-        out += [f"Over {len(rows)} flights ({d['seeds']} noise seeds on each of walls of mu "
-                f"{', '.join(f'{m:g}' for m in sorted({r['mu'] for r in rows}))}), {what}:", "",
-                "| wall mu | estimate, median | lower bound under mu | within 2 sd | travel at the probe's end, median "
-                "(max) [mm] | travel at the end, median (max) [mm] | lean unloaded | failed |", "|---|---|---|---|---|---|---|---|"]
+        out += [f"{what} ({len(rows)} flights: {d['seeds']} noise seeds on each of walls of mu "
+                f"{', '.join(f'{m:g}' for m in sorted({r['mu'] for r in rows}))}):", "",
+                "| wall mu | estimate's error, median (range) | lower bound under mu | within 2 sd | travel at the "
+                "probe's end, median (max) [mm] | travel at the end, median (max) [mm] | lean unloaded | failed |",
+                "|---|---|---|---|---|---|---|---|"]
         for mu in sorted({r["mu"] for r in rows}):
             g = [r for r in rows if r["mu"] == mu]
-            est = [r["mu_estimate"] for r in g if r["mu_estimate"] is not None]
+            # a censored estimate is a lower bound (the wall held the whole path), not an error
+            err = [100 * (r["mu_estimate"] / mu - 1) for r in g if r["mu_estimate"] is not None and not r["mu_censored"]]
+            cens = [r["mu_estimate"] for r in g if r["mu_censored"]]
+            cen = len(cens)
             cov = [r["covered"] for r in g if r["covered"] is not None]
             tp = [r["travel_at_probe_end_mm"] for r in g if r["travel_at_probe_end_mm"] is not None]
             te = [r["travel_mm"] for r in g]
-            out.append(f"| {mu:g} | {np.median(est):.3f} | {sum(r['lower_below_mu'] for r in g)}/{len(g)} | "
-                       f"{sum(cov)}/{len(cov)} | {np.median(tp):.2f} ({max(tp):.2f}) | {np.median(te):.2f} ({max(te):.2f}) | "
+            e = (f"{np.median(err):+.1f}% ({min(err):+.1f} to {max(err):+.1f})" if err else "-") + \
+                (f"; {cen} censored: mu >= {min(cens):.3f}" if cen else "")
+            tps = f"{np.median(tp):.2f} ({max(tp):.2f})" if tp else "-"
+            out.append(f"| {mu:g} | {e} | {sum(r['lower_below_mu'] for r in g)}/{len(g)} | "
+                       f"{sum(cov)}/{len(cov)} | {tps} | {np.median(te):.2f} ({max(te):.2f}) | "
                        f"{sum(r['unloaded'] for r in g)}/{len(g)} | {sum(r['fail_cause'] != 'none' for r in g)}/{len(g)} |")
         te = np.array([r["travel_mm"] for r in rows])
         out += ["", f"Travel at the end at most 2 mm: {int(np.sum(te <= 2.0))} of {len(rows)} flights.", ""]

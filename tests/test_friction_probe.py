@@ -1,12 +1,15 @@
 """The friction probe's estimator (``control.friction_probe``, issue 25 part 3), on a wall it can be
-checked against: a Coulomb tip that carries what the lean asks, plus an offset, until mu N, and then
-slides at 2 cm/s, seen through a first-order observer of bandwidth K_o with its noise, and a velocity
-measurement with the sensors' 0.01 m/s noise. The closed loop on the engine is
-experiments/friction_probe_check.py's (and the committed figures/energy_posture_probe run, read here).
+held to: a Coulomb tip that carries an offset plus a gain times the lean asked (the push's own
+friction, and the altitude loop's share: far from 0 and 1, so that a probe without its fit is
+wrong), until mu N; past that it slides at a speed that grows with the excess, as on the engine.
+The observer is first order (bandwidth K_o) with its noise, and the velocity has the sensors'
+0.01 m/s noise. The closed loop on the engine is experiments/friction_probe_check.py's, and the
+committed figures/energy_posture_probe run is read here.
 
-The probe must call the slip within a few hundredths of mu, report the path's end as a lower bound
-where the wall holds all of it, not call a slip that is not there, and then fly the margin of its
-lower bound."""
+The probe must fit the stuck tip's line, call the slip at mu or a little over it, never under (before its
+calibrated bias correction, which is the engine's), report the path's end as a lower bound where the wall holds all
+of it, call no slip that is not there, fly the margin of its lower bound, stay unfinished when the
+push ends first, and watch the posture's own slip after it."""
 
 import dataclasses
 import json
@@ -22,8 +25,9 @@ from aerobull_jax.control.types import Measurement
 from aerobull_jax.params import Params
 from aerobull_jax.tasks import task1
 
-PUSH, K_O, OFFSET, GAIN = 10.0, 5.0, -0.6, 1.1  # N, 1/s, N (the push's own friction), carried per N asked
-T_FREE, T_RUN = 1.0, 16.0  # s
+PUSH, K_O, OFFSET, GAIN = 10.0, 5.0, -1.5, 1.3  # N, 1/s, N (the push's own friction), carried per N asked
+SLIP_SPEED = 0.05  # m/s per N of excess over mu N (the engine's slip speeds up as the lean grows past it)
+T_FREE, T_RUN = 1.0, 18.0  # s
 
 
 def _cfg():
@@ -33,8 +37,9 @@ def _cfg():
 
 
 @jax.jit
-def _fly(mu, seed):
-    """(the final ProbeState, the capacity flown at each tick, the tip's slide in m at each tick)."""
+def _fly(mu, seed, t_active=T_RUN, t_slide=1e9):
+    """(the final ProbeState, the capacity flown at each tick, the tip's slide in m at each tick).
+    The push ends at ``t_active`` s; from ``t_slide`` s the tip is made to slide at 2 cm/s."""
     p, cfg = Params(), _cfg()
     dt = p.control_dt
     n = int(round(T_RUN / dt))
@@ -45,17 +50,18 @@ def _fly(mu, seed):
         t = k * dt
         free = t < T_FREE
         carried = jp.where(free, 0.0, OFFSET + GAIN * st.asked)
-        sliding = ~free & (carried > mu * PUSH)
+        speed = jp.where(free, 0.0, jp.clip(SLIP_SPEED * (carried - mu * PUSH), 0.0, 0.05))
+        speed = jp.where(t >= t_slide, 0.02, speed)
         friction = jp.minimum(carried, mu * PUSH)
         # the observer: a first-order estimate of the external force, with its noise
         ext = jp.array([jp.where(free, 0.0, -PUSH), 0.0, friction + 0.3])  # 0.3 N: a vertical bias
         r = r + K_O * dt * (ext - r) + 0.02 * jax.random.normal(k1, (3,))
-        v = jp.array([0.0, 0.0, jp.where(sliding, -0.02, 0.0)]) + 0.01 * jax.random.normal(k2, (3,))
-        slide = slide + jp.where(sliding, 0.02 * dt, 0.0)
+        v = jp.array([0.0, 0.0, -speed]) + 0.01 * jax.random.normal(k2, (3,))
+        slide = slide + speed * dt
         meas = Measurement(p=jp.zeros(3), R=jp.eye(3), v=v, omega=jp.zeros(3), alpha=jp.zeros(()),
                            l=fp.path_at(cfg, st.s)[1], f_n=jp.zeros(()), q_arm=jp.zeros(2), qd_arm=jp.zeros(2),
                            f_ee=jp.zeros(()))
-        s, st = fp.step(p, cfg, K_O, r, meas, st, free, ~free)
+        s, st = fp.step(p, cfg, K_O, r, meas, st, free, ~free & (t < t_active))
         st = dataclasses.replace(st, asked=fp.path_at(cfg, s)[0])  # the lean asks the path's load
         return (st, r, slide, key), (s, slide)
 
@@ -65,29 +71,57 @@ def _fly(mu, seed):
 
 
 @pytest.mark.parametrize("mu", [0.3, 0.6])
-def test_the_probe_calls_the_slip_at_mu(mu):
-    for seed in range(3):
+def test_the_probe_fits_the_stuck_tip_and_calls_the_slip_at_mu(mu):
+    raws = []
+    for seed in range(6):
         st, s, slide = _fly(mu, seed)
-        assert int(st.stage) == fp.DONE and not bool(st.censored)
-        # the friction at the slip's start over the normal: within 0.03 of mu (the slope fitted from a
-        # lagged, noisy observer, and the excursion's few ticks)
-        assert abs(float(st.mu_hat) - mu) < 0.03, (seed, float(st.mu_hat))
-        # its sd holds the 5% systematic term, and the lower bound is under the truth
-        assert float(st.mu_sd) >= fp.REL_SYS * float(st.mu_hat) and float(st.lower()) < mu
-        # the alarm came within 2 mm of slide (the CUSUM's 0.5 mm and its drift), and the tip then stuck
-        assert float(slide[-1]) < 0.002
+        assert int(st.stage) == fp.DONE and not bool(st.censored) and not bool(st.slipped_after)
+        # the friction at the slip's start over the normal, before the engine's bias correction: the
+        # CUSUM calls a slip that starts slower than its drift late, by up to 0.5 N of this wall's excess,
+        # and never early
+        raw = float(st.mu_hat) * (1.0 + fp.BIAS)
+        assert -0.01 <= raw - mu <= 0.05, (seed, raw)
+        raws.append(raw - mu)
+        # the sd: REL_SD and the fit's share (at most five times as much), and a lower bound under mu
+        assert fp.REL_SD * float(st.mu_hat) <= float(st.mu_sd) <= 6.0 * fp.REL_SD * float(st.mu_hat)
+        assert float(st.lower()) < mu
+        # the alarm came within 4 mm of slide (as on the engine: the slip is slower than the CUSUM's
+        # drift at first), and then the tip stuck
+        assert float(slide[-1]) < 0.004, float(slide[-1])
         # the capacity then flown is the margin of the lower bound
         assert float(s[-1]) == pytest.approx(0.8 * float(st.lower()) * PUSH, abs=1e-3)
+    # over the seeds: a little over mu, as the late call makes it, and not by more than 0.03
+    assert 0.0 <= np.median(raws) <= 0.03, raws
 
 
 def test_a_wall_that_holds_the_whole_path_is_a_lower_bound_with_no_false_slip():
-    # mu 1.2: the path ends at 9 N, under the 12 N the wall holds; 15 s of noise and no slip called
+    # mu 1.2: the path ends at 9 N, where the tip carries 10.2 N of the 12 N the wall holds; 15 s of
+    # noise and no slip called, during the probe or after it
     for seed in range(3):
         st, s, slide = _fly(1.2, seed)
-        assert int(st.stage) == fp.DONE and bool(st.censored), seed
+        assert int(st.stage) == fp.DONE and bool(st.censored) and not bool(st.slipped_after), seed
         assert float(slide[-1]) == 0.0
-        # the friction there over the normal: the offset plus the gain of the path's end
-        assert float(st.mu_hat) == pytest.approx((OFFSET + GAIN * 9.0) / PUSH, abs=0.03)
+        # the stuck tip's line, seen through the observer's lag: its gain within 3%, and its offset within
+        # 0.3 N (what 1 s of the free-flight bias's 1 s low-pass leaves of the 0.3 N bias, 0.11 N, and the
+        # observer's lag against the asked lean's)
+        theta = np.asarray(st.theta)
+        assert theta[1] == pytest.approx(GAIN, rel=0.03) and abs(theta[0] - OFFSET) < 0.3, theta
+        # no slip, so no bias correction: the friction at the path's end over the normal
+        assert float(st.mu_hat) == pytest.approx((OFFSET + GAIN * 9.0) / PUSH, rel=0.02)
+
+
+def test_a_probe_the_push_cut_short_stays_unfinished():
+    from aerobull_jax.jobs import energy_posture
+
+    st, s, _ = _fly(0.6, 0, t_active=4.0)  # 3 s of probe, about 2.5 N of the 6 N it needs
+    assert int(st.stage) == fp.PROBING
+    rec = energy_posture.probe_record(st, T_RUN)
+    assert rec["mu_estimate"] is None and rec["mu_lower"] is None and 2.0 < rec["probe_capacity_N"] < 3.0
+
+
+def test_after_the_probe_its_cusum_watches_the_postures_own_slip():
+    st, _, slide = _fly(0.6, 0, t_slide=15.0)
+    assert int(st.stage) == fp.DONE and bool(st.slipped_after)
 
 
 def test_the_committed_probe_run_measured_its_wall():
@@ -101,3 +135,32 @@ def test_the_committed_probe_run_measured_its_wall():
     assert s["mu_lower"] < s["mu"] < s["mu_estimate"] + 2 * s["mu_sd"]
     assert s["lean_started"] and not s["lean_unloaded"] and s["fail_cause"] == "none"
     assert s["saving_vs_l0_W"] > 0.8 * (s["power_l0_statics_W"] - s["optimum"]["power_W"])
+
+
+def test_the_lean_unloads_on_the_probes_later_slip_and_its_watch_acts_only_in_its_phase():
+    from aerobull_jax.control import lean as lean_mod
+
+    p = Params()
+    cfg = _cfg()
+    meas = Measurement(p=jp.array([0.0, 0.0, 1.0]), R=jp.eye(3), v=jp.zeros(3), omega=jp.zeros(3), alpha=jp.zeros(()),
+                       l=jp.zeros(()), f_n=jp.zeros(()), q_arm=jp.zeros(2), qd_arm=jp.zeros(2), f_ee=jp.zeros(()))
+    tip = lean_mod.tip_on_wall(p, meas)
+    base = dataclasses.replace(lean_mod.LeanState.zero(), tip=tip, primed=jp.ones((), bool), started=jp.ones((), bool),
+                               level=jp.ones(()), tip0=tip)
+    r = jp.array([-PUSH, 0.0, 0.0])
+
+    def one(st, active):
+        return lean_mod.posture_lean(p, cfg, meas, st, 10.0, jp.asarray(active), r, K_O, jp.zeros((), bool))
+
+    # the probe done, its re-armed CUSUM having called the posture's own slip: the lean goes, the plate home
+    done = dataclasses.replace(base.probe, stage=jp.asarray(fp.DONE, jp.int32), t_done=jp.asarray(5.0),
+                               slipped_after=jp.ones((), bool))
+    _, st, l_target = one(dataclasses.replace(base, probe=done), True)
+    assert bool(st.unloaded) and float(l_target) == 0.0
+    # a tip 4 mm from where the posture's watch was anchored: it unloads in the phase (2.5 mm), not after it
+    moved = dataclasses.replace(base, tip0=tip + jp.array([0.0, 0.004]),
+                                probe=dataclasses.replace(done, slipped_after=jp.zeros((), bool)))
+    assert bool(one(moved, True)[1].unloaded) and not bool(one(moved, False)[1].unloaded)
+    # while the probe runs, the same 4 mm is its measurement, not a slide (the watch allows twice 2.5 mm)
+    probing = dataclasses.replace(moved, probe=dataclasses.replace(base.probe, stage=jp.asarray(fp.PROBING, jp.int32)))
+    assert not bool(one(probing, True)[1].unloaded)

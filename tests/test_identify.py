@@ -62,3 +62,15 @@ def test_a_trace_without_meta_is_refused_in_one_line(tmp_path):
     identify.save_trace(str(path), {"t": np.zeros(3), **fields}, meta)
     with pytest.raises(ValueError, match="unknown fields t_warp"):
         identify.load_trace(str(path))
+
+
+def test_the_rerun_flies_the_flights_sensor_delays():
+    # identify.replay.sensing_of: the re-run's Env has the flight's latencies (the IMU's 2 ms had
+    # biased the rotor lag +0.17 ms when the re-run left it out), exact sensing and still air
+    from aerobull_jax.identify.replay import sensing_of
+
+    default = sensing_of({"task": "probe"})
+    assert int(default.imu_delay) == 1 and int(default.delay) == 0 and float(default.noise_scale) == 0.0
+    assert int(sensing_of({"task": "probe", "ideal": True}).imu_delay) == 0
+    flown = sensing_of({"task": "probe", "env": {"imu_delay_ms": 6.0, "delay_ms": 30.0, "sensor_noise": 2.0}})
+    assert int(flown.imu_delay) == 3 and int(flown.delay) == 3 and float(flown.noise_scale) == 0.0

@@ -110,10 +110,14 @@ def _energy(args, params) -> int:
                f"lower bound {s['mu_lower']:.3f}")
     else:
         est = f"mu assumed {s['mu_assumed']:g}"
-    print(f"posture: l = {o['l_m']:.4f} m, alpha {o['alpha_deg']:.1f} deg, lean {o['friction_load_N']:.2f} N "
-          f"({est}, margin {s['margin']:g}; the wall's mu {s['mu']:g})")
-    ok = s["lean_started"] and not s["lean_unloaded"] and s.get("fail_cause", "none") == "none"
-    print(f"power {s['power_W']:.0f} W (statics optimum {o['power_W']:.0f} W, {100 * s['power_vs_optimum']:+.1f}%); "
+    if o is None:
+        print(f"posture: none flown ({est}: {s['mu_source']})")
+    else:
+        print(f"posture: l = {o['l_m']:.4f} m, alpha {o['alpha_deg']:.1f} deg, lean {o['friction_load_N']:.2f} N "
+              f"({est}, margin {s['margin']:g}; the wall's mu {s['mu']:g})")
+    ok = o is not None and s["lean_started"] and not s["lean_unloaded"] and s.get("fail_cause", "none") == "none"
+    vs = "" if o is None else f" (statics optimum {o['power_W']:.0f} W, {100 * s['power_vs_optimum']:+.1f}%)"
+    print(f"power {s['power_W']:.0f} W{vs}; "
           f"plate at home {s['power_l0_W']:.0f} W" + (f": saves {s['saving_vs_l0_W']:.0f} W" if ok else ""))
     print(f"friction carried {s['friction_carried_N']:.2f} N; tip travel {s['travel_mm']:.2f} mm"
           + ("" if s["lean_started"] else "; the lean never began (the plate did not reach its posture)")

@@ -10,25 +10,34 @@ advances only while the plate keeps up (``PLATE_TOL``).
 **The slip.** At the Coulomb limit the tip starts to slide down the wall, which the vehicle sees
 in its own measured velocity: the tip's, ``v + R (omega x r_tip)``. A one-sided CUSUM of the
 downward tip velocity (drift ``K_V``, threshold ``H_M``: against the velocity's 0.01 m/s noise a false
-alarm about once in e^10 excursions; the alarm comes about 1 mm into a slide) stops the
-probe. The slip began when the CUSUM last left zero (its change-time estimate).
+alarm about once in e^10 excursions) stops the probe. It sees a slide once it runs faster than
+``K_V``: on the engine the slip is slow at first and speeds up as the lean keeps growing past the
+limit, and the alarm came 1-4 mm into it (experiments/friction_probe_check.py). The slip began
+when the CUSUM last left zero (its change-time estimate), which is late by the slip's slow start:
+part of the estimate's bias below. After the probe the CUSUM re-arms as the posture's own slip
+watch (``slipped_after``), beside the lean's position watch.
 
 **The friction.** The momentum observer (``control.observer``: velocity, thrust commands, mass)
 gives the external force: its vertical component less its vertical bias measured in free flight
 (the approach, where nothing touches: ``bz``) is the friction the wall carries; its -x component is
-the normal force (the probe divides by the larger of it and the push set-point: the observer read
-the normal 4% low here, which would overstate mu). While the tip sticks, that friction follows the lean asked (seen through the
-observer's first-order lag, with a gain under 1, the altitude loop's P term taking some back, and an
-offset, the friction the push had already loaded): the probe fits ``friction = a + b asked`` by
-recursive least squares as it goes, with a memory of ``T_MEMORY_S``. Then
+the normal force (the probe divides by the larger of it and the push set-point: the observer reads
+the normal low, which would overstate mu). While the tip sticks, that friction follows the lean
+asked (seen through the observer's first-order lag, with a gain b near 1, the altitude loop's P
+term and the pitch taking part, and an offset a, the friction the push had already loaded): the
+probe fits ``friction = a + b asked`` by recursive least squares as it goes, with a memory of
+``T_MEMORY_S``, learning while the CUSUM is at zero. Then
 
-    mu_hat = (a + b asked at the slip's start) / normal,
+    mu_hat = (a + b asked at the slip's start) / normal / (1 + BIAS),
 
-with a standard deviation from the fit's covariance and residual variance, the slip's start
-known only to within its CUSUM excursion, and the force estimate's systematic error (``REL_SYS``). The capacity flown from then on is
-``margin * max(mu_hat - K_LOWER sd, 0) * push`` (``Task1Config.margin``), reached at ``UNLOAD``
-times the probe's rate. A probe that reaches the path's end (the stroke) without a slip reports the
-friction there as a lower bound (``censored``).
+``BIAS`` being its calibrated bias (not applied to a censored probe, which had no slip), with a
+standard deviation from the fit's covariance and residual variance (scaled by ``CORRELATED``: the
+residuals are of low-passed signals), the slip's start known only to within its CUSUM excursion,
+and a calibrated relative term (``REL_SD``). The capacity flown from then on is ``margin * max(mu_hat - K_LOWER sd, 0) * push``
+(``Task1Config.margin``), reached at ``UNLOAD`` times the probe's rate. The margin is on the lean
+asked: the wall carries ``a + b`` times it (``friction_carried_N`` in the job's summary). A probe
+that reaches the path's end (the stroke) without a slip reports the friction there as a lower
+bound (``censored``); one that the push's end cuts short stays unfinished, and nothing is flown
+after it.
 """
 
 from __future__ import annotations
@@ -48,17 +57,26 @@ TAU_S = 0.2
 TAU_BIAS_S = 1.0
 #: s, the fit's residual variance's averaging time
 TAU_VAR_S = 1.0
+#: the residuals are of low-passed signals (TAU_S, and the observer's own lag): neighbouring ones are
+#: not independent, and the fit's covariance, which counts them as such, is scaled up by about the
+#: ticks per independent residual
+CORRELATED = 2.0 * TAU_S / 0.01
 #: m/s and m, the slip CUSUM's drift and threshold on the downward tip velocity
 K_V, H_M = 0.01, 0.0005
-#: s, the fit's warm-up before a slip can be called, and its memory (a forgetting factor: the slope
-#: near the slip, not the probe's start, extrapolates to it)
-T_WARM_S, T_MEMORY_S = 1.0, 2.0
-#: the estimate's relative systematic error, added to its sd (calibrated: the observer read the
-#: normal force 4% under the engine's at the limit, and the push set-point was 3% under it)
-REL_SYS = 0.05
+#: s, the fit's memory (a forgetting factor: the slope near the slip, not the probe's start,
+#: extrapolates to it)
+T_MEMORY_S = 2.0
+#: the estimate's relative bias, divided out, and the relative sd of what is left, added to its sd
+#: (both calibrated: the mean and the sd of mu_hat / mu - 1 over the 20 flights of
+#: experiments/friction_probe_check.py at 10 N, +4.7% and 1.4%, before the correction; the pushes of
+#: 5 and 15 N are held out to check them)
+BIAS, REL_SD = 0.047, 0.014
 #: s, after the probe the slip watch re-anchors on the measured tip for this long, while its
 #: low-pass (``Task1Config.lean_tau``, 0.3 s) catches up with the probe's slip
 T_SETTLE_S = 1.0
+#: s, after the probe's alarm the CUSUM re-arms this much later, as the posture's watch (the unload
+#: stops the probe's own slip within about 0.1 s)
+T_REARM_S = 0.2
 #: the lower bound of mu that the posture trusts: the estimate less this many sd
 K_LOWER = 2.0
 #: the unload's rate, in the probe's rates
@@ -81,7 +99,8 @@ class ProbeState:
     P: jax.Array  # (2, 2) the fit's (unscaled) covariance
     var: jax.Array  # () N^2, the fit's residual variance
     t_fit: jax.Array  # () s, time fitted
-    cusum: jax.Array  # () m, the slip CUSUM
+    cusum: jax.Array  # () m, the slip CUSUM (armed while probing, and again after it, as the posture's watch)
+    slipped_after: jax.Array  # () bool, the CUSUM called a slip after the probe (the posture's own; latched)
     t_done: jax.Array  # () s, how long the probe has been done
     asked0: jax.Array  # () N, the lean asked when the CUSUM last left zero
     stage: jax.Array  # () int32: WAITING, PROBING, DONE
@@ -93,7 +112,7 @@ class ProbeState:
     def zero():
         z = jp.zeros(())
         return ProbeState(bz=z, fric=z, normal=z, ask_o=z, ask=z, asked=z, s=z, theta=jp.array([0.0, 1.0]),
-                          P=jp.diag(jp.array([100.0, 1.0])), var=jp.asarray(0.01), t_fit=z, cusum=z, t_done=z, asked0=z,
+                          P=jp.diag(jp.array([100.0, 1.0])), var=jp.asarray(0.01), t_fit=z, cusum=z, slipped_after=jp.zeros((), bool), t_done=z, asked0=z,
                           stage=jp.zeros((), jp.int32), mu_hat=z, mu_sd=z, censored=jp.zeros((), bool))
 
     def lower(self):
@@ -126,17 +145,20 @@ def step(p, cfg, K_o, r, meas, st: ProbeState, free_flight, active):
     ask_o = st.ask_o + jp.minimum(K_o * dt, 1.0) * (st.asked - st.ask_o)
     ask = st.ask + a * (ask_o - st.ask)
     stage = jp.where(active & (st.stage == WAITING), PROBING, st.stage)
-    probing = stage == PROBING
-    warm = st.t_fit >= T_WARM_S
-    # the slip: a CUSUM of the tip's downward velocity, and where its excursion began
+    # only while the posture's phase lasts: a probe the push's end cut short stays unfinished
+    probing = (stage == PROBING) & active
+    # the slip: a CUSUM of the tip's downward velocity, and where its excursion began; armed from the
+    # probe's start (a wall that gives in the fit's warm-up is called too, with the prior's wide sd)
     down = -tip_velocity(p, meas)[2]
-    cusum = jp.where(probing & warm, jp.maximum(st.cusum + (down - K_V) * dt, 0.0), 0.0)
+    watching = probing | ((st.stage == DONE) & active & (st.t_done > T_REARM_S))
+    cusum = jp.where(watching, jp.maximum(st.cusum + (down - K_V) * dt, 0.0), 0.0)
     asked0 = jp.where(st.cusum > 0, st.asked0, st.asked)
-    slipped = cusum > H_M
+    slipped = probing & (cusum > H_M)
+    slipped_after = st.slipped_after | ((st.stage == DONE) & watching & (cusum > H_M))
     s_end = cfg.probe_s[-1]
     at_end = probing & (st.s >= s_end)
     finish = probing & (slipped | at_end)
-    # the stuck fit (recursive least squares, no forgetting) learns while no excursion runs
+    # the stuck fit (recursive least squares with a memory of T_MEMORY_S) learns while the CUSUM is at zero
     x = jp.array([1.0, ask])
     resid = fric - x @ st.theta
     learn = probing & (cusum <= 0)
@@ -145,6 +167,7 @@ def step(p, cfg, K_o, r, meas, st: ProbeState, free_flight, active):
     gain = Px / (lam + x @ Px)
     theta = jp.where(learn, st.theta + gain * resid, st.theta)
     P = jp.where(learn, (st.P - jp.outer(gain, Px)) / lam, st.P)
+    P = 0.5 * (P + P.T)  # kept symmetric against float32 drift
     var = jp.where(learn, st.var + dt / TAU_VAR_S * (resid ** 2 - st.var), st.var)
     t_fit = jp.where(learn, st.t_fit + dt, st.t_fit)
     # the friction at the slip's start (or at the path's end), from the fit of the asked lean then
@@ -152,12 +175,15 @@ def step(p, cfg, K_o, r, meas, st: ProbeState, free_flight, active):
     x0 = jp.array([1.0, at])
     f_hat = x0 @ theta
     # its variance: the fit's, and the start's uncertainty over the excursion (uniform)
-    f_var = (x0 @ P @ x0) * var + (theta[1] * (st.asked - at)) ** 2 / 12.0
+    f_var = CORRELATED * jp.maximum(x0 @ P @ x0, 0.0) * var + (theta[1] * (st.asked - at)) ** 2 / 12.0
     # the normal: the larger of the observer's and the push the impedance loop holds, so that an error
     # of either does not overstate mu
     n_safe = jp.maximum(jp.maximum(normal, cfg.f_push), 1.0)
-    mu_hat = jp.where(finish, f_hat / n_safe, st.mu_hat)
-    mu_sd = jp.where(finish, jp.sqrt(f_var / n_safe ** 2 + (REL_SYS * f_hat / n_safe) ** 2 + 1e-12), st.mu_sd)
+    # the bias is the slip's: a probe that reached the path's end without one is not corrected
+    bias = jp.where(slipped, BIAS, 0.0)
+    mu0 = f_hat / n_safe / (1.0 + bias)
+    mu_hat = jp.where(finish, mu0, st.mu_hat)
+    mu_sd = jp.where(finish, jp.sqrt(f_var / (n_safe * (1.0 + bias)) ** 2 + (REL_SD * mu0) ** 2 + 1e-12), st.mu_sd)
     censored = jp.where(finish, ~slipped, st.censored)
     stage = jp.where(finish, DONE, stage)
     # the capacity: up the path while the plate keeps up; once done, to the margin of the lower bound
@@ -165,7 +191,7 @@ def step(p, cfg, K_o, r, meas, st: ProbeState, free_flight, active):
     keeps_up = jp.abs(meas.l - l_now) < PLATE_TOL
     up = jp.minimum(st.s + jp.where(probing & ~finish & keeps_up, cfg.probe_rate * dt, 0.0), s_end)
     new = ProbeState(bz=bz, fric=fric, normal=normal, ask_o=ask_o, ask=ask, asked=st.asked, s=st.s, theta=theta,
-                     P=P, var=var, t_fit=t_fit, cusum=cusum,
+                     P=P, var=var, t_fit=t_fit, cusum=jp.where(finish, 0.0, cusum), slipped_after=slipped_after,
                      t_done=jp.where(stage == DONE, st.t_done + dt, 0.0), asked0=asked0, stage=stage, mu_hat=mu_hat,
                      mu_sd=mu_sd, censored=censored)
     target = cfg.margin * new.lower() * cfg.f_push

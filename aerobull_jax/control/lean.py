@@ -12,9 +12,10 @@ frame's geometry (the tip at ``(x_tip, 0, h_r)`` in the body frame), low-passed 
 the position estimate is noisy. Once the filtered tip has moved more than ``slide_max`` along
 the wall from where it was when the lean began, the lean is dropped at once and for good (a
 latch): a tip that has started to slide is not asked again. With the friction probe
-(``control.friction_probe``) the lean follows the probe's path, and the watch re-anchors on the
-measured tip for ``friction_probe.T_SETTLE_S`` after the probe ends: the probe's slip is its
-measurement, and the watch is for the posture's own.
+(``control.friction_probe``) the lean follows the probe's path; the watch allows twice its travel
+while the probe runs (the probe's slip is its measurement), re-anchors on the measured tip for
+``friction_probe.T_SETTLE_S`` after it, and the probe's CUSUM, re-armed, watches beside it.
+The watch acts only while the posture's phase lasts.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ def lean(p: Params, meas: Measurement, st: LeanState, t, f, ready, active, ramp_
     tip0 = jp.where(first, tip, st.tip0)
     started = st.started | first
     moved = jp.sqrt(jp.sum((tip - tip0) ** 2) + 1e-12)  # NaN-safe at 0
-    unloaded = st.unloaded | (started & (moved > slide_max))
+    unloaded = st.unloaded | (started & active & (moved > slide_max))
     up = started & active & ~unloaded
     step = p.control_dt / jp.maximum(ramp_s, 1e-3)
     level = jp.clip(jp.where(up, st.level + step, st.level - 4.0 * step), 0.0, 1.0)
@@ -102,15 +103,20 @@ def posture_lean(p: Params, cfg, meas: Measurement, st: LeanState, t, active, r,
     ``r``, ``K_o``, ``free_flight``: the observer's external force (N), its bandwidth (1/s), and
     whether nothing touches yet, for the probe (``friction_probe.step``)."""
     probing = cfg.probe_rate > 0
-    s, probe = friction_probe.step(p, cfg, K_o, r, meas, st.probe, free_flight, active & probing)
+    # the probe stops (unfinished) if the position watch has taken the lean back
+    s, probe = friction_probe.step(p, cfg, K_o, r, meas, st.probe, free_flight, active & probing & ~st.unloaded)
     f_path, l_path = friction_probe.path_at(cfg, s)
     f_target = jp.where(probing, f_path, cfg.lean_f)
     l_target = jp.where(probing, l_path, cfg.l_fixed)
     ready = active & (l_target >= 0) & (jp.abs(meas.l - l_target) < READY_M)
-    # the slip watch measures the posture's own slide from where the probe left the tip (the probe's
-    # slip is its measurement, reported in its estimate)
+    # the position watch: while the probe runs, at twice its travel (the probe's slip is its measurement;
+    # this catches a slip too slow for its CUSUM); then, from where the probe left the tip once its
+    # low-pass has caught up, the posture's own slide, beside the CUSUM re-armed (slipped_after)
+    in_probe = probe.stage == friction_probe.PROBING
     settling = (probe.stage == friction_probe.DONE) & (probe.t_done <= friction_probe.T_SETTLE_S)
-    st = dataclasses.replace(st, tip0=jp.where(settling, st.tip, st.tip0))
-    f, st = lean(p, meas, st, t, f_target, ready, active, cfg.lean_ramp, cfg.lean_slide_max, cfg.lean_tau)
+    st = dataclasses.replace(st, tip0=jp.where(settling, st.tip, st.tip0),
+                             unloaded=st.unloaded | (active & probe.slipped_after))
+    slide_max = jp.where(in_probe, 2.0 * cfg.lean_slide_max, cfg.lean_slide_max)
+    f, st = lean(p, meas, st, t, f_target, ready, active, cfg.lean_ramp, slide_max, cfg.lean_tau)
     st = dataclasses.replace(st, probe=dataclasses.replace(probe, asked=f))
     return f, st, jp.where(st.unloaded, 0.0, l_target)

@@ -34,6 +34,7 @@ class Identification:
     steps: list  # LM steps per pass
     converged: list  # per pass: whether the LM met its tolerance within MAX_STEPS
     rerun_slide_m: float  # the re-run's tip slide along the wall at the estimate
+    clipped: list  # the parameters whose first-pass estimate was past a bound (pass 2 restarted at it)
     fitted: np.ndarray  # (N, C) simulated channels at the estimate
     meas: np.ndarray  # (N, C)
     t: np.ndarray
@@ -47,6 +48,7 @@ class Identification:
                 "weak_directions": self.weak_directions, "covariance": self.covariance,
                 "covariance_names": self.cov_names, "hac_bandwidth_samples": self.bandwidth,
                 "lm_steps": self.steps, "lm_converged": self.converged, "rerun_slide_m": self.rerun_slide_m,
+                "clipped_after_pass_1": self.clipped,
                 "compile_s": self.compile_s, "run_s": self.run_s,
                 "units": {k: UNKNOWNS[k].unit for k in self.names},
                 "interval_95": {k: (None if self.std_errors[k] is None else
@@ -120,6 +122,7 @@ class Identifier:
         mask = [np.ones(p)] * b
         center = [dict(self.nominal)] * b
         steps, converged = [[] for _ in range(b)], [[] for _ in range(b)]
+        clipped = [[] for _ in range(b)]
         for pss in range(2):
             args = [self._args(center[i], mask[i], meas[i], sigma[i], w) for i in range(b)]
             outs = self.fitter.run_many([jp.zeros(p)] * b, args, max_steps=MAX_STEPS[pss])
@@ -132,6 +135,7 @@ class Identifier:
                     # the second pass's model map is built where a model exists: a weak direction (friction
                     # where the tip sticks) can step past its bound, where the map's difference is one-sided
                     # to nothing and the map's varying fields would change
+                    clipped[i] = [q for q, v in center[i].items() if not UNKNOWNS[q].lo <= v <= UNKNOWNS[q].hi]
                     center[i] = {q: float(np.clip(v, UNKNOWNS[q].lo, UNKNOWNS[q].hi)) for q, v in center[i].items()}
                     # the physical residual of each channel: its RMS is the next pass's weight
                     phys = (np.asarray(r, np.float64).reshape(n, -1) * sigma[i])[1:]
@@ -142,9 +146,9 @@ class Identifier:
         compile_s = 0.0 if compiled_before else float(self.fitter.compile_s[b])
         run_s = (time.perf_counter() - t0 - compile_s) / b
         return [self._result(np.array([center[i][q] for q in self.names]), outs[i], mask[i], sigma[i], meas[i], w,
-                             steps[i], converged[i], traces[i], compile_s, run_s) for i in range(b)]
+                             steps[i], converged[i], traces[i], compile_s, run_s, clipped[i]) for i in range(b)]
 
-    def _result(self, theta, out, mask, sigma, meas, w, steps, converged, trace, compile_s, run_s):
+    def _result(self, theta, out, mask, sigma, meas, w, steps, converged, trace, compile_s, run_s, clipped=()):
         """The Identification of one trace from its second pass's output."""
         z, r, J, _, _, slide = out
         n = self.replay.n_samples
@@ -186,6 +190,8 @@ class Identifier:
                           f"({u.scale:g} {u.unit})")
             else:
                 why[q] = f"95% interval +-{Z95 * s:.3g} {u.unit}"
+            if q in clipped:
+                why[q] += f" (the first pass stepped past its bounds [{u.lo:g}, {u.hi:g}] {u.unit}; the second began at the bound)"
         # the scaled Jacobian's spectrum (each column times its scale: comparable columns)
         sv, vt = info["svd"]
         weak = [{q: float(v) for q, v in zip(self.names, vt[i]) if abs(v) > 0.05}
@@ -202,7 +208,7 @@ class Identifier:
             names=self.names, estimates=est, std_errors=se, laplace_std_errors=lse, identifiable=ok, why=why,
             residual_rms=groups, singular_values=[float(x) for x in sv], weak_directions=weak,
             covariance=cov[np.ix_(keep, keep)].tolist(), cov_names=cov_names, bandwidth=int(K), steps=steps,
-            converged=converged, rerun_slide_m=slide,
+            converged=converged, rerun_slide_m=slide, clipped=list(clipped),
             fitted=fitted, meas=meas, t=np.asarray(trace["t"]), compile_s=compile_s, run_s=run_s)
 
     def _assess(self, J, r, mask, n_t):

@@ -141,15 +141,17 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed, margin: fl
     lean = runs["energy"].final.lean  # the policy's own record (control.lean.LeanState)
     started, unloaded = bool(lean.started), bool(lean.unloaded)
     if probing:
-        est = probe_record(lean.probe, float(cfgs["energy"].duration))
-        # the optimum the vehicle flew: at the margin of its estimate's lower bound
-        opt = posture.optimal(params, push, max(est["mu_lower"], 1e-6), margin)
+        est = probe_record(lean.probe, float(cfgs["energy"].duration), unloaded)
+        # the optimum the vehicle flew: at the margin of its estimate's lower bound (none if unfinished)
+        opt = (None if est["mu_estimate"] is None else
+               posture.optimal(params, push, max(est["mu_lower"], 1e-6), margin))
     else:
         est = {"mu_estimate": mu_assumed, "mu_source": "assumed (--mu-assumed; no probe)"}
     true_opt = posture.optimal(params, push, mu, margin)
     s = {"posture": "energy", "push_N": push, "mu": mu, "mu_assumed": mu_assumed, **est, "margin": margin,
-         "optimum": {"l_m": float(opt.l), "alpha_deg": float(np.degrees(opt.alpha)), "friction_load_N": float(opt.f),
-                     "power_W": float(opt.power), "feasible": bool(opt.feasible)},
+         "optimum": None if opt is None else {
+             "l_m": float(opt.l), "alpha_deg": float(np.degrees(opt.alpha)), "friction_load_N": float(opt.f),
+             "power_W": float(opt.power), "feasible": bool(opt.feasible)},
          # sanity: the optimum at the wall's true mu, which a vehicle that knew it would fly
          "optimum_true_mu": {"l_m": float(true_opt.l), "friction_load_N": float(true_opt.f),
                              "power_W": float(true_opt.power), "feasible": bool(true_opt.feasible)},
@@ -162,10 +164,13 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed, margin: fl
          "stack": task1_job.stack(params),
          "compile_s": compile_s, "run_s": run_s}
     s["saving_vs_l0_W"] = s["power_l0_W"] - s["power_W"]
-    statics_saving = s["power_l0_statics_W"] - float(opt.power)
+    statics_saving = None if opt is None else s["power_l0_statics_W"] - float(opt.power)
     # of what the statics optimum saves (none where it saves under 1 W: the plate at home is the optimum)
-    s["saving_share_of_optimum"] = s["saving_vs_l0_W"] / statics_saving if statics_saving > 1.0 else None
-    s["power_vs_optimum"] = s["power_W"] / float(opt.power) - 1.0
+    s["saving_share_of_optimum"] = (s["saving_vs_l0_W"] / statics_saving
+                                    if statics_saving is not None and statics_saving > 1.0 else None)
+    s["power_vs_optimum"] = None if opt is None else s["power_W"] / float(opt.power) - 1.0
+    if probing:
+        s["probe_slip_after"] = bool(lean.probe.slipped_after)
     identify.save_trace(os.path.join(out, "task1_trace.npz"), tr,
                         {"task": "task1_energy", "config": identify.config_record(cfgs["energy"]), "engine": engine,
                          "sample_hz": float(sample_hz), "ideal": bool(ideal), "env": env_opts,
@@ -177,14 +182,18 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed, margin: fl
     return s
 
 
-def probe_record(probe, t_run: float) -> dict:
+def probe_record(probe, t_run: float, unloaded: bool = False) -> dict:
     """The summary's record of the friction probe's state at the end of a run of ``t_run`` s
-    (``friction_probe.ProbeState``)."""
+    (``friction_probe.ProbeState``); ``unloaded``: the lean's position watch took the lean back."""
     from aerobull_jax.control import friction_probe
 
     if int(probe.stage) != friction_probe.DONE:
-        return {"mu_estimate": None, "mu_sd": None, "mu_lower": 0.0, "mu_censored": None, "probe_end_s": None,
-                "mu_source": "probe (control.friction_probe): it never finished, so the posture loaded nothing"}
+        why = ("the slip watch took the lean back during it (the tip slid twice the watch's travel)" if unloaded
+               else "the push ended first")
+        return {"mu_estimate": None, "mu_sd": None, "mu_lower": None, "mu_censored": None, "probe_end_s": None,
+                "probe_capacity_N": float(probe.s),
+                "mu_source": (f"probe (control.friction_probe): unfinished, {why}, at {float(probe.s):.2f} N of "
+                              "capacity; no posture was flown after it")}
     censored = bool(probe.censored)
     return {"mu_estimate": float(probe.mu_hat), "mu_sd": float(probe.mu_sd), "mu_lower": float(probe.lower()),
             "mu_censored": censored, "probe_end_s": float(t_run - float(probe.t_done)),

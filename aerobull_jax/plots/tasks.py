@@ -106,20 +106,23 @@ def energy_posture(out_dir, traces, act_rotor, s):
     from aerobull_jax import energy
 
     fig, (a, b) = plt.subplots(2, 1, figsize=(7.5, 5.0), sharex=True)
-    for name, color, label in (("energy", "tab:green", f"energy posture (l = {s['optimum']['l_m']:.3f} m, "
-                                                       f"lean {s['optimum']['friction_load_N']:.1f} N)"),
+    o = s["optimum"]
+    posture = "energy posture" + ("" if o is None else f" (l = {o['l_m']:.3f} m, lean {o['friction_load_N']:.1f} N)")
+    for name, color, label in (("energy", "tab:green", posture),
                                ("l0", "tab:gray", "plate at home (l = 0, no lean)")):
         tr = traces[name]
         t = np.asarray(tr["t"])
         thrust = np.asarray(tr["act_force"])[:, list(act_rotor)]
         a.plot(t, np.asarray(energy.rotor_power(energy.PowerModel(), thrust)).sum(axis=1), color=color, label=label)
         b.plot(t, np.asarray(tr["f_t"])[:, 1], color=color, label=label)
-    a.axhline(s["optimum"]["power_W"], color="tab:green", ls=":", label="statics optimum")
+    if o is not None:
+        a.axhline(o["power_W"], color="tab:green", ls=":", label="statics optimum")
     a.axvspan(*s["power_window_s"], color="#eeeeee", zorder=0, label="averaged")
     a.set_ylabel("rotor power [W]")
     a.grid(alpha=0.3)
     a.legend(fontsize=7)
-    b.axhline(s["optimum"]["friction_load_N"], color="tab:green", ls=":", label="lean asked")
+    if o is not None:
+        b.axhline(o["friction_load_N"], color="tab:green", ls=":", label="lean asked")
     b.axhline(s["mu"] * s["push_N"], color="tab:red", ls="--", lw=0.8, label="the wall's mu x push")
     if s.get("probe_end_s") is not None:
         for x in (a, b):
