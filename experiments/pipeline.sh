@@ -40,6 +40,7 @@ declare -A CMD=(
   [energy_posture_probe]="aerobull task1 --posture energy --push 10 --out figures/energy_posture_probe"
   [friction_probe_check]="python experiments/friction_probe_check.py"
   [friction_probe_check_impratio]="python experiments/friction_probe_check.py --impratio 100"
+  [energy_study]="aerobull energy --posture energy"
   [friction_probe_check_push5]="python experiments/friction_probe_check.py --push 5"
   [friction_probe_check_push15]="python experiments/friction_probe_check.py --push 15"
   [view]="aerobull view figures/task1/task1_trace.npz --frame 12"
@@ -49,7 +50,7 @@ ORDER=(reproduce robust robust_guarded sd_law_compare stability_margins two_rate
        energy energy_cost cone_compare cone_derivatives probe identify sweep sweep_sensitivities sweep_task2
        sensitivity_check realism_attribution tune tune_fast_plate tune_robust energy_posture
        energy_posture_overestimated energy_posture_probe friction_probe_check friction_probe_check_impratio
-       friction_probe_check_push5 friction_probe_check_push15 view)
+       friction_probe_check_push5 friction_probe_check_push15 energy_study view)
 
 stages=("$@")
 [ ${#stages[@]} -eq 0 ] && stages=("${ORDER[@]}")

@@ -587,6 +587,26 @@ def energy_probe():
     return "\n".join(out).rstrip()
 
 
+def energy_study():
+    """The energy posture with mu probed on board, over walls and pushes (figures/energy_study)."""
+    d = _load("figures/energy_study/summary.json")
+    out = [f"`aerobull energy --posture energy`: {d['flights']} flights in one batch (the realistic vehicle, its "
+           f"sensor noise; margin {d['margin']:g}; one noise seed). Power averaged over the push's last "
+           f"{d['window_s']:g} s; the seed's posture is the statics' (alpha = 90 deg). Minutes of pushing per battery: "
+           f"{100 * d['battery_usable']:.0f}% of {d['battery_Wh']:g} Wh drawn. Kind: prediction (the probe's bias "
+           "correction is calibrated at 10 N).", "",
+           "| push [N] | wall mu | mu probed | power [W] | l = 0 [W] | saved against l = 0 | against alpha = 90 deg | "
+           "minutes: energy / l = 0 / alpha = 90 | tip travel [mm] | lean taken back | failed |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        est = "-" if r["mu_estimate"] is None else (">= " if r["mu_censored"] else "") + f"{r['mu_estimate']:.3f}"
+        out.append(f"| {r['push_N']:g} | {r['mu']:g} | {est} | {r['power_W']:.0f} | {r['power_l0_W']:.0f} | "
+                   f"{100 * r['saving_vs_l0']:+.1f}% | {100 * r['saving_vs_alpha90']:+.1f}% | "
+                   f"{r['endurance_min']:.2f} / {r['endurance_l0_min']:.2f} / {r['endurance_alpha90_min']:.2f} | "
+                   f"{r['travel_mm']:.2f} | {'yes' if r['lean_unloaded'] else 'no'} | {r['fail_cause']} |")
+    return "\n".join(out)
+
+
 def identify_claims():
     """What holds against the peer's best window, parameter by parameter (identify_peer.json), and
     where the CoM error comes from (identify_bias.json): the prose's numbers, rendered."""
@@ -641,7 +661,8 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           "identify_compare": results_md("identify_compare.md"), "sensitivities": sensitivities,
           "stability_margins": results_md("stability_margins.md"), "energy_cost": results_md("energy_cost.md"),
           "sd_law_compare": results_md("sd_law_compare.md"), "two_rate_robust": two_rate_robust, "two_rate_check": two_rate_check, "cone_compare": results_md("cone_compare.md"),
-          "energy_posture": energy_posture, "energy_probe": energy_probe}
+          "energy_posture": energy_posture, "energy_probe": energy_probe,
+          "energy_study": energy_study}
 
 
 def render(text: str) -> str:

@@ -83,3 +83,25 @@ def test_the_energy_posture_refuses_what_it_cannot_fly(kw, words):
     args = dict(mu=0.5, push=10.0, mu_assumed=0.5, margin=0.8) | kw
     with pytest.raises(ValueError, match=words.replace("(", r"\(").replace("]", r"\]")):
         energy_posture.check(Params(), **args)
+
+
+def test_the_committed_study_over_walls_and_pushes_is_its_own_arithmetic_and_saves_where_the_lean_held():
+    # experiments/pipeline.sh's energy_study stage (aerobull energy --posture energy), read, not flown
+    import json
+    import os
+
+    from aerobull_jax.jobs import energy_study
+
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "figures", "energy_study",
+                        "summary.json")
+    with open(path) as f:
+        s = json.load(f)
+    rows = s["rows"]
+    assert {(r["push_N"], r["mu"]) for r in rows} == {(f, m) for f in energy_study.PUSHES for m in energy_study.MUS}
+    for r in rows:
+        assert r["saving_vs_l0"] == pytest.approx(1.0 - r["power_W"] / r["power_l0_W"], rel=1e-9)
+        assert r["endurance_min"] == pytest.approx(60 * 0.8 * 111.0 / r["power_W"], rel=1e-9)
+        assert r["fail_cause"] == "none"
+        if not r["lean_unloaded"]:
+            # where the lean held, it saved against the plate at home, and more against the seed's posture
+            assert 0.0 < r["saving_vs_l0"] < r["saving_vs_alpha90"], r

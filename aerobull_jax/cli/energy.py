@@ -11,8 +11,16 @@ def add(sub):
                                    "power for pushes of 5, 10 and 15 N. Writes energy_push.png, energy_optimal.png, "
                                    "energy.csv and summary.json.")
     p.add_argument("--push-force", type=finite_float, default=10.0, help="push in N (default 10)")
+    p.add_argument("--posture", choices=("grid", "energy"), default="grid",
+                   help="grid (default): the plate held at each l of a grid, as above; energy: the energy posture "
+                        "in closed loop with the friction probe (mu measured on board), on walls of mu 0.2-0.8 at "
+                        "pushes of 5, 10 and 15 N, beside the plate at home, with minutes of pushing per battery "
+                        "(writes energy_study.png, energy_study.csv)")
+    p.add_argument("--margin", type=finite_float, default=0.8,
+                   help="with --posture energy: the share of the probed lower bound of mu N the lean may load")
     add_vehicle_options(p)
-    p.add_argument("--out", default="figures/energy", help="output folder (default: figures/energy)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default: figures/energy; with --posture energy figures/energy_study)")
     p.set_defaults(func=main)
 
 
@@ -25,6 +33,11 @@ def main(args) -> int:
     opts = env_opts(args)
     checked(checks.seed, opts["seed"])
     checked(checks.env, **{k: v for k, v in opts.items() if k != "seed"})
+    if args.posture == "energy":
+        return _study(args, opts)
+    if args.margin != 0.8:
+        checked(_grid_margin, args)
+    args.out = "figures/energy" if args.out is None else args.out
     out = claim_out(args, "energy")
     s = job.run(out, push_force=args.push_force, ideal=args.ideal, env_opts=opts)
     print(f"hover: {s['hover_power_W']:.0f} W; pushing {s['push_force_N']:g} N:")
@@ -42,3 +55,35 @@ def main(args) -> int:
           f"{r['alpha_90']['power_W'] / opt['hover_W']:.2f} x)")
     print(f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
     return 0
+
+
+def _grid_margin(args):
+    raise ValueError("--margin is the energy posture's: give it with --posture energy")
+
+
+def _study(args, opts) -> int:
+    from aerobull_jax.jobs import energy_posture
+    from aerobull_jax.jobs import energy_study as job
+    from aerobull_jax.params import Params
+
+    if args.push_force != 10.0:
+        checked(_study_pushes, args)
+    # the probe's slip watch is set for the documented noise (energy_posture.check)
+    checked(energy_posture.check, Params(), 0.5, 10.0, None, args.margin, opts.get("sensor_noise", 1.0))
+    args.out = "figures/energy_study" if args.out is None else args.out
+    out = claim_out(args, "energy_study")
+    s = job.run(out, margin=args.margin, ideal=args.ideal, env_opts=opts)
+    print(f"{'push':>5} {'mu':>5} {'probed':>7} {'power':>7} {'l = 0':>7} {'saved':>7} {'vs 90':>7} {'minutes':>8} "
+          f"{'travel':>7}  cause")
+    for r in s["rows"]:
+        est = "-" if r["mu_estimate"] is None else (">=" if r["mu_censored"] else "") + f"{r['mu_estimate']:.3f}"
+        print(f"{r['push_N']:5g} {r['mu']:5g} {est:>7} {r['power_W']:7.0f} {r['power_l0_W']:7.0f} "
+              f"{100 * r['saving_vs_l0']:6.1f}% {100 * r['saving_vs_alpha90']:6.1f}% {r['endurance_min']:8.2f} "
+              f"{r['travel_mm']:6.2f}  {r['fail_cause']}" + ("  (lean taken back)" if r["lean_unloaded"] else ""))
+    print(f"battery: {s['battery_Wh']:g} Wh, {100 * s['battery_usable']:.0f}% drawn; "
+          f"wrote {', '.join(s['files'])} and summary.json to {args.out}")
+    return 0
+
+
+def _study_pushes(args):
+    raise ValueError("--posture energy flies pushes of 5, 10 and 15 N: --push-force is the grid's")

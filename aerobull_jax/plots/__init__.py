@@ -8,7 +8,8 @@ and the rest. ``_common`` selects the Agg backend before pyplot is imported anyw
 from aerobull_jax.plots._common import _save
 from aerobull_jax.plots.identify import identify_fit
 from aerobull_jax.plots.statics import force_arm, force_arm_sim, force_com
-from aerobull_jax.plots.studies import energy_optimal, energy_push, gate_noise, task2_torque_distribution
+from aerobull_jax.plots.studies import (energy_optimal, energy_push, energy_study, gate_noise,
+                                       task2_torque_distribution)
 from aerobull_jax.plots.sweeps import (_binned, factor_map, factor_spread, failure_causes, sweep_flip_map,
                                        sweep_lstar_hist, sweep_lstar_vs_mu, sweep_sensitivities)
 from aerobull_jax.plots.tasks import (_ZONE_COLORS, _ZONE_LABELS, _shade_zones, energy_posture, probe_trace,
@@ -18,6 +19,7 @@ from aerobull_jax.plots.tuning import tune_before_after, tune_loss
 __all__ = [
     "_save",
     "energy_posture",
+    "energy_study",
     "force_com",
     "force_arm",
     "force_arm_sim",

@@ -87,3 +87,29 @@ def task2_torque_distribution(out_dir, table, limit=None, reference=None):
     b.set_ylabel("peak |joint torque| [N m]")
     fig.suptitle(f"Task 2 (b) study: {int(held.sum())} of {len(tau)} samples pushed and held", fontsize=10)
     return _save(fig, os.path.join(out_dir, "task2_torque_distribution.png"))
+
+
+def energy_study(out_dir, rows, pushes):
+    """The energy posture with mu measured on board, over walls and pushes (``jobs.energy_study``): the power
+    saved against the plate at home and against the seed's posture (%, left), and minutes of pushing per
+    battery (right), against the wall's mu, one line per push."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10.0, 4.0))
+    for push, color in zip(pushes, ("tab:blue", "tab:green", "tab:red")):
+        g = [r for r in rows if r["push_N"] == push]
+        mu = [r["mu"] for r in g]
+        a.plot(mu, [100 * r["saving_vs_l0"] for r in g], "o-", color=color, label=f"{push:g} N, against l = 0")
+        a.plot(mu, [100 * r["saving_vs_alpha90"] for r in g], "s--", color=color,
+               label=f"{push:g} N, against alpha = 90 deg")
+        b.plot(mu, [r["endurance_min"] for r in g], "o-", color=color, label=f"{push:g} N, energy posture")
+        b.plot(mu, [r["endurance_l0_min"] for r in g], ":", color=color, label=f"{push:g} N, l = 0")
+    a.axhline(0.0, color="k", lw=0.6)
+    a.set_xlabel("wall mu (measured on board by the probe)")
+    a.set_ylabel("rotor power saved [%]")
+    a.legend(fontsize=7)
+    b.set_xlabel("wall mu")
+    b.set_ylabel("minutes of pushing per battery")
+    b.legend(fontsize=7)
+    for x in (a, b):
+        x.grid(alpha=0.3)
+    fig.suptitle("energy posture, closed loop, friction probed on board", fontsize=10)
+    return _save(fig, os.path.join(out_dir, "energy_study.png"))
