@@ -41,6 +41,7 @@ declare -A CMD=(
   [friction_probe_check]="python experiments/friction_probe_check.py"
   [friction_probe_check_impratio]="python experiments/friction_probe_check.py --impratio 100"
   [energy_study]="aerobull energy --posture energy"
+  [energy_mc]="python experiments/energy_mc.py"
   [friction_probe_check_push5]="python experiments/friction_probe_check.py --push 5"
   [friction_probe_check_push15]="python experiments/friction_probe_check.py --push 15"
   [view]="aerobull view figures/task1/task1_trace.npz --frame 12"
@@ -50,7 +51,7 @@ ORDER=(reproduce robust robust_guarded sd_law_compare stability_margins two_rate
        energy energy_cost cone_compare cone_derivatives probe identify sweep sweep_sensitivities sweep_task2
        sensitivity_check realism_attribution tune tune_fast_plate tune_robust energy_posture
        energy_posture_overestimated energy_posture_probe friction_probe_check friction_probe_check_impratio
-       friction_probe_check_push5 friction_probe_check_push15 energy_study view)
+       friction_probe_check_push5 friction_probe_check_push15 energy_study energy_mc view)
 
 stages=("$@")
 [ ${#stages[@]} -eq 0 ] && stages=("${ORDER[@]}")

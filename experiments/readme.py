@@ -662,7 +662,7 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           "stability_margins": results_md("stability_margins.md"), "energy_cost": results_md("energy_cost.md"),
           "sd_law_compare": results_md("sd_law_compare.md"), "two_rate_robust": two_rate_robust, "two_rate_check": two_rate_check, "cone_compare": results_md("cone_compare.md"),
           "energy_posture": energy_posture, "energy_probe": energy_probe,
-          "energy_study": energy_study}
+          "energy_study": energy_study, "energy_mc": results_md("energy_mc.md")}
 
 
 def render(text: str) -> str:
