@@ -302,7 +302,14 @@ AXES = {a.name: a for a in (
     Axis("f_push", "N", "Task 1's push on the wall: the set-point's penetration times K_x", _push_bounds,
          0.1, CONFIG, _at(_task1, "f_push"), apply=_set_cfg("f_push"),
          why="the contact gate needs more than 2 N, and 4 back rotors that also carry half the weight push "
-             "at most this much"),
+             "at most this much", tasks=("task1", "task2")),
+    Axis("probe_rate", "N/s", "the energy posture's friction probe: the ramp of the friction capacity it asks "
+         "before the lean (0: no probe and no lean, the plate at home: the posture's baseline)", (0.0, 0.9), 0.05,
+         CONFIG, _at(_task1, "probe_rate"), apply=_set_cfg("probe_rate"), tasks=("energy",),
+         why="faster, the plate (its lead screw runs at 0.04 m/s) falls behind the probe's path"),
+    Axis("margin", "-", "the energy posture's share of the probe's lower bound of mu N that the lean loads",
+         (0.05, 1.0), 0.01, CONFIG, _at(_task1, "margin"), apply=_set_cfg("margin"), tasks=("energy",),
+         why="a margin over 1 trusts more friction than the probe's lower bound"),
     Axis("m_tool", "kg", "the tool's mass at the end effector (the arm controller knows it; m_S is kept, so "
          "the plate is lighter by as much)", (0.01, 0.5), 1e-3,
          MODEL, _at(_params, "m_tool"), apply=_set_arm("m_tool")),
@@ -355,11 +362,13 @@ def markdown() -> str:
     from aerobull_jax.tasks import study_task
 
     own = study_task("task2").nominal()
-    lines = ["| quantity | unit | meaning | nominal (Task 1) | nominal (Task 2 study) | bounds | acts on | tasks "
-             "| FD step |", "|---|---|---|---|---|---|---|---|---|"]
+    own_e = study_task("energy").nominal()
+    lines = ["| quantity | unit | meaning | nominal (Task 1) | nominal (Task 2 study) | nominal (energy study) | "
+             "bounds | acts on | tasks | FD step |", "|---|---|---|---|---|---|---|---|---|---|"]
     for a in AXES.values():
         t1 = f"{a.nominal:g}" if a.acts_in("task1") else "-"
         t2 = f"{own.get(a.name, a.nominal):.4g}" if a.acts_in("task2") else "-"
-        lines.append(f"| `{a.name}` | {a.unit} | {a.doc} | {t1} | {t2} | [{a.lo:g}, {a.hi:g}] | {a.where} "
+        te = f"{own_e.get(a.name, a.nominal):.4g}" if a.acts_in("energy") else "-"
+        lines.append(f"| `{a.name}` | {a.unit} | {a.doc} | {t1} | {t2} | {te} | [{a.lo:g}, {a.hi:g}] | {a.where} "
                      f"| {', '.join(a.tasks) if a.tasks else 'all'} | {a.step:g} |")
     return "\n".join(lines)

@@ -149,6 +149,8 @@ def _export(fn, leaves, tree):
     specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None)) for x in leaves]
     devs = getattr(getattr(leaves[0], "sharding", None), "device_set", None) if leaves else None
     platform = next(iter(devs)).platform if devs else jax.default_backend()
+    if platform == "gpu":  # a device says "gpu"; export names the runtime ("cuda" or "rocm")
+        platform = export.default_export_platform()
     try:
         return export.export(flat, platforms=[platform])(*specs)
     except Exception:  # noqa: BLE001 - the program itself is fine: it is compiled the plain way

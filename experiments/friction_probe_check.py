@@ -60,8 +60,7 @@ def main(seeds: int = 4, impratio=None, push: float = 10.0):
         travel = 1e3 * tr["travel"][sd, task1.SELF_DISPLACE]
         k = int(np.searchsorted(t_sd, est["probe_end_s"])) if est["probe_end_s"] is not None else 0
         at_probe = float(travel[k - 1]) if k >= 1 else None
-        window = (t_sd[-1] - energy_posture.WINDOW_S, t_sd[-1])
-        power = energy_posture._power(tr, b.idx.act_rotor, *window)
+        power = energy_posture.power(tr)
         opt_true = posture.optimal(p, push, r["mu"], MARGIN)
         r.update(est)
         # the estimate before its calibrated bias correction, over the wall's mu (what BIAS is fitted to)
@@ -76,7 +75,7 @@ def main(seeds: int = 4, impratio=None, push: float = 10.0):
                   "power_optimum_true_mu_W": float(opt_true.power),
                   "power_vs_optimum_true_mu": power / float(opt_true.power) - 1.0})
     wall_s = time.perf_counter() - t0
-    out = {"impratio": impratio, "push_N": push, "bias": friction_probe.BIAS, "rel_sd": friction_probe.REL_SD, "margin": MARGIN, "seeds": seeds, "probe_rate_N_per_s": energy_posture.PROBE_RATE,
+    out = {"impratio": impratio, "push_N": push, "bias": friction_probe.BIAS, "rel_sd": friction_probe.REL_SD, "margin": MARGIN, "seeds": seeds, "probe_rate_N_per_s": float(cfg.probe_rate),
            "compile_s": compile_s, "run_s": run_s, "wall_s": wall_s, "flights": rows}
     lines = ["# The friction probe in closed loop (`experiments/friction_probe_check.py`)", "",
              f"`aerobull task1 --posture energy --push {push:g}` with the probe, margin {MARGIN:g}, the realistic vehicle "

@@ -5,7 +5,9 @@
 # /tmp/aerobull_pipeline); reproduce runs on an empty compile cache, so that its REPORT times a
 # first run. A failed stage is reported and the others still run. Stages that are
 # not here (identify_validation, identify_compare, identify_peer, safe_limit,
-# the benchmarks and the GPU table) say in the README at which commit they were measured.
+# the benchmarks and the GPU table) say in the README at which commit they were measured. The
+# energy_study stage's Monte Carlo takes hours here: its committed run came from one GPU
+# (experiments/gpu_energy_study.sh), and its summary says so.
 #
 #     bash experiments/pipeline.sh [STAGE ...]     # no stage: all of them
 set -u
@@ -40,8 +42,10 @@ declare -A CMD=(
   [energy_posture_probe]="aerobull task1 --posture energy --push 10 --out figures/energy_posture_probe"
   [friction_probe_check]="python experiments/friction_probe_check.py"
   [friction_probe_check_impratio]="python experiments/friction_probe_check.py --impratio 100"
-  [energy_study]="aerobull energy --posture energy"
-  [energy_mc]="python experiments/energy_mc.py"
+  # the walls and pushes, and the Monte Carlo (4096 held-out samples, the 512-sample margin sweep): hours on
+  # this CPU (--fresh here, as every stage starts over; by hand, --resume goes on after a stop); the
+  # committed run is the GPU's, experiments/gpu_energy_study.sh (about 5 minutes)
+  [energy_study]="aerobull energy --posture energy --fresh"
   [friction_probe_check_push5]="python experiments/friction_probe_check.py --push 5"
   [friction_probe_check_push15]="python experiments/friction_probe_check.py --push 15"
   [view]="aerobull view figures/task1/task1_trace.npz --frame 12"
@@ -51,7 +55,7 @@ ORDER=(reproduce robust robust_guarded sd_law_compare stability_margins two_rate
        energy energy_cost cone_compare cone_derivatives probe identify sweep sweep_sensitivities sweep_task2
        sensitivity_check realism_attribution tune tune_fast_plate tune_robust energy_posture
        energy_posture_overestimated energy_posture_probe friction_probe_check friction_probe_check_impratio
-       friction_probe_check_push5 friction_probe_check_push15 energy_study energy_mc view)
+       friction_probe_check_push5 friction_probe_check_push15 energy_study view)
 
 stages=("$@")
 [ ${#stages[@]} -eq 0 ] && stages=("${ORDER[@]}")

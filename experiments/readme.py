@@ -128,7 +128,7 @@ def axes_table():
     sys.path.insert(0, ROOT)
     from aerobull_jax import axes
 
-    return axes.markdown() + "\n\nFrom `aerobull_jax/axes.py` (tasks: where a row acts; `all`: both study tasks)."
+    return axes.markdown() + "\n\nFrom `aerobull_jax/axes.py` (tasks: where a row acts; `all`: every study task)."
 
 
 def sweep_task2():
@@ -607,6 +607,75 @@ def energy_study():
     return "\n".join(out)
 
 
+def energy_mc():
+    """The energy posture's Monte Carlo: the margin sweep and the held-out draw by mu band
+    (figures/energy_study/summary.json's monte_carlo)."""
+    d = _load("figures/energy_study/summary.json")["monte_carlo"]
+    pct = lambda x: "-" if x is None else f"{100 * x:+.1f}%"  # noqa: E731
+    f2 = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+    runs = d["runs"]
+    where = {r["platform"] for r in runs.values()}
+    ranges = ", ".join(f"{k} [{lo:g}, {hi:g}]" for k, (lo, hi) in d["ranges"].items())
+    out = [f"Each sample a vehicle and wall drawn uniformly from {ranges}, pushing {d['push_N']:g} N with the probe "
+           "and the lean, and with the plate at home on the same vehicle, noise and wind. Run on "
+           f"{' and '.join(sorted(where))} ({runs['margins']['count']} + {runs['heldout']['count']} flights; "
+           f"{runs['margins']['run_s'] + runs['heldout']['run_s']:.0f} s of running, "
+           f"{(runs['margins']['compile_s'] or 0) + (runs['heldout']['compile_s'] or 0):.0f} s of compiling). "
+           "Kind: prediction; the margin is calibrated (chosen on the first draw, below, and reported on the "
+           "second). A failure (a flip, a non-finite state or the wall lost) is the lean's when the sample fails "
+           "with it and flies without it. The saving's statistics are over n, the samples where both flights "
+           "flew; the lower bound's over the probes that finished.", "",
+           f"**The margin sweep** ({d['margin_samples']} samples, seed {d['seed']}; chosen: {d['choice']}):", "",
+           "| margin | saved against l = 0, median (5%-95%) | lower bound under mu | travel <= "
+           f"{d['travel_max_mm']:g} mm | travel, median / 99% [mm] | lean taken back | failed by the lean |",
+           "|---|---|---|---|---|---|---|"]
+    for r in d["margin_sweep"]:
+        n = r["samples"]
+        mark = " (chosen)" if r["margin"] == d["margin_chosen"] else ""
+        out.append(f"| {r['margin']:g}{mark} | {pct(r['saving_vs_l0_median'])} ({pct(r['saving_vs_l0_q05'])} to "
+                   f"{pct(r['saving_vs_l0_q95'])}; n {r['n_saving']}) | {r['lower_below_mu']}/{r['probe_done']} | "
+                   f"{r['travel_within_max']}/{n} | "
+                   f"{f2(r['travel_median_mm'])} / {f2(r['travel_q99_mm'])} | {r['lean_unloaded']}/{n} | "
+                   f"{r['lean_failures']}/{n} |")
+    out += ["", f"**Held out** ({d['samples']} samples, seed {d['heldout_seed']}), every margin, all bands:", "",
+            "| margin | saved against l = 0, median (5%-95%) | lower bound under mu | travel <= "
+            f"{d['travel_max_mm']:g} mm | travel, median / 99% [mm] | lean taken back | failed by the lean | "
+            "failed without it |", "|---|---|---|---|---|---|---|---|"]
+    for m in d["heldout_margins"]:
+        b = d["heldout"][f"{m:g}"][-1]
+        n = b["samples"]
+        mark = " (chosen)" if m == d["margin_chosen"] else ""
+        out.append(f"| {m:g}{mark} | {pct(b['saving_vs_l0_median'])} ({pct(b['saving_vs_l0_q05'])} to "
+                   f"{pct(b['saving_vs_l0_q95'])}; n {b['n_saving']}) | {b['lower_below_mu']}/{b['probe_done']} | "
+                   f"{b['travel_within_max']}/{n} | "
+                   f"{f2(b['travel_median_mm'])} / {f2(b['travel_q99_mm'])} | {b['lean_unloaded']}/{n} | "
+                   f"{b['lean_failures']}/{n} | {b['failures_l0']}/{n} |")
+    m = d["margin_chosen"]
+    rows = d["heldout"][f"{m:g}"]
+    out += ["", f"**Held out, by wall**, at the chosen margin {m:g}:", "",
+            "| wall mu | samples | saved against l = 0, median (5%-95%) | against alpha = 90 deg | minutes: "
+            "lean / l = 0 / alpha = 90 | lower bound under mu | travel <= "
+            f"{d['travel_max_mm']:g} mm | travel, median / 99% [mm] | lean taken back | failed by the lean |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for b in rows:
+        n = b["samples"]
+        band = "all" if b["band"] == "all" else f"{b['band'][0]:g}-{b['band'][1]:g}"
+        mins = ("-" if b["endurance_min_median"] is None else
+                f"{b['endurance_min_median']:.2f} / {b['endurance_l0_min_median']:.2f} / "
+                f"{b['endurance_alpha90_min']:.2f}")
+        out.append(f"| {band} | {n} | {pct(b['saving_vs_l0_median'])} ({pct(b['saving_vs_l0_q05'])} to "
+                   f"{pct(b['saving_vs_l0_q95'])}; n {b['n_saving']}) | {pct(b['saving_vs_alpha90_median'])} | {mins} | "
+                   f"{b['lower_below_mu']}/{b['probe_done']} | {b['travel_within_max']}/{n} | {f2(b['travel_median_mm'])} / "
+                   f"{f2(b['travel_q99_mm'])} | {b['lean_unloaded']}/{n} | {b['lean_failures']}/{n} |")
+    causes = {}
+    for mm_ in d["heldout_margins"]:
+        for k, v in d["heldout"][f"{mm_:g}"][-1]["failures_with_lean_by_cause"].items():
+            causes[k] = causes.get(k, 0) + v
+    out += ["", "Failures with the lean, by cause, over every held-out margin: "
+            + (", ".join(f"{k} {v}" for k, v in sorted(causes.items())) if causes else "none") + "."]
+    return "\n".join(out)
+
+
 def identify_claims():
     """What holds against the peer's best window, parameter by parameter (identify_peer.json), and
     where the CoM error comes from (identify_bias.json): the prose's numbers, rendered."""
@@ -662,7 +731,7 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           "stability_margins": results_md("stability_margins.md"), "energy_cost": results_md("energy_cost.md"),
           "sd_law_compare": results_md("sd_law_compare.md"), "two_rate_robust": two_rate_robust, "two_rate_check": two_rate_check, "cone_compare": results_md("cone_compare.md"),
           "energy_posture": energy_posture, "energy_probe": energy_probe,
-          "energy_study": energy_study, "energy_mc": results_md("energy_mc.md")}
+          "energy_study": energy_study, "energy_mc": energy_mc}
 
 
 def render(text: str) -> str:

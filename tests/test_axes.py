@@ -18,7 +18,7 @@ def _leaves(tree):
     return {jax.tree_util.keystr(p): np.asarray(x) for p, x in jax.tree_util.tree_leaves_with_path(tree)}
 
 
-@pytest.mark.parametrize("task", ["task1", "task2"])
+@pytest.mark.parametrize("task", ["task1", "task2", "energy"])
 def test_each_row_applies_its_nominal_as_a_no_op_and_a_new_value_to_its_leaf_alone(task):
     t = study_task(task)
     pp = t.policy_params(Params(), cfg=t.config())

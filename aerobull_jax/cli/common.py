@@ -36,6 +36,11 @@ def integer(text):
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
 
 
+def float_list(text):
+    """'a,b,c' -> (a, b, c), each finite."""
+    return tuple(finite_float(x) for x in text.split(","))
+
+
 def value_range(text):
     """'lo:hi' -> (lo, hi); 'x' -> (x, x)."""
     parts = text.split(":")

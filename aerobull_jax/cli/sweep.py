@@ -4,6 +4,7 @@ import os
 import sys
 
 from aerobull_jax import axes
+from aerobull_jax.tasks import STUDY_TASKS
 from aerobull_jax.cli.common import (RANGES, UserError, add_range_options, checked, claim_out, finite_float, integer,
                                      note,
                                      value_range)
@@ -17,9 +18,12 @@ def add(sub):
                                    "self-displacement, reporting l*, alpha, settle time, over-displacement, tip "
                                    "slide and the health flags of each. Task 2: scenario (b), the arm pushing "
                                    "from a non-displaced CoM, reporting the peak and steady joint torques, the "
-                                   "forces and the health flags. Ranges are lo:hi (uniform) or one value. Writes "
+                                   "forces and the health flags. Energy: Task 1 at the posture of least power "
+                                   "with the friction probe (probe_rate 0: the plate at home), reporting the "
+                                   "power, the probe's estimate of mu and the tip's travel. Ranges are lo:hi "
+                                   "(uniform) or one value. Writes "
                                    "sweep.npz, sweep.csv, the figures and summary.json.")
-    p.add_argument("--task", choices=("task1", "task2"), default="task1",
+    p.add_argument("--task", choices=tuple(STUDY_TASKS), default="task1",
                    help="the task each sample runs (default task1); a range of a quantity that does not act "
                         "in it is refused")
     add_range_options(p, RANGES)
@@ -131,6 +135,13 @@ def main(args) -> int:
         if q:
             print(f"l* quantiles [m]: 5% {q['q05']:.4f}, 25% {q['q25']:.4f}, 50% {q['q50']:.4f}, "
                   f"75% {q['q75']:.4f}, 95% {q['q95']:.4f}")
+    elif args.task == "energy":
+        for name, g in (("with the probe and the lean", s["lean"]), ("with the plate at home", s["l0"])):
+            if g["flights"]:
+                med = "-" if g["median_power_W"] is None else f"{g['median_power_W']:.0f} W"
+                extra = (f", probe finished {g['probe_done']}, lean taken back {g['lean_unloaded']}"
+                         if "probe_done" in g else "")
+                print(f"{g['flights']} flights {name}: median power {med}, failed {g['failed']}{extra}")
     else:
         q = s["tau_peak_quantiles_Nm"]
         print(f"{s['count']} samples: {s['held']} pushed and held; flip probability {s['flip_probability']:.3f}, "

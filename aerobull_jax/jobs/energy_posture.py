@@ -26,20 +26,12 @@ import numpy as np
 from aerobull_jax.jobs import checks, common
 from aerobull_jax.params import Params
 
-#: s, the end of the push over which the power is averaged
-WINDOW_S = 4.0
-
+# the study task's (one place): the push's end over which the power is averaged (s)
+from aerobull_jax.tasks.energy_posture import WINDOW_S
 
 #: the sensor-noise scale up to which the slip watch's threshold (``Task1Config.lean_slide_max``)
 #: holds: the measured tip's noise is 2.4 mm per axis per tick at scale 1, 0.31 mm after its filter
 MAX_NOISE = 1.0
-
-
-#: N/s, the probe's friction ramp along the optimum's path (its plate then moves at up to 0.036 m/s of
-#: the lead screw's 0.04)
-PROBE_RATE = 0.85
-#: s, the push after the probe: the plate's move to the posture, the settle, and the power window
-T_AFTER_PROBE_S = 8.0
 
 
 def check(params: Params, mu: float, push: float, mu_assumed, margin: float, sensor_noise: float = 1.0):
@@ -68,28 +60,24 @@ def plan(params: Params, push: float, mu_assumed: float, margin: float):
     return opt
 
 
-def _power(trace, act_rotor, t0, t1) -> float:
-    from aerobull_jax import energy
+def power(trace) -> float:
+    """W, the rotors' mean electrical power over the push's last ``WINDOW_S`` (a NumPy trace's energy
+    tally: ``tasks.energy_posture.window_power``, the study's own)."""
+    from aerobull_jax.tasks.energy_posture import window_power
 
-    w = (trace["t"] >= t0) & (trace["t"] < t1)
-    thrust = np.asarray(trace["act_force"])[:, list(act_rotor)]
-    return float(np.mean(np.asarray(energy.rotor_power(energy.PowerModel(), thrust)).sum(axis=1)[w]))
+    return float(window_power({k: trace[k] for k in ("energy", "phase_time")}))
 
 
 def configs(params: Params, push: float, mu_assumed, margin: float, opt=None) -> dict:
     """{"energy", "l0"}: the Task1Configs of the energy posture (the probe's where ``mu_assumed`` is
     None, else the plan ``opt`` flown as it is) and of the plate at home, for one batch."""
-    from aerobull_jax import posture
-    from aerobull_jax.control import friction_probe
     from aerobull_jax.tasks import task1
+    from aerobull_jax.tasks.energy_posture import probe_config
 
     if mu_assumed is None:
-        path = posture.path(params, push, friction_probe.PATH_POINTS)
-        # the probe's longest ramp, then the posture's own push
-        t_sd = max(float(path["s"][-1] / PROBE_RATE + T_AFTER_PROBE_S), task1.T_SD_S)
-        energy = task1.Task1Config().replace(f_push=push, probe_rate=PROBE_RATE, probe_s=path["s"], probe_f=path["f"],
-                                             probe_l=path["l"], margin=margin, lean_ramp=0.5, t_sd=t_sd)
-        return {"energy": energy, "l0": task1.Task1Config().replace(f_push=push, l_fixed=0.0, t_sd=t_sd)}
+        energy = probe_config(params, push, margin)
+        # the plate at home and no lean: the same configuration with the probe off (its l_fixed is 0)
+        return {"energy": energy, "l0": energy.replace(probe_rate=0.0)}
     l_opt = max(float(opt.l), 0.0)  # at the l >= 0 bound float32 may leave -1e-7, which would mean eq. (5)
     return {"energy": task1.Task1Config().replace(f_push=push, l_fixed=l_opt, lean_f=float(opt.f)),
             "l0": task1.Task1Config().replace(f_push=push, l_fixed=0.0)}
@@ -155,7 +143,7 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed, margin: fl
          # sanity: the optimum at the wall's true mu, which a vehicle that knew it would fly
          "optimum_true_mu": {"l_m": float(true_opt.l), "friction_load_N": float(true_opt.f),
                              "power_W": float(true_opt.power), "feasible": bool(true_opt.feasible)},
-         "power_W": _power(tr, act_rotor, *window), "power_l0_W": _power(runs["l0"].trace, act_rotor, *window),
+         "power_W": power(tr), "power_l0_W": power(runs["l0"].trace),
          "power_l0_statics_W": float(ref["l_0"].power), "power_alpha90_statics_W": float(ref["alpha_90"].power),
          "power_window_s": list(window), "travel_mm": m["travel_mm"], "slide_mm": m["slide_mm"],
          "friction_carried_N": float(np.mean(np.asarray(tr["f_t"])[(tr["t"] >= window[0]) & (tr["t"] < window[1]), 1])),

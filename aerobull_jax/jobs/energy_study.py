@@ -34,8 +34,10 @@ def endurance_min(power_W: float) -> float:
 
 
 def run(out: str = "figures/energy_study", params: Params = Params(), margin: float = 0.8, ideal: bool = False,
-        env_opts: dict | None = None, pushes=PUSHES, mus=MUS) -> dict:
-    """Fly the grid; write energy_study.png, energy_study.csv and summary.json to ``out``. Returns the summary."""
+        env_opts: dict | None = None, pushes=PUSHES, mus=MUS, mc: dict | None = None) -> dict:
+    """Fly the grid; write energy_study.png, energy_study.csv and summary.json to ``out``; with ``mc``
+    (``jobs.energy_mc.run``'s keywords), then the Monte Carlo, into the summary's ``monte_carlo``.
+    Returns the summary."""
     import jax
 
     from aerobull_jax import model, plots, posture
@@ -73,11 +75,7 @@ def run(out: str = "figures/energy_study", params: Params = Params(), margin: fl
             tr, fin = runs[(push, mu, "energy")]
             tr0, _ = runs[(push, mu, "l0")]
             m = task1.metrics(tr, params)
-            sd = np.flatnonzero(tr["phase"] == task1.SELF_DISPLACE)
-            t_end = float(tr["t"][sd[-1]])
-            window = (t_end - energy_posture.WINDOW_S, t_end)
-            p_e = energy_posture._power(tr, b.idx.act_rotor, *window)
-            p_0 = energy_posture._power(tr0, b.idx.act_rotor, *window)
+            p_e, p_0 = energy_posture.power(tr), energy_posture.power(tr0)
             est = energy_posture.probe_record(fin.lean.probe, float(tr["t"][-1]), bool(fin.lean.unloaded))
             opt = posture.optimal(params, push, mu, margin)
             rows.append({"push_N": push, "mu": mu, "mu_estimate": est["mu_estimate"], "mu_lower": est["mu_lower"],
@@ -99,6 +97,12 @@ def run(out: str = "figures/energy_study", params: Params = Params(), margin: fl
          "flights": len(cases)}
     fig = plots.energy_study(out, rows, pushes)
     s["files"] = [os.path.basename(fig), "energy_study.csv"]
+    if mc is not None:
+        from aerobull_jax.jobs import energy_mc
+
+        # the grid's summary first: a Monte Carlo cut short keeps its finished chunks, not a summary
+        s["monte_carlo"] = energy_mc.run(out, params=params, **mc)
+        s["files"] += s["monte_carlo"].pop("files")
     s = common.jsonable(s)
     common.write_summary(out, s)
     return s

@@ -37,11 +37,34 @@ def make_spec(ranges: dict, samples: int = 64, grid: dict | None = None, seed: i
     if "mu" in ranges:
         for x in ranges["mu"]:
             checks.mu(x)
+    if task == "energy":
+        energy(ranges, duration)
     spec = sweeps.SweepSpec(ranges=ranges, samples=samples, grid=dict(grid or {}), seed=seed,
                             duration=duration)
     if spec.n != samples:
         checks.samples(spec.n, "--samples times the --grid points")
     return spec
+
+
+def energy(ranges: dict, duration: float | None):
+    """The energy study task's limits (``ValueError``, one line, nothing compiled): the slip watch's
+    noise, a probe that finishes within the push (its duration is set for ``PROBE_RATE``), and the
+    whole push flown."""
+    from aerobull_jax.jobs.energy_posture import MAX_NOISE
+    from aerobull_jax.tasks import energy_posture as task
+
+    if "sensor_noise" in ranges and max(ranges["sensor_noise"]) > MAX_NOISE:
+        raise ValueError(f"the energy posture's slip watch is set for sensor noise up to x{MAX_NOISE:g} (its 2.5 mm "
+                         f"threshold against the measured tip's noise): --sensor-noise must stay within 0:{MAX_NOISE:g}")
+    if "probe_rate" in ranges:
+        lo, hi = ranges["probe_rate"]
+        if 0.0 < lo < task.PROBE_RATE or (lo == 0.0 and hi > 0.0):
+            raise ValueError(f"--probe-rate: the push lasts for a probe at {task.PROBE_RATE:g} N/s or faster, and 0 "
+                             f"is the plate at home: give one value, 0 or in [{task.PROBE_RATE:g}, 0.9], or a range "
+                             f"within [{task.PROBE_RATE:g}, 0.9]")
+    if duration is not None:  # the push is the probe's path's (posture.path) and the hold after it
+        raise ValueError(f"--duration is not the energy task's to set: it flies its whole push, whose last "
+                         f"{task.WINDOW_S:g} s give the power")
 
 
 def reach(ranges: dict, params: Params = Params()):
@@ -118,8 +141,10 @@ def run(out: str, spec, params: Params = Params(), chunk: int | None = None, res
     if task == "task1":
         figs = [plots.sweep_lstar_vs_mu(out, res.table, params.l_ideal), plots.sweep_flip_map(out, res.table),
                 plots.sweep_lstar_hist(out, res.table, params.l_ideal)]
-    else:
+    elif task == "task2":
         figs = [plots.task2_torque_distribution(out, res.table, limit=params.arm_tau_max)]
+    else:  # the energy posture's study draws its own (jobs.energy_mc)
+        figs = []
     files = ["sweep.npz", "sweep.csv", chunk_store.STUDY_FILE, *(os.path.basename(f) for f in figs)]
     if sensitivities:
         files.append(os.path.basename(plots.sweep_sensitivities(out, res.table)))

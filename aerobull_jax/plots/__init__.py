@@ -8,7 +8,7 @@ and the rest. ``_common`` selects the Agg backend before pyplot is imported anyw
 from aerobull_jax.plots._common import _save
 from aerobull_jax.plots.identify import identify_fit
 from aerobull_jax.plots.statics import force_arm, force_arm_sim, force_com
-from aerobull_jax.plots.studies import (energy_optimal, energy_push, energy_study, gate_noise,
+from aerobull_jax.plots.studies import (energy_mc, energy_optimal, energy_push, energy_study, gate_noise,
                                        task2_torque_distribution)
 from aerobull_jax.plots.sweeps import (_binned, factor_map, factor_spread, failure_causes, sweep_flip_map,
                                        sweep_lstar_hist, sweep_lstar_vs_mu, sweep_sensitivities)
@@ -20,6 +20,7 @@ __all__ = [
     "_save",
     "energy_posture",
     "energy_study",
+    "energy_mc",
     "force_com",
     "force_arm",
     "force_arm_sim",

@@ -113,3 +113,55 @@ def energy_study(out_dir, rows, pushes):
         x.grid(alpha=0.3)
     fig.suptitle("energy posture, closed loop, friction probed on board", fontsize=10)
     return _save(fig, os.path.join(out_dir, "energy_study.png"))
+
+
+def energy_mc(out_dir, record, points):
+    """The energy posture's Monte Carlo (``jobs.energy_mc``): on the held-out draw at the chosen margin,
+    the power saved against the plate at home against the wall's mu, each sample and each band's median
+    (left); the tip's travel along the wall, with the 2 mm the issue allows (middle); the median
+    saving, the leans taken back and the travel within 2 mm against the margin, on the draw that chose
+    it (solid) and held out (dotted), with the share of leans taken back the choice allows (right)."""
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(13.5, 4.0))
+    pc = lambda x: np.nan if x is None else 100 * x  # noqa: E731 - a group with no finished pair has no median
+    ok = ~points["failed"] & ~points["failed_l0"]
+    a.plot(points["mu"][ok], 100 * points["saving_vs_l0"][ok], ".", ms=2, alpha=0.4, color="tab:blue",
+           label=f"a sample (n = {int(ok.sum())})")
+    m = f"{record['margin_chosen']:g}"
+    for band in record["heldout"][m][:-1]:
+        lo, hi = band["band"]
+        if band["saving_vs_l0_median"] is not None:
+            a.plot([lo, hi], [pc(band["saving_vs_l0_median"])] * 2, "k-", lw=2)
+    a.plot([], [], "k-", lw=2, label="the band's median")
+    a.axhline(0.0, color="k", lw=0.6)
+    a.set_xlabel("the wall's mu (drawn; the vehicle measures it on board)")
+    a.set_ylabel("rotor power saved against l = 0 [%]")
+    a.set_title(f"held out, margin {m}", fontsize=9)
+    a.legend(fontsize=7)
+    te = np.asarray(points["travel_mm"], dtype=float)
+    b.hist(te[np.isfinite(te)], bins=40, color="tab:green", alpha=0.8)
+    b.axvline(record["travel_max_mm"], color="tab:red", lw=1.0, label=f"{record['travel_max_mm']:g} mm")
+    b.set_xlabel("tip travel along the wall since it was loaded [mm]")
+    b.set_ylabel("samples")
+    b.legend(fontsize=7)
+    sweep = record["margin_sweep"]
+    ms = [r["margin"] for r in sweep]
+    c.plot(ms, [pc(r["saving_vs_l0_median"]) for r in sweep], "o-", color="tab:blue", label="median saving [%]")
+    c.plot(ms, [100 * r["lean_unloaded"] / max(r["samples"], 1) for r in sweep], "s-", color="tab:orange",
+           label="lean taken back [%]")
+    c.plot(ms, [100 * r["travel_within_max"] / max(r["samples"], 1) for r in sweep], "^-", color="tab:green",
+           label=f"travel <= {record['travel_max_mm']:g} mm [%]")
+    held = [(float(m), rows[-1]) for m, rows in record["heldout"].items()]
+    n_held = held[0][1]["samples"]
+    for key, color in (("saving_vs_l0_median", "tab:blue"), ("lean_unloaded", "tab:orange"),
+                       ("travel_within_max", "tab:green")):
+        y = [pc(r[key]) if key == "saving_vs_l0_median" else 100 * r[key] / max(r["samples"], 1) for _, r in held]
+        c.plot([m for m, _ in held], y, "x:", color=color)
+    c.plot([], [], "kx:", label=f"the same, held out (n = {n_held})")
+    c.axhline(100 * record["unload_max"], color="tab:orange", lw=0.6, ls="--")
+    c.axvline(record["margin_chosen"], color="k", lw=0.6)
+    c.set_xlabel(f"margin (chosen on n = {sweep[0]['samples']} samples each)")
+    c.legend(fontsize=7)
+    for x in (a, b, c):
+        x.grid(alpha=0.3)
+    fig.suptitle("energy posture with friction probed on board: Monte Carlo", fontsize=10)
+    return _save(fig, os.path.join(out_dir, "energy_mc.png"))

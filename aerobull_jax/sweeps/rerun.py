@@ -30,8 +30,8 @@ from aerobull_jax.sweeps.sweep import Sweep
 
 #: what ``--worst`` ranks by, per kind and task: the column, largest first (``flipped``: the
 #: failure's time, earliest first; None: the table has no time, and the first flipped sample is taken)
-WORST = {"flipped": {"task1": "fail_time_s", "task2": None},
-         "slide": {"task1": "slide_mm", "task2": "slide_push_mm"},
+WORST = {"flipped": {"task1": "fail_time_s", "task2": None, "energy": "fail_time_s"},
+         "slide": {"task1": "slide_mm", "task2": "slide_push_mm", "energy": "travel_mm"},
          "over_displacement": {"task1": "max_over_displacement_m"}}
 #: a float column of a re-run matches its stored row within this relative error (float32 round-off
 #: of the same program; the C engine's difference is reported, not matched)

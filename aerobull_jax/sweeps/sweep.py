@@ -142,10 +142,10 @@ class Sweep:
         state0 = task.state0
 
         def one(mx, pp, d0, env):
-            trace, _ = rollout(mx, params, pp, d0, state0(), env)
+            trace, (_, last, _) = rollout(mx, params, pp, d0, state0(), env)
             # the metric fields' trace too: the tuner scores its objective on it (one program for
             # a sweep's chunks and the tuner's evaluations); a sweep's table leaves it on the device
-            return {**task.metrics(trace, params), "trace": trace}
+            return {**task.metrics(trace, params), **(task.final(last, params) if task.final else {}), "trace": trace}
 
         self.mx_axes = model_fields.axes(self.base.mjx_model)
         self._qpos0 = task.initial_qpos(self.base, self.cfg, params)

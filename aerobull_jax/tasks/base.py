@@ -93,6 +93,8 @@ class Task:
       common_noise: every sample of a study reads the same noise and gust sequence (the key
         of ``Env.make(seed)``) instead of a key of its own.
       flags: the columns that are health flags (booleans).
+      final: ``(policy state, params) -> dict`` of JAX scalars from the policy's last state (what
+        the trace does not hold, e.g. the friction probe's estimate), or None.
     """
 
     name: str
@@ -111,3 +113,4 @@ class Task:
     sample_hz: float = 10.0
     common_noise: bool = False
     flags: tuple = ("flipped", "slipped", "contact_lost", "nonfinite")
+    final: Callable | None = None
