@@ -208,3 +208,27 @@ def test_the_committed_monte_carlo_is_its_own_arithmetic():
                 for a, b in zip(energy_mc.by_band(p[m], a90), mc["heldout"][f"{m:g}"]):
                     assert a["samples"] == b["samples"] and a["lean_failures"] == b["lean_failures"]
                     assert a["saving_vs_l0_median"] == pytest.approx(b["saving_vs_l0_median"])
+
+
+def test_the_committed_draws_are_whole_studies_their_parent_vouches_for(tmp_path):
+    # a draw's own summary has no checksums (outdir.publish writes them into the command's summary):
+    # aerobull view takes the parent's, and refuses a draw whose table is not the one its run wrote
+    import shutil
+
+    from aerobull_jax.sweeps import rerun
+
+    mc = _committed()
+    for name in ("margins", "heldout"):
+        _, manifest, where, _ = rerun._stored(os.path.join(STUDY, name))
+        assert where == os.path.join(STUDY, name, "study.json") and manifest["platform"] == mc["runs"][name]["platform"]
+    copy = tmp_path / "energy_study"
+    os.makedirs(copy / "margins")
+    shutil.copy(os.path.join(STUDY, "summary.json"), copy / "summary.json")
+    for f in ("study.json", "sweep.npz"):
+        shutil.copy(os.path.join(STUDY, "margins", f), copy / "margins" / f)
+    shutil.copy(os.path.join(STUDY, "margins", "summary.json"), copy / "margins" / "summary.json")
+    rerun._stored(str(copy / "margins"))
+    with open(copy / "margins" / "sweep.npz", "ab") as f:
+        f.write(b"\0")
+    with pytest.raises(ValueError, match="is not the file its run wrote"):
+        rerun._stored(str(copy / "margins"))

@@ -150,6 +150,11 @@ def _stored(folder: str) -> tuple:
     if os.path.isfile(top):
         summary = outdir._summary(folder) or {}
         sums = summary.get("sha256") if isinstance(summary.get("sha256"), dict) else {}
+        if not sums:  # a study nested in a command's folder (aerobull energy's draws): the parent lists its files
+            parent, name = os.path.split(os.path.normpath(folder))
+            up = outdir._summary(parent or ".") or {}
+            up = up.get("sha256") if isinstance(up.get("sha256"), dict) else {}
+            sums = {f: up.get(f"{name}/{f}") for f in (store.STUDY_FILE, "sweep.npz")}
         listed = [f for f in (store.STUDY_FILE, "sweep.npz") if isinstance(sums.get(f), str)]
         if len(listed) == 2:
             for f in listed:
