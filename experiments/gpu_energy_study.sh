@@ -5,7 +5,8 @@
 # (default 4096; the margin draw's 3072 flights are one chunk of their own size, so two programs), into
 # /tmp/energy_study. The finished folder comes back as
 # OUT/energy_study.tgz (its chunks left out: the tables hold every row), with the log and the card.
-# On the 2-core CPU the same command takes hours, in resumable chunks (--resume).
+# On the 2-core CPU the same command would take about 2 hours (estimated from figures/robust's rate),
+# in resumable chunks (--resume).
 #   experiments/gpu_energy_study.sh OUT
 # Run it from the repository root with mujoco and mujoco-mjx importable (the device tool carries them
 # as wheels).

@@ -42,8 +42,8 @@ declare -A CMD=(
   [energy_posture_probe]="aerobull task1 --posture energy --push 10 --out figures/energy_posture_probe"
   [friction_probe_check]="python experiments/friction_probe_check.py"
   [friction_probe_check_impratio]="python experiments/friction_probe_check.py --impratio 100"
-  # the walls and pushes, and the Monte Carlo (4096 held-out samples, the 512-sample margin sweep): hours on
-  # this CPU (--fresh here, as every stage starts over; by hand, --resume goes on after a stop); the
+  # the walls and pushes, and the Monte Carlo (4096 held-out samples, the 512-sample margin sweep): about 2
+  # hours on this CPU (estimated) (--fresh here, as every stage starts over; by hand, --resume goes on after a stop); the
   # committed run is the GPU's, experiments/gpu_energy_study.sh (about 5 minutes)
   [energy_study]="aerobull energy --posture energy --fresh"
   [friction_probe_check_push5]="python experiments/friction_probe_check.py --push 5"
