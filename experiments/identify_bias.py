@@ -11,7 +11,8 @@ batch (``Identifier.identify_many``):
 - **loop**: the noise in the loop and in the log, as the validation flies (its traces, reused
   when ``--traces`` holds them). The controller reacts to what it measured, so the vehicle's
   path wanders with the noise, and the closed-loop re-run, which has no noise, cannot follow
-  that wander.
+  that wander; the open-loop windows of the roll axis, which replay the logged controls, need
+  not (the ablation "loop, closed loop only" fits the same traces without them).
 
 Per parameter and condition: the mean error with its standard error over the vehicles (a
 bias shows as a mean many standard errors from 0), the spread of the errors, the median
@@ -37,6 +38,9 @@ CONDITIONS = ("exact", "log", "loop")
 #: an ablation of the re-run on the exact traces: its IMU without the flight's 2 ms (the drag on the
 #: frame, which the flight had, kept), to show what the IMU's latency alone does to the fit
 ABLATION = "exact, re-run's IMU without delay"
+#: and of the fit on the validation's traces: the closed loop alone, without the open-loop windows of
+#: the roll axis (``identify.windows``), to show what they buy
+NO_WINDOWS = "loop, closed loop only (no windows)"
 #: the logged channels that a sensor reads (the thrust is the controller's own command), and the
 #: sensing.SensorNoise standard deviation of each (the attitude's small rotation, about level, as
 #: an error of each of roll, pitch and yaw)
@@ -98,7 +102,10 @@ def main(argv=None) -> int:
     t1 = time.perf_counter()
     res[ABLATION] = identify.Identifier(dict(exact[0][1], env={"imu_delay_ms": 0.0})).identify_many(sets["exact"])
     fit_s[ABLATION] = time.perf_counter() - t1
-    conditions = CONDITIONS + (ABLATION,)
+    t1 = time.perf_counter()
+    res[NO_WINDOWS] = identify.Identifier(loop[0][1], windows=False).identify_many(sets["loop"])
+    fit_s[NO_WINDOWS] = time.perf_counter() - t1
+    conditions = CONDITIONS + (ABLATION, NO_WINDOWS)
     table = {}
     for c in conditions:
         table[c] = {}
@@ -123,7 +130,9 @@ def main(argv=None) -> int:
              "The validation's vehicles (seed 2026) on the C engine: **exact** no sensor noise; **log** the "
              "documented noise added to the log only; **loop** the noise in the loop and the log (the "
              "validation's traces). Each set identified on MJX in one batch; the condition \"exact, re-run's IMU "
-             "without delay\" is the exact traces re-run with an IMU that has no delay (the flight's was 2 ms). "
+             "without delay\" is the exact traces re-run with an IMU that has no delay (the flight's was 2 ms), "
+             "and \"loop, closed loop only\" the validation's traces fitted without the open-loop windows of the "
+             "roll axis. "
              "Mean error ± its standard error "
              "over the vehicles; the errors' spread (sd); the median reported standard error; the 95% "
              "interval's coverage.", "",
@@ -139,7 +148,7 @@ def main(argv=None) -> int:
                          f"{r['error_sd']:.3g} {u} | {r['median_std_error']:.3g} {u} | "
                          f"{100 * r['coverage_95']:.0f}% (of {r['n']}) |")
     lines += ["", f"Flights {fly_s:.0f} s; fits " + ", ".join(f"{c} {fit_s[c]:.0f} s" for c in conditions)
-              + " (the first and the last include a compile)."]
+              + " (the first and the last two include a compile)."]
     val.write_md(a.out, "identify_bias", lines)
     return 0
 

@@ -5,7 +5,8 @@ probe on the MuJoCo C engine, sensor noise in the loop and in the log. Both fit 
 parameters to the logged position, attitude, plate and tilt (ours to the thrust commands too), in one process,
 vehicle by vehicle, alternating:
 
-- **ours**: the closed loop re-run on MJX, forward-mode Jacobians, the Newey-West interval
+- **ours**: the closed loop re-run on MJX and, on a probe, open-loop windows of the roll axis;
+  forward-mode Jacobians, the Newey-West interval
   (``aerobull_jax.identify``);
 - **the peer**: ``mujoco.sysid.optimize`` (``mujoco.minimize``'s Levenberg-Marquardt with
   finite-difference Jacobians over C rollouts) and ``mujoco.sysid.calculate_intervals``.
@@ -19,12 +20,13 @@ vehicle by vehicle, alternating:
   tick, where the two-rate stack's attitude loop changed them every physics step.
 
 The peer is given its best: its window is swept (``--windows``, from 10 ticks up to where
-the open-loop replay drifts off, which its residual shows), and each parameter is compared
-with the peer at the window where that parameter's median error is least. Friction is
+the open-loop replay drifts off, which its residual shows), and so are its controls: each
+tick's first command, or the tick-mean one that our windows hold (``--mean-windows``); each
+parameter is compared with the peer at the setting where that parameter's median error is least. Friction is
 left out of the peer's fit (nothing touches the wall: it would only cost it a rollout per
 Jacobian); ours reports it as not identifiable.
 
-    python experiments/identify_peer.py [--vehicles 20] [--windows 10,20,40,80,120,160]
+    python experiments/identify_peer.py [--vehicles 20] [--windows 10,20,40,80,120,160] [--mean-windows 20,40,80,120]
 
 Writes experiments/results/identify_peer.{md,json}. Needs ``pip install 'mujoco[sysid]'``.
 """
@@ -69,7 +71,7 @@ def _quat_of_rpy(r):
 class Peer:
     """The ``mujoco.sysid`` fit of one probe trace, open-loop windows on the C engine."""
 
-    def __init__(self, window: int = 20):
+    def __init__(self, window: int = 20, controls: str = "ctrl"):
         import mujoco
 
         from aerobull_jax import model as model_mod
@@ -78,6 +80,7 @@ class Peer:
         self.mujoco, self.model_mod = mujoco, model_mod
         self.p = Params()
         self.window = window
+        self.controls = controls  # the trace field it replays: the first command of each tick, or the tick's mean
         built = model_mod.build(self.p, wall_contacts=False)
         self.idx = built.idx
         self.qpos0 = model_mod.stowed_qpos(built, self.p)
@@ -96,7 +99,7 @@ class Peer:
 
         mj, idx, p, W = self.mujoco, self.idx, self.p, self.window
         n = len(trace["t"])
-        ctrl = np.asarray(trace["ctrl"], np.float64)
+        ctrl = np.asarray(trace[self.controls], np.float64)
         mp, mr = np.asarray(trace["meas_p"], np.float64), np.asarray(trace["meas_rpy"], np.float64)
         ma, ml = np.asarray(trace["meas_alpha"], np.float64), np.asarray(trace["meas_l"], np.float64)
         mv, mw = np.asarray(trace["meas_v"], np.float64), np.asarray(trace["meas_omega"], np.float64)
@@ -197,6 +200,9 @@ def main(argv=None) -> int:
     ap.add_argument("--vehicles", type=int, default=20)
     ap.add_argument("--windows", default="10,20,40,80,120,160",
                     help="the peer's open-loop window lengths to sweep, ticks (default 10,20,40,80,120,160)")
+    ap.add_argument("--mean-windows", default="20,40,80,120",
+                    help="window lengths (ticks) at which the peer also replays the tick-mean controls (ctrl_mean, "
+                    "what our windows hold) instead of each tick's first command (default 20,40,80,120; '' for none)")
     ap.add_argument("--traces", default="/tmp/aerobull_identify_traces")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results"))
     ap.add_argument("--dump", default=None, help="a folder for each vehicle's final Jacobian and residual (ours), "
@@ -204,10 +210,12 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         windows = sorted({int(w) for w in a.windows.split(",")})
+        mean_windows = sorted({int(w) for w in a.mean_windows.split(",") if w.strip()})
     except ValueError:
-        print(f"error: --windows must be whole tick counts separated by commas, got {a.windows!r}", file=sys.stderr)
+        print(f"error: --windows and --mean-windows must be whole tick counts separated by commas, got "
+              f"{a.windows!r} and {a.mean_windows!r}", file=sys.stderr)
         return 2
-    if not windows or windows[0] < 2 or a.vehicles < 1:
+    if not windows or windows[0] < 2 or (mean_windows and mean_windows[0] < 2) or a.vehicles < 1:
         print("error: --windows needs lengths of at least 2 ticks, and --vehicles at least 1", file=sys.stderr)
         return 2
 
@@ -225,7 +233,9 @@ def main(argv=None) -> int:
     if missing:
         print(f"error: {len(missing)} traces missing; run experiments/identify_validation.py first", file=sys.stderr)
         return 2
-    peers = {w: Peer(w) for w in windows}
+    # the peer's settings: (window, controls), keyed "W" (each tick's first command) or "W mean"
+    configs = {**{str(w): (w, "ctrl") for w in windows}, **{f"{w} mean": (w, "ctrl_mean") for w in mean_windows}}
+    peers = {c: Peer(*wc) for c, wc in configs.items()}
     ours_idf = None
     rows = []
     for i, (path, truth) in enumerate(zip(paths, truths)):
@@ -246,11 +256,11 @@ def main(argv=None) -> int:
                                                       "identifiable": o.identifiable, "wall_s": ours_s,
                                                       "compile_s": o.compile_s, "lm_steps": o.steps},
                "peer": {}}
-        for w in windows:  # alternating with ours, vehicle by vehicle: the same machine load
-            row["peer"][str(w)] = peers[w].fit(trace)
+        for c in configs:  # alternating with ours, vehicle by vehicle: the same machine load
+            row["peer"][c] = peers[c].fit(trace)
         rows.append(row)
         print(f"vehicle {i + 1}/{a.vehicles}: ours {ours_s:.1f} s, peer " + ", ".join(
-            f"{w} ticks {row['peer'][str(w)]['wall_s']:.1f} s" for w in windows), file=sys.stderr, flush=True)
+            f"{c} {row['peer'][c]['wall_s']:.1f} s" for c in configs), file=sys.stderr, flush=True)
 
     # ours again, all the vehicles in one batch (``Identifier.identify_many``: one evaluation of the
     # batched program per LM step of all of them), after its own compile
@@ -262,10 +272,10 @@ def main(argv=None) -> int:
     batch_diff = max(abs(m.estimates[k] - r["ours"]["estimates"][k]) / r["ours"]["std_errors"][k]
                      for m, r in zip(many, rows) for k in NAMES if m.identifiable[k] and r["ours"]["identifiable"][k])
 
-    def peer_ok(k, w):
+    def peer_ok(k, c):
         # the same rule as ours: identified when the 95% half-width is below the parameter's scale
-        return lambda r: np.isfinite(r["peer"][str(w)]["half_width_95"][k]) and \
-            r["peer"][str(w)]["half_width_95"][k] < identify.UNKNOWNS[k].scale
+        return lambda r: np.isfinite(r["peer"][c]["half_width_95"][k]) and \
+            r["peer"][c]["half_width_95"][k] < identify.UNKNOWNS[k].scale
 
     ours_t, peer_t, best = {}, {}, {}
     for k in NAMES:
@@ -273,50 +283,54 @@ def main(argv=None) -> int:
                                lambda r: identify.Z95 * r["ours"]["std_errors"][k])
         if k not in PEER_NAMES:
             continue
-        peer_t[k] = {str(w): _row_stats(rows, k, lambda r: r["peer"][str(w)]["estimates"][k], peer_ok(k, w),
-                                        lambda r: r["peer"][str(w)]["half_width_95"][k]) for w in windows}
-        done = [w for w in windows if peer_t[k][str(w)]["median_abs_error"] is not None]
+        peer_t[k] = {c: _row_stats(rows, k, lambda r: r["peer"][c]["estimates"][k], peer_ok(k, c),
+                                   lambda r: r["peer"][c]["half_width_95"][k]) for c in configs}
+        done = [c for c in configs if peer_t[k][c]["median_abs_error"] is not None]
         if done:
-            w = min(done, key=lambda w: peer_t[k][str(w)]["median_abs_error"])
-            best[k] = {"window": w, **peer_t[k][str(w)]}
+            c = min(done, key=lambda c: peer_t[k][c]["median_abs_error"])
+            best[k] = {"window": configs[c][0], "controls": configs[c][1], "setting": c, **peer_t[k][c]}
     ours_s = [r["ours"]["wall_s"] for r in rows]
     timing = {"ours_first_s": ours_s[0], "ours_median_s": float(np.median(ours_s[1:] or ours_s)),
               "ours_batch_compile_s": batch_compile_s, "ours_batch_s": batch_s,
               "ours_batch_per_vehicle_s": batch_s / len(rows),
               "ours_batch_max_diff_in_std_errors": batch_diff,
               "ours_total_s": float(np.sum(ours_s)),
-              "peer_median_s": {str(w): float(np.median([r["peer"][str(w)]["wall_s"] for r in rows])) for w in windows},
-              "peer_total_s": {str(w): float(np.sum([r["peer"][str(w)]["wall_s"] for r in rows])) for w in windows},
-              "peer_residual_rms_median": {str(w): float(np.median([r["peer"][str(w)]["residual_rms"] for r in rows]))
-                                           for w in windows}}
-    summary = {"vehicles": a.vehicles, "seed": seed, "windows": windows, "ours": ours_t, "peer": peer_t,
+              "peer_median_s": {c: float(np.median([r["peer"][c]["wall_s"] for r in rows])) for c in configs},
+              "peer_total_s": {c: float(np.sum([r["peer"][c]["wall_s"] for r in rows])) for c in configs},
+              "peer_residual_rms_median": {c: float(np.median([r["peer"][c]["residual_rms"] for r in rows]))
+                                           for c in configs}}
+    summary = {"vehicles": a.vehicles, "seed": seed, "windows": windows, "mean_windows": mean_windows,
+               "ours": ours_t, "peer": peer_t,
                "peer_best": best, "timing": timing, "rows": rows}
     val.write_json(a.out, "identify_peer", summary)
     units = {k: identify.UNKNOWNS[k].unit for k in NAMES}
     g = lambda x, u: "-" if x is None else f"{x:.3g} {u}"  # noqa: E731
     pct = lambda x: "-" if x is None else f"{100 * x:.0f}%"  # noqa: E731
     n = a.vehicles
-    lines = [f"# identify against mujoco.sysid at its best window, on {n} C-engine probe traces (one run)", "",
-             "Ours: the closed loop re-run on MJX, forward-mode Jacobians, Newey-West intervals. The peer: "
+    lines = [f"# identify against mujoco.sysid at its best setting, on {n} C-engine probe traces (one run)", "",
+             "Ours: the closed loop re-run on MJX and open-loop windows of the roll axis (120 ticks, the tick-mean "
+             "controls), forward-mode Jacobians, Newey-West intervals. The peer: "
              "`mujoco.sysid.optimize` (LM, finite differences over C rollouts) on open-loop windows restarted "
-             "from the logged state, `calculate_intervals`; its window swept. A parameter counts as identified "
+             "from the logged state, `calculate_intervals`; its window swept, and its controls: each tick's first "
+             "command (\"W\") or the tick's mean (\"W mean\"). A parameter counts as identified "
              f"when its 95% half-width is below its scale, for both. Errors are medians over the vehicles where "
              f"it was identified (of {n}); coverage is how often the 95% interval holds the truth.", "",
-             "The peer's window sweep (median |error| / 95% coverage; the last row: the median RMS of the peer's "
+             "The peer's sweep (median |error| / 95% coverage; the residual row: the median RMS of the peer's "
              "residual at its estimate, in units of the sensor noise, 1 being a replay that stays on the data):", "",
-             "| parameter | " + " | ".join(f"{w} ticks" for w in windows) + " |",
-             "|---|" + "---|" * len(windows)]
+             "| parameter | " + " | ".join(f"{c} ticks" if " " not in c else c.replace(" ", " ticks, ")
+                                           for c in configs) + " |",
+             "|---|" + "---|" * len(configs)]
     for k in PEER_NAMES:
         lines.append(f"| {k} | " + " | ".join(
-            f"{g(peer_t[k][str(w)]['median_abs_error'], units[k])} / {pct(peer_t[k][str(w)]['coverage_95'])}"
-            for w in windows) + " |")
-    lines.append("| residual RMS | " + " | ".join(f"{timing['peer_residual_rms_median'][str(w)]:.2f}"
-                                                 for w in windows) + " |")
-    lines.append("| time per vehicle | " + " | ".join(f"{timing['peer_median_s'][str(w)]:.1f} s" for w in windows)
+            f"{g(peer_t[k][c]['median_abs_error'], units[k])} / {pct(peer_t[k][c]['coverage_95'])}"
+            for c in configs) + " |")
+    lines.append("| residual RMS | " + " | ".join(f"{timing['peer_residual_rms_median'][c]:.2f}"
+                                                 for c in configs) + " |")
+    lines.append("| time per vehicle | " + " | ".join(f"{timing['peer_median_s'][c]:.1f} s" for c in configs)
                  + " |")
-    lines += ["", "Ours against the peer's best window for each parameter (the window of its least median error):",
-              "", "| parameter | median \\|error\\| ours | peer's best (window) | 95% coverage ours | peer at that "
-              "window | ours at or below the peer's best |", "|---|---|---|---|---|---|"]
+    lines += ["", "Ours against the peer's best setting for each parameter (the one of its least median error):",
+              "", "| parameter | median \\|error\\| ours | peer's best (setting) | 95% coverage ours | peer at that "
+              "setting | ours at or below the peer's best |", "|---|---|---|---|---|---|"]
     for k in NAMES:
         o = ours_t[k]
         if k not in best:
@@ -326,14 +340,16 @@ def main(argv=None) -> int:
         b = best[k]
         holds = "-" if o["median_abs_error"] is None else ("yes" if o["median_abs_error"] <= b["median_abs_error"]
                                                              else "no")
+        setting = f"{b['window']} ticks" + (", mean" if b["controls"] == "ctrl_mean" else "")
         lines.append(f"| {k} | {g(o['median_abs_error'], units[k])} | {g(b['median_abs_error'], units[k])} "
-                     f"({b['window']} ticks) | {pct(o['coverage_95'])} | {pct(b['coverage_95'])} | {holds} |")
+                     f"({setting}) | {pct(o['coverage_95'])} | {pct(b['coverage_95'])} | {holds} |")
     lines += ["", f"Wall time on this machine's 2-core CPU, in the same process, vehicle by vehicle: ours "
               f"{timing['ours_first_s']:.0f} s for the first vehicle (the compile), then {timing['ours_median_s']:.1f} s "
               f"per vehicle (median), one at a time; all {n} in one batch (`Identifier.identify_many`, after its "
               f"compile of {batch_compile_s:.0f} s) {batch_s:.0f} s, **{timing['ours_batch_per_vehicle_s']:.1f} s per "
               f"vehicle** (its estimates within {batch_diff:.2g} standard errors of the one-at-a-time ones); the peer "
-              + ", ".join(f"{timing['peer_median_s'][str(w)]:.1f} s at {w} ticks" for w in windows)
+              + ", ".join(f"{timing['peer_median_s'][c]:.1f} s at {c.replace(' ', ' ticks, ') if ' ' in c else c + ' ticks'}"
+                          for c in configs)
               + " per vehicle (median)."]
     val.write_md(a.out, "identify_peer", lines)
     return 0

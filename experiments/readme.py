@@ -467,7 +467,10 @@ def identify():
             "Friction is reported not identifiable on every probe: nothing touches the wall.", "",
             f"The figure's run (`aerobull identify figures/probe/probe_trace.npz`, alone on this project's 2-core "
             f"CPU): compile {s['compile_s']:.0f} s, fit {s['run_s']:.0f} s "
-            f"({' + '.join(str(k) for k in s['lm_steps'])} Levenberg-Marquardt steps), Newey-West window "
+            f"({s['lm_steps'][0]} Levenberg-Marquardt steps, then {s['lm_steps'][1]} Gauss-Newton; "
+            f"{s['windows']['count']} open-loop windows of {s['windows']['ticks']} ticks on the roll axis, "
+            f"whose roll residual is {1e3 * s['residual_rms']['window roll [rad]']:.2f} mrad RMS against the "
+            f"sensor's 3.5), Newey-West window "
             f"{s['hac_bandwidth_samples']} samples; the whole job {s['job_s']:.0f} s "
             f"({'within' if s['job_s'] <= 120 else 'over'} the 2 minutes the issue allows; the interpreter's "
             "start and the imports before the job add a few seconds)."]
@@ -681,43 +684,51 @@ def identify_claims():
     where the CoM error comes from (identify_bias.json): the prose's numbers, rendered."""
     d = _load("experiments/results/identify_peer.json")
     b = _load("experiments/results/identify_bias.json")["table"]
-    mm, g, ms = (lambda x: f"{1e3 * x:.4f} mm"), (lambda x: f"{1e3 * x:.1f} g"), (lambda x: f"{1e3 * x:.2f} ms")
+    mm, g, ms = (lambda x: f"{1e6 * x:.3g} um"), (lambda x: f"{1e3 * x:.2g} g"), (lambda x: f"{1e3 * x:.2g} ms")
     fmt = {"com_offset_x": mm, "com_offset_y": mm, "plate_mass_error": g, "extra_mass": g, "motor_tau": ms}
     out = ["What holds against the peer's best, parameter by parameter (the table's last column), and nothing "
            "more:", ""]
     for k, f in fmt.items():
         o, p = d["ours"][k], d["peer_best"][k]
         at = "at or below" if o["median_abs_error"] <= p["median_abs_error"] else "above"
+        where = f"{p['window']} ticks" + (", the tick-mean controls" if p.get("controls") == "ctrl_mean" else "")
         out.append(f"- `{k}`: ours {f(o['median_abs_error'])}, {at} the peer's best ({f(p['median_abs_error'])} at "
-                   f"{p['window']} ticks); the 95% interval holds the truth on {100 * o['coverage_95']:.0f}% of "
-                   f"ours and {100 * p['coverage_95']:.0f}% of the peer's there.")
+                   f"{where}); the 95% interval holds the truth on {100 * o['coverage_95']:.0f}% of "
+                   f"ours (of {o['coverage_n']}) and {100 * p['coverage_95']:.0f}% of the peer's there.")
     t = d["timing"]
     peer_s = t["peer_median_s"]
+    best_s = [peer_s[d["peer_best"][k].get("setting", str(d["peer_best"][k]["window"]))] for k in fmt]
     out.append(f"- time per vehicle after the compile: ours {t['ours_median_s']:.1f} s one trace at a time, "
                f"{t['ours_batch_per_vehicle_s']:.1f} s in a batch of {d['vehicles']}; the peer "
-               f"{min(peer_s.values()):.1f} to {max(peer_s.values()):.1f} s by window. End to end for the "
+               f"{min(peer_s.values()):.1f} to {max(peer_s.values()):.1f} s by setting, {min(best_s):.1f} to "
+               f"{max(best_s):.1f} s at the settings of its best. End to end for the "
                f"{d['vehicles']} vehicles, compile included: ours {t['ours_batch_compile_s'] + t['ours_batch_s']:.0f} s "
                f"in one batch; the peer {min(t['peer_total_s'].values()):.0f} to "
-               f"{max(t['peer_total_s'].values()):.0f} s by window (it needs no compile).")
+               f"{max(t['peer_total_s'].values()):.0f} s by setting (it needs no compile).")
     x, y = b["loop"]["com_offset_x"], b["loop"]["com_offset_y"]
     ex, ey = b["exact"]["com_offset_x"], b["exact"]["com_offset_y"]
     lx, ly = b["log"]["com_offset_x"], b["log"]["com_offset_y"]
     tau, tau_loop = b["exact"]["motor_tau"], b["loop"]["motor_tau"]
-    abl = next(c for c in b if c not in ("exact", "log", "loop"))
+    abl = "exact, re-run's IMU without delay"
     tau_nd = b[abl]["motor_tau"]
+    nw = b["loop, closed loop only (no windows)"]
     out += ["", "From the three kinds of noise (the table below): under the validation's noise (loop) each CoM "
             f"offset's mean error is {abs(x['mean_error']) / x['mean_error_se']:.1f} and "
             f"{abs(y['mean_error']) / y['mean_error_se']:.1f} of its standard errors from zero; the errors' spread is "
             f"{mm(ex['error_sd'])} and {mm(ey['error_sd'])} (x, y) with no noise at all, {mm(lx['error_sd'])} and "
             f"{mm(ly['error_sd'])} with noise in the log only, and {mm(x['error_sd'])} and {mm(y['error_sd'])} with "
             f"it in the loop. With the flight's IMU delay in the re-run, the rotor lag's error on the exact traces "
-            f"is {1e3 * tau['mean_error']:+.3f} ± {1e3 * tau['mean_error_se']:.3f} ms; under the noise in the loop "
-            f"it is {1e3 * tau_loop['mean_error']:+.3f} ± {1e3 * tau_loop['mean_error_se']:.3f} ms "
+            f"is {1e3 * tau['mean_error']:+.2g} ± {1e3 * tau['mean_error_se']:.2g} ms; under the noise in the loop "
+            f"it is {1e3 * tau_loop['mean_error']:+.2g} ± {1e3 * tau_loop['mean_error_se']:.2g} ms "
             f"({tau_loop['mean_error'] / tau_loop['mean_error_se']:.1f} standard errors). Re-run with no IMU delay "
-            f"(the rows so named), the exact traces' rotor-lag error is {1e3 * tau_nd['mean_error']:+.3f} ± "
-            f"{1e3 * tau_nd['mean_error_se']:.3f} ms and the masses' spread "
+            f"(the rows so named), the exact traces' rotor-lag error is {1e3 * tau_nd['mean_error']:+.2g} ± "
+            f"{1e3 * tau_nd['mean_error_se']:.2g} ms and the masses' spread "
             f"{g(b[abl]['plate_mass_error']['error_sd'])} and {g(b[abl]['extra_mass']['error_sd'])}, against "
-            f"{g(b['exact']['plate_mass_error']['error_sd'])} and {g(b['exact']['extra_mass']['error_sd'])} with it."]
+            f"{g(b['exact']['plate_mass_error']['error_sd'])} and {g(b['exact']['extra_mass']['error_sd'])} with it. "
+            f"Without the open-loop windows (the closed loop alone, on the validation's traces) com_offset_y's "
+            f"errors spread {mm(nw['com_offset_y']['error_sd'])} and its interval holds the truth on "
+            f"{100 * nw['com_offset_y']['coverage_95']:.0f}% (of {nw['com_offset_y']['n']}); with them "
+            f"{mm(y['error_sd'])} and {100 * y['coverage_95']:.0f}%."]
     return "\n".join(out)
 
 
@@ -725,6 +736,7 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           "statics_sim": statics_sim, "sweep": sweep, "tune": tune, "gpu": gpu, "gradcheck_rev": gradcheck_rev, "attribution": attribution,
           "bench_cpu": results("bench_cpu_2core.txt"), "bench_grad": results("bench_grad_cpu2.txt"),
           "bench_cli": results("bench_cli_cpu2.txt"), "identify_peer": results_md("identify_peer.md"),
+          "identify_windows": results_md("identify_windows.md"),
           "identify_bias": results_md("identify_bias.md"), "identify_claims": identify_claims,
           "safe_limit": results_md("safe_limit.md"),
           "identify_compare": results_md("identify_compare.md"), "sensitivities": sensitivities,

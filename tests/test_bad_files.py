@@ -32,6 +32,8 @@ def _good(path, **meta_over):
     trace = {"t": np.arange(n) / 100.0}
     for m, _, k, _, _ in identify.CHANNELS:
         trace[m] = np.zeros((n, k)) if k > 1 else np.zeros(n)
+    # what the probe's open-loop windows read: the logged rates and the tick-mean controls
+    trace.update(meas_v=np.zeros((n, 3)), meas_omega=np.zeros((n, 3)), ctrl_mean=np.zeros((n, 12)))
     identify.save_trace(str(path), trace, meta)
     return trace, meta
 
@@ -67,6 +69,12 @@ def _cases(tmp):
     case("no meta", lambda p: np.savez(p, **trace), "no 'meta' record")
     case("channel missing", lambda p: _write(p, {k: v for k, v in trace.items() if k != "thrust"}, meta),
          "lacks the fields thrust")
+    case("no tick-mean controls", lambda p: _write(p, {k: v for k, v in trace.items() if k != "ctrl_mean"}, meta),
+         "lacks the fields ctrl_mean")
+    case("rates of one column", lambda p: _write(p, dict(trace, meas_omega=trace["meas_omega"][:, :1]), meta),
+         "its meas_omega must be a float array of shape")
+    case("controls of another model", lambda p: _write(p, dict(trace, ctrl_mean=trace["ctrl_mean"][:, :9]), meta),
+         "its ctrl_mean holds 9 controls a sample, the model's actuators are 12")
     case("channel of strings", lambda p: _write(p, dict(trace, meas_l=np.asarray(["a"] * len(trace["t"]))), meta),
          "its meas_l must be numeric")
     case("channel trimmed", lambda p: _write(p, dict(trace, meas_p=trace["meas_p"][:-5]), meta),
@@ -93,6 +101,12 @@ def _cases(tmp):
 def compiles():
     import jax
 
+    from aerobull_jax.identify import REPLAYS
+
+    # the tasks' config defaults hold JAX arrays, whose first creation compiles a dtype conversion: made
+    # here, so that a test run alone counts what the checks compile, not what the suite's order left
+    for task in REPLAYS.values():
+        task.config()
     seen = []
     jax.monitoring.register_event_duration_secs_listener(lambda e, d, **kw: seen.append(e) if "compile" in e else None)
     return seen
@@ -113,7 +127,7 @@ def test_every_damaged_or_malformed_trace_is_one_line_exit_2_before_any_compile(
         assert cli.main(["identify", str(path), "--out", str(out)]) == 2, name
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("error:") and words in err[0], (name, err)
-        assert len(compiles) == before, name
+        assert len(compiles) == before, (name, compiles[before:])
         assert not out.exists(), name  # refused before the output folder is made
 
 

@@ -34,6 +34,20 @@ def test_probe_recovers_the_com_offsets_within_2_mm(fit):
         assert abs(res.estimates[k] - TRUTH[k]) < 0.002, (k, res.estimates[k])
     # the fit explains the log down to its noise: the position residual is the sensor's 2 mm
     assert res.residual_rms["meas_p [m]"] < 0.003
+    # the roll windows make com_offset_y the precise one: a standard error under 30 um (the closed loop
+    # alone gave a median of 45 um on the validation's vehicles), the truth within 3 of them
+    se = res.std_errors["com_offset_y"]
+    assert se < 3e-5 and abs(res.estimates["com_offset_y"] - TRUTH["com_offset_y"]) < 3 * se, (res.estimates, se)
+
+
+def test_the_probes_open_loop_windows_replay_its_roll_down_to_the_sensor_noise(fit):
+    res, _ = fit
+    # 4 windows of 120 ticks after the start sample: 480 of the probe's 525 samples
+    assert res.windows == {"ticks": identify.WINDOW_TICKS, "count": 4, "samples": 480, "axis": "roll"}
+    # the logged tick-mean controls, replayed open loop from the logged state, stay on the logged
+    # roll to within the attitude sensor's noise (0.0035 rad at S = 1), curvature and all; not below
+    # it either (five parameters cannot fit the noise away)
+    assert 0.8 * 0.0035 < res.residual_rms["window roll [rad]"] < 1.25 * 0.0035
 
 
 def test_friction_is_reported_unidentifiable_where_nothing_touches(fit):

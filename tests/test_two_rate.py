@@ -36,6 +36,21 @@ def test_the_two_rate_stack_holds_where_the_single_rate_one_flips_in_free_flight
     assert np.degrees(np.max(np.abs(both["two"].trace["rpy"][:, :2]))) < 5.0
 
 
+def test_the_trace_logs_the_tick_mean_controls_that_an_open_loop_replay_holds(both):
+    from aerobull_jax.model import build
+
+    idx = build(Params(), wall_contacts=False).idx
+    one, two = both["single"].trace, both["two"].trace
+    # one command a tick on the seed's stack: its mean is that command
+    np.testing.assert_array_equal(one["ctrl_mean"], one["ctrl"])
+    # on the two-rate stack the attitude loop changes the rotor and tilt commands on every physics
+    # step, by tens of mN a tick here; the plate and the arm keep the tick's command
+    rotors = list(idx.act_rotor)
+    assert np.mean(np.abs(two["ctrl_mean"][:, rotors] - two["ctrl"][:, rotors])) > 0.01
+    rest = [idx.act_plate, *idx.act_arm]
+    np.testing.assert_allclose(two["ctrl_mean"][:, rest], two["ctrl"][:, rest], rtol=1e-6, atol=1e-7)
+
+
 def test_attitude_hz_is_the_control_or_the_physics_rate():
     assert Params().two_rate and Params(attitude_hz=500).two_rate and not Params(attitude_hz=100).two_rate
     assert not Params(attitude_hz=0).two_rate and Params(attitude_hz=0).attitude_dt == Params().control_dt

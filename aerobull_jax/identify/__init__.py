@@ -12,6 +12,13 @@ measured one for the whole trace, and the parameters show where they act on a
 real flight: in the thrusts that hold the vehicle level (CoM offsets), in the
 mean thrust (mass), and in how both change as the plate moves (plate mass).
 
+A probe trace is also cut into **open-loop windows of its roll axis** (``windows``): the
+logged tick-mean controls replayed for 1.2 s from the logged state, as ``mujoco.sysid``
+does, where no controller is modelled and a CoM offset shows as a torque. The closed
+loop cannot reproduce what the flight's controller did in answer to its own sensor
+noise, and on com_offset_y, which only the roll balance shows, that had left it 3 times
+less precise than the peer's windows and its interval too narrow (85% coverage).
+
 The fit: Levenberg-Marquardt (``optimistix``) on the weighted residuals, in
 scaled parameters, with the Jacobian from forward-mode differentiation of the
 whole closed loop (one ``jax.jacfwd`` per step: one tangent per parameter). The
@@ -19,8 +26,8 @@ model's dependence on the parameters is made differentiable by an affine map
 of the compiled model (``ModelMap``): MuJoCo compiles the variants, so derived
 constants stay right, and the map is exact for the fields that are linear in
 the parameters (masses, CoM positions, friction, the rotors' time constant). It
-is re-centred on the estimate for a second pass, which also re-weights each
-channel by its residual's RMS.
+is re-centred on the estimate for a second pass (Gauss-Newton, with the windows),
+which also re-weights each closed-loop channel by its residual's RMS.
 
 The uncertainty: residuals of a closed loop driven by sensor noise are
 correlated in time, so the plain Gauss-Newton (Laplace) covariance
@@ -41,7 +48,8 @@ from aerobull_jax.identify.replay import (REPLAYS, Replay, Replayable, _replay_p
                                           config_record, params_of)
 from aerobull_jax.identify.trace_io import CHANNEL_NAMES, CHANNELS, load_trace, measured, save_trace, simulated
 from aerobull_jax.identify.stats import Z95, hac_bandwidth, sandwich
-from aerobull_jax.identify.fit import ATOL, MAX_STEPS, RTOL, Fitter
+from aerobull_jax.identify.fit import ATOL, MAX_STEPS, RTOL, SOLVERS, TOLS, Fitter
+from aerobull_jax.identify.windows import WINDOW_TICKS, Windows
 from aerobull_jax.identify.identifier import Identification, Identifier, check_names
 
 __all__ = [
@@ -71,6 +79,10 @@ __all__ = [
     "ATOL",
     "MAX_STEPS",
     "RTOL",
+    "SOLVERS",
+    "TOLS",
+    "WINDOW_TICKS",
+    "Windows",
     "Fitter",
     "Identification",
     "Identifier",

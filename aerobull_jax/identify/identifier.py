@@ -9,8 +9,10 @@ import time
 import jax.numpy as jp
 import numpy as np
 
+from aerobull_jax import model as model_mod
 from aerobull_jax import sim
-from aerobull_jax.identify.fit import MAX_STEPS, Fitter
+from aerobull_jax.identify import windows
+from aerobull_jax.identify.fit import MAX_STEPS, SOLVERS, TOLS, Fitter
 from aerobull_jax.identify.model_map import DEFAULT_UNKNOWNS, UNKNOWNS, ModelMap
 from aerobull_jax.identify.replay import REPLAYS, params_of
 from aerobull_jax.identify.stats import Z95, sandwich
@@ -40,6 +42,8 @@ class Identification:
     t: np.ndarray
     compile_s: float
     run_s: float
+    #: the open-loop windows of the roll axis: their length (ticks), count and samples fitted, or why none
+    windows: dict = dataclasses.field(default_factory=dict)
 
     def summary(self) -> dict:
         return {"estimates": self.estimates, "std_errors": self.std_errors,
@@ -49,7 +53,7 @@ class Identification:
                 "covariance_names": self.cov_names, "hac_bandwidth_samples": self.bandwidth,
                 "lm_steps": self.steps, "lm_converged": self.converged, "rerun_slide_m": self.rerun_slide_m,
                 "clipped_after_pass_1": self.clipped,
-                "compile_s": self.compile_s, "run_s": self.run_s,
+                "compile_s": self.compile_s, "run_s": self.run_s, "windows": self.windows,
                 "units": {k: UNKNOWNS[k].unit for k in self.names},
                 "interval_95": {k: (None if self.std_errors[k] is None else
                                     [self.estimates[k] - Z95 * self.std_errors[k],
@@ -71,13 +75,17 @@ def check_names(names) -> tuple:
 class Identifier:
     """Identify ``names`` from traces of one task and shape; the compiled fit is reused."""
 
-    def __init__(self, meta: dict, names=DEFAULT_UNKNOWNS):
+    def __init__(self, meta: dict, names=DEFAULT_UNKNOWNS, windows: bool = True):
+        """``windows=False`` fits the closed loop alone, also on a probe (the ablation of
+        ``experiments/identify_bias.py``)."""
         self.names = check_names(names)
         self.meta = meta
         self.params = params_of(meta)
         if self.params.is_ideal and "motor_tau" in self.names:
             self.names = tuple(k for k in self.names if k != "motor_tau")
         self.replay = REPLAYS[meta["task"]].replay(self.params, meta)
+        if not windows and self.replay.window_ticks:
+            self.replay = dataclasses.replace(self.replay, window_ticks=0, no_windows="turned off (windows=False)")
         self.nominal = {k: UNKNOWNS[k].nominal for k in self.names}
         self.scale = np.array([UNKNOWNS[k].scale for k in self.names])
         self.walls = self.replay.built.idx.tip_pair >= 0
@@ -85,8 +93,23 @@ class Identifier:
         self._map0 = (base, tans)
         active = tuple(j for j in range(len(self.names)) if any(np.any(np.asarray(t[j]) != 0) for t in tans))
         self.fitter = Fitter(self.replay, self.params, self.names, mmap, active or None)
+        self._win = int(self.replay.window_ticks > 0)  # the windows' roll: one more residual channel
+        self._rest = model_mod.stowed_qpos(self.replay.built, self.params)
 
-    def _args(self, center, mask, meas, sigma, w):
+    def _window_record(self, n):
+        rp = self.replay
+        if not self._win:
+            return {"ticks": 0, "why_none": rp.no_windows}
+        return {"ticks": rp.window_ticks, "count": len(windows.starts(n, rp.window_ticks)),
+                "samples": int(windows.covered(n, rp.window_ticks).sum()), "axis": "roll"}
+
+    def _windows(self, trace):
+        if not self._win:
+            return None
+        return windows.windows_of(trace, self.replay.built, self._rest, self.params.control_dt,
+                                  self.replay.window_ticks)
+
+    def _args(self, center, mask, meas, sigma, w, win=None):
         if center == self.nominal:
             base, tans = self._map0
         else:
@@ -94,7 +117,7 @@ class Identifier:
             if m.varying != self.fitter.mmap.varying:
                 raise RuntimeError("the model's varying fields changed between passes")
         f = lambda a: jp.asarray(a, dtype=float)  # noqa: E731
-        return (base, tans, f(self.scale), f(mask), f(meas), f(sigma), f(w))
+        return (base, tans, f(self.scale), f(mask), f(meas), f(sigma), f(w), win)
 
     def identify(self, trace: dict) -> Identification:
         return self.identify_many([trace])[0]
@@ -117,15 +140,20 @@ class Identifier:
         meas = [measured(trace) for trace in traces]
         w = np.ones((n, 1))
         w[0] = 0.0  # the first sample is the start state, not a measurement of the model
-        sigma = [np.concatenate([np.full(k, s) for _, _, k, s, _ in CHANNELS])] * b
+        sigma = [np.concatenate([np.full(k, s) for _, _, k, s, _ in CHANNELS] + [[windows.ROLL_SIGMA]] * self._win)] * b
+        wins = [self._windows(trace) for trace in traces]
         p = len(self.names)
         mask = [np.ones(p)] * b
         center = [dict(self.nominal)] * b
         steps, converged = [[] for _ in range(b)], [[] for _ in range(b)]
         clipped = [[] for _ in range(b)]
         for pss in range(2):
-            args = [self._args(center[i], mask[i], meas[i], sigma[i], w) for i in range(b)]
-            outs = self.fitter.run_many([jp.zeros(p)] * b, args, max_steps=MAX_STEPS[pss])
+            args = [self._args(center[i], mask[i], meas[i], sigma[i], w, wins[i]) for i in range(b)]
+            # the first pass fits the closed loop alone (the windows' residual left at 0): from the nominal,
+            # 15 mm of CoM off, a window's roll is far from linear in the parameters (it took one of 4 trial
+            # vehicles 9 LM steps, not 3); the second adds the windows, at the roll sensor's noise
+            outs = self.fitter.run_many([jp.zeros(p)] * b, args, max_steps=MAX_STEPS[pss], tol=TOLS[pss],
+                                          kind=SOLVERS[pss], windows_on=pss > 0)
             for i, (z, r, J, k, conv, slide) in enumerate(outs):
                 steps[i].append(int(k))
                 converged[i].append(conv)
@@ -138,8 +166,9 @@ class Identifier:
                     clipped[i] = [q for q, v in center[i].items() if not UNKNOWNS[q].lo <= v <= UNKNOWNS[q].hi]
                     center[i] = {q: float(np.clip(v, UNKNOWNS[q].lo, UNKNOWNS[q].hi)) for q, v in center[i].items()}
                     # the physical residual of each channel: its RMS is the next pass's weight
-                    phys = (np.asarray(r, np.float64).reshape(n, -1) * sigma[i])[1:]
-                    rms = np.sqrt(np.mean(phys ** 2, axis=0))
+                    c = len(sigma[i]) - self._win  # the closed loop's channels (the windows' are 0 in this pass)
+                    phys = (np.asarray(r, np.float64).reshape(n, -1)[:, :c] * sigma[i][:c])[1:]
+                    rms = np.concatenate([np.sqrt(np.mean(phys ** 2, axis=0)), [windows.ROLL_SIGMA] * self._win])
                     free, _ = self._assess(np.asarray(J, np.float64), np.asarray(r, np.float64), mask[i], n)
                     mask[i] = free.astype(float)
                     sigma[i] = np.maximum(rms, 1e-3 * sigma[i])
@@ -196,12 +225,16 @@ class Identifier:
         sv, vt = info["svd"]
         weak = [{q: float(v) for q, v in zip(self.names, vt[i]) if abs(v) > 0.05}
                 for i in range(len(sv)) if sv[i] < 1e-3 * sv[0]]
-        fitted = meas - np.asarray(r, np.float64).reshape(n, -1) / np.maximum(w, 1e-30) * sigma
+        c_loop = meas.shape[1]  # the closed loop's channels; the windows' roll, if any, after them
+        fitted = meas - (np.asarray(r, np.float64).reshape(n, -1) / np.maximum(w, 1e-30) * sigma)[:, :c_loop]
         fitted[0] = np.nan
         groups, c = {}, 0
         for m, _, k, _, unit in CHANNELS:
             groups[f"{m} [{unit}]"] = float(np.sqrt(np.mean(phys[:, c:c + k] ** 2)))
             c += k
+        if self._win:
+            live = windows.covered(n, self.replay.window_ticks)[1:]
+            groups["window roll [rad]"] = float(np.sqrt(np.mean(phys[live, c] ** 2)))
         cov_names = [self.names[j] for j in idx if ok[self.names[j]]]
         keep = [a for a, j in enumerate(idx) if ok[self.names[j]]]
         return Identification(
@@ -209,7 +242,8 @@ class Identifier:
             residual_rms=groups, singular_values=[float(x) for x in sv], weak_directions=weak,
             covariance=cov[np.ix_(keep, keep)].tolist(), cov_names=cov_names, bandwidth=int(K), steps=steps,
             converged=converged, rerun_slide_m=slide, clipped=list(clipped),
-            fitted=fitted, meas=meas, t=np.asarray(trace["t"]), compile_s=compile_s, run_s=run_s)
+            fitted=fitted, meas=meas, t=np.asarray(trace["t"]), compile_s=compile_s, run_s=run_s,
+            windows=self._window_record(n))
 
     def _assess(self, J, r, mask, n_t):
         """Which parameters the trace moves, and the covariance of those it moves."""

@@ -10,6 +10,7 @@ import numpy as np
 from aerobull_jax import model as model_mod
 from aerobull_jax import sim
 from aerobull_jax.control.cascade import Gains
+from aerobull_jax.identify import windows
 from aerobull_jax.params import Params
 from aerobull_jax.tasks import common, probe, task1
 
@@ -26,6 +27,9 @@ class Replay:
     n_samples: int
     ticks: int
     env: object  # sim.Env: exact sensing in still air, with the flight's own latencies (``sensing_of``)
+    #: ticks of each open-loop window of the roll axis (``windows``), 0 for none, and why none
+    window_ticks: int = 0
+    no_windows: str | None = "only the probe's free flight is replayed open loop"
 
 
 def sensing_of(meta: dict):
@@ -49,8 +53,10 @@ def _replay_probe(params: Params, meta: dict) -> Replay:
     built = model_mod.build(params, wall_contacts=False)
     cfg = probe.ProbeConfig().replace(**meta["config"])
     ticks, n = sim.sampling(params, cfg.duration(params), meta["sample_hz"])
+    why = windows.usable(n, ticks, windows.WINDOW_TICKS)
     return Replay(built, probe.make_policy(built.idx, built.mj_model.nu), probe.policy_params(params, cfg=cfg),
-                  probe.ProbeState.zero(), probe.initial_data(built, cfg, params), n, ticks, sensing_of(meta))
+                  probe.ProbeState.zero(), probe.initial_data(built, cfg, params), n, ticks, sensing_of(meta),
+                  0 if why else windows.WINDOW_TICKS, why)
 
 
 def _replay_task1(params: Params, meta: dict) -> Replay:
@@ -75,10 +81,11 @@ class Replayable:
     replay: Callable
     config: type
     meta_keys: tuple
+    windows: bool = False  # whether its replay fits open-loop windows too (``Replay.window_ticks``)
 
 
 #: The tasks whose traces ``identify`` can re-run, by ``meta["task"]``.
-REPLAYS = {"probe": Replayable(_replay_probe, probe.ProbeConfig, ("config", "sample_hz")),
+REPLAYS = {"probe": Replayable(_replay_probe, probe.ProbeConfig, ("config", "sample_hz"), windows=True),
            "task1": Replayable(_replay_task1, task1.Task1Config, ("config", "gains", "duration", "sample_hz"))}
 
 

@@ -20,10 +20,15 @@ CHANNELS = (
     ("meas_alpha", "alpha", 1, 0.0017, "rad"),
     ("thrust", "thrust", 8, 0.1, "N"),
 )
+#: What the open-loop windows (``windows``) read besides the channels: the logged velocity and body
+#: rates (their start) and the tick-mean controls (their input).
+WINDOW_FIELDS = ("meas_v", "meas_omega", "ctrl_mean")
 CHANNEL_NAMES = tuple(f"{m}[{j}]" if n > 1 else m for m, _, n, _, _ in CHANNELS for j in range(n))
 #: The largest magnitude a measured channel can physically hold (SI): a value past it is a glitch
 #: of the log, which the fit would otherwise answer by weighting its whole channel away.
 CHANNEL_BOUNDS = {"meas_p": 100.0, "meas_rpy": 4.0, "meas_l": 1.0, "meas_alpha": 4.0, "thrust": 1000.0}
+#: and of what the windows read: m/s, rad/s, and the controls (N, rad, m, N m)
+WINDOW_BOUNDS = {"meas_v": 100.0, "meas_omega": 100.0, "ctrl_mean": 1000.0}
 
 
 def save_trace(path: str, trace: dict, meta: dict) -> str:
@@ -177,6 +182,11 @@ def load_trace(path: str) -> tuple[dict, dict]:
     task = REPLAYS[meta["task"]]
     _check_meta(path, meta, task)
     need = {"t", *(m for m, *_ in CHANNELS)}
+    # the open-loop windows restart from the logged state and hold the tick-mean controls: a trace that
+    # samples every tick needs them (one at a lower rate gets no windows, and is fitted without)
+    windowed = task.windows and abs(float(stack_params(meta.get("stack") or {}).control_hz) / meta["sample_hz"] - 1) < 1e-9
+    if windowed:
+        need |= set(WINDOW_FIELDS)
     missing = sorted(need - set(trace))
     if missing:
         raise ValueError(f"{path} lacks the fields {', '.join(missing)} (a trace from an older version?)")
@@ -191,9 +201,15 @@ def load_trace(path: str) -> tuple[dict, dict]:
         real = np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)
         if not real or a.shape not in ((len(t), n), (len(t),) * (n == 1)):
             raise ValueError(f"{path}: its {m} must be numeric of shape ({len(t)}, {n}) like t, got {a.dtype} {a.shape}")
+    for m in WINDOW_FIELDS if windowed else ():
+        a = trace[m]
+        cols = 3 if m != "ctrl_mean" or a.ndim != 2 else a.shape[1]  # the controls' count: ``jobs.identify.check``
+        if not np.issubdtype(a.dtype, np.floating) or a.ndim != 2 or a.shape != (len(t), cols):
+            raise ValueError(f"{path}: its {m} must be a float array of shape ({len(t)}, "
+                             f"{cols if m != 'ctrl_mean' else 'the actuators'}) like t, got {a.dtype} {a.shape}")
     if not all(np.all(np.isfinite(trace[k])) for k in need):
         raise ValueError(f"{path}: the measured channels hold NaN or inf")
-    for m, bound in CHANNEL_BOUNDS.items():
+    for m, bound in {**CHANNEL_BOUNDS, **(WINDOW_BOUNDS if windowed else {})}.items():
         big = np.flatnonzero(np.any(np.abs(np.reshape(trace[m], (len(t), -1))) > bound, axis=1))
         if big.size:
             raise ValueError(f"{path}: {m} holds {np.max(np.abs(trace[m])):.3g} at t = {float(t[big[0]]):g} s, past "

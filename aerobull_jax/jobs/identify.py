@@ -25,6 +25,14 @@ def check(trace_path: str, names):
     if len(trace["t"]) != n:
         raise ValueError(f"{trace_path}: its meta ({meta['sample_hz']:g} Hz over the run) makes {n} samples, but "
                          f"it holds {len(trace['t'])} (a trimmed trace, or a meta that is not its own)")
+    if "ctrl_mean" in trace and identify.REPLAYS[meta["task"]].windows:
+        from aerobull_jax import model as model_mod
+
+        # the model the windows replay, compiled by MuJoCo alone (no JAX program is built before the checks pass)
+        nu = model_mod.build_spec(params_of(meta), wall_contacts=False).compile().nu
+        if trace["ctrl_mean"].shape[1] != nu:
+            raise ValueError(f"{trace_path}: its ctrl_mean holds {trace['ctrl_mean'].shape[1]} controls a sample, the "
+                             f"model's actuators are {nu}")
     if params_of(meta).is_ideal and set(names) <= {"motor_tau"}:
         raise ValueError("nothing is left to estimate: the trace was flown by the ideal vehicle, whose rotors "
                          "have no lag (motor_tau); give --params with other parameters")
@@ -43,7 +51,8 @@ def run(trace_path: str, out: str = "figures/identify", names=None, loaded=None)
     trace, meta, names = loaded if loaded is not None else check(trace_path, names)
     common.prepare_out(out)
     common.log(f"identifying {', '.join(names)} from {trace_path} ({meta['task']}, {len(trace['t'])} samples); "
-               "compiling the closed loop's forward-mode Jacobian (about 1 min on a CPU)...")
+               "compiling the closed loop's forward-mode Jacobian" + (" and its open-loop windows'" if
+               identify.REPLAYS[meta["task"]].windows else "") + " (1-2 min on a CPU)...")
     unmodelled = {k: v for k, v in (meta.get("env") or {}).items() if k in ("wind_sigma", "wind_x") and v}
     if unmodelled:
         common.log("note: the trace was flown with " + ", ".join(f"{k} = {v:g}" for k, v in unmodelled.items())

@@ -65,10 +65,10 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
         return ctrl, pstate, (line_m, line_imu)
 
     @jax.jit
-    def post(p, mu, flags, meas, qpos, qvel, f_tip, f_ee, act_force, t, info, qpos_tick, seen, ctrl):
+    def post(p, mu, flags, meas, qpos, qvel, f_tip, f_ee, act_force, t, info, qpos_tick, seen, ctrl, ctrl_mean):
         flags = update_flags(flags, health, p, idx, meas, qpos, qvel, f_tip, mu, info,
                              _rotor_thrust(idx, act_force))
-        return flags, sample(p, t, meas, f_tip, f_ee, act_force, info, flags, qpos_tick, seen, ctrl)
+        return flags, sample(p, t, meas, f_tip, f_ee, act_force, info, flags, qpos_tick, seen, ctrl, ctrl_mean)
 
     @jax.jit
     def start(env, qpos, qvel, f_tip, f_ee):
@@ -99,14 +99,19 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
                 qpos_prev, qvel_prev, act_prev = d.qpos.copy(), d.qvel.copy(), d.act.copy()
                 d.ctrl[:] = np.asarray(ctrl)
                 d.xfrc_applied[idx.base_body] = np.asarray(wrench)
+                total = np.zeros(m.nu)  # the controls of every physics step, for the tick's mean
                 for j in range(p.substeps):
                     if two_rate and j > 0:
                         ctrl_j, pstate_new, line_new = fast(p_in, env, pp, d.ctrl.copy(), d.qpos.copy(), d.qvel.copy(),
                                                             pstate_new, line_new, k_tick, j, info.setpoint)
                         d.ctrl[:] = np.asarray(ctrl_j)
+                    total += d.ctrl
                     mujoco.mj_step(m, d)
+                ctrl_mean = (total / p.substeps).astype(np.float32)
+            else:
+                ctrl_mean = np.asarray(ctrl)
             flags_new, rec = post(p_in, mu, flags, meas, d.qpos.copy(), d.qvel.copy(), f_tip, f_ee, act_tick,
-                                  t, info, qpos_tick, seen, ctrl)
+                                  t, info, qpos_tick, seen, ctrl, ctrl_mean)
             if bool(flags_new.done) and not bool(flags.done):
                 d.qpos[:], d.qvel[:], d.act[:] = qpos_prev, qvel_prev, act_prev
                 mujoco.mj_forward(m, d)

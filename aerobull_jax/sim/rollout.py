@@ -185,19 +185,23 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
                     air_wrench(p, meas, wind, mx.body_ipos[base])))
             if two_rate:
                 def physics_fast(carry, j):
-                    d, ps, li, n_unc, n_chg = carry
+                    d, ps, li, n_unc, n_chg, total = carry
                     reading, li_j = _imu(idx, p, env, d.qpos, d.qvel, imu_key(k_tick, j), li, still)
                     ctrl_j, ps_j = _fast(idx, p, pp, d.ctrl, ps, reading, info.setpoint, j)
                     later = j > 0  # the tick itself ran the loop on step 0
                     sel = lambda a, b: jax.tree.map(lambda x, y: jp.where(later, x, y), a, b)  # noqa: E731
-                    d, solved = mj_step(mx, d.replace(ctrl=jp.where(later, ctrl_j, d.ctrl)))
+                    u = jp.where(later, ctrl_j, d.ctrl)
+                    d, solved = mj_step(mx, d.replace(ctrl=u))
                     return (d, sel(ps_j, ps), sel(li_j, li), n_unc + solved["unconverged"],
-                            n_chg + solved["active_changed"]), None
+                            n_chg + solved["active_changed"], total + u), None
 
-                (d_new, pstate_new, line_imu, n_unc, n_chg), _ = jax.lax.scan(
-                    physics_fast, (d_in, pstate_new, line_imu, zero, zero), jp.arange(substeps), unroll=unroll)
+                (d_new, pstate_new, line_imu, n_unc, n_chg, total), _ = jax.lax.scan(
+                    physics_fast, (d_in, pstate_new, line_imu, zero, zero, jp.zeros_like(ctrl)), jp.arange(substeps),
+                    unroll=unroll)
                 line_new = (line_new, line_imu)
+                ctrl_mean = total / substeps
             else:
+                ctrl_mean = ctrl
                 (d_new, n_unc, n_chg), _ = jax.lax.scan(physics, (d_in, zero, zero), None,
                                                         length=substeps, unroll=unroll)
             flags_new = update_flags(flags, health, p, idx, meas, d_new.qpos, d_new.qvel, f_tip, mu, info,
@@ -210,7 +214,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
             pstate_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), pstate, pstate_new)
             if two_rate:  # and so do its reading lines (as in the C oracle)
                 line_new = jax.tree.map(lambda a, b: jp.where(keep, a, b), lines_old, line_new)
-            rec = sample(p, t, meas, f_tip, f_ee, d.actuator_force, info, flags_new, d.qpos, seen, ctrl)
+            rec = sample(p, t, meas, f_tip, f_ee, d.actuator_force, info, flags_new, d.qpos, seen, ctrl, ctrl_mean)
             return (d_new, pstate_new, flags_new, k + 1, key, wind_new, line_new), {f: rec[f] for f in record}
 
         tick_fn = jax.checkpoint(tick) if remat else tick

@@ -15,7 +15,7 @@ from aerobull_jax.sim.health import Flags
 MEASURED_FIELDS = ("meas_p", "meas_rpy", "meas_v", "meas_omega", "meas_alpha", "meas_l")
 TRACE_FIELDS = ("t", "p", "rpy", "v", "alpha", "alpha_ref", "l", "l_ref", "d", "f_n", "f_t",
                 "f_ee", "f_gate", "f_tip_w", "f_ee_w", "act_force", "q_arm", "tau_arm", "thrust", "phase", "qpos",
-                "ctrl", *MEASURED_FIELDS,
+                "ctrl", "ctrl_mean", *MEASURED_FIELDS,
                 "flipped", "slipped", "contact_lost", "nonfinite", "slide", "slide_scored", "travel",
                 "solver_unconverged", "solver_active_changes", "energy", "phase_time")
 
@@ -35,15 +35,18 @@ def rpy(R):
 
 
 def sample(p: Params, t, meas: Measurement, tip_force, ee_force, act_force, info, flags: Flags,
-           qpos, seen: Measurement, ctrl) -> dict:
+           qpos, seen: Measurement, ctrl, ctrl_mean=None) -> dict:
     """One trace record. ``meas`` is the true state; ``seen`` what the sensors read (the
     ``meas_*`` fields), and ``ctrl`` the actuator controls sent this tick (MuJoCo's ``ctrl``:
-    an open-loop replay needs them). ``f_t`` is the tip friction along the wall (y, z), in N;
+    an open-loop replay needs them); ``ctrl_mean`` their mean over the tick's physics steps (a
+    two-rate stack's attitude loop changes the rotor and tilt commands on every step, and an
+    open-loop replay that holds one command a tick holds this one; ``ctrl`` if not given). ``f_t`` is the tip friction along the wall (y, z), in N;
     ``f_tip_w`` and ``f_ee_w`` are the wall's whole forces on the tip and the end
     effector (world axes, N), and ``act_force`` the engine's actuator forces (N or
     N m, MuJoCo's ``actuator_force``), for force and moment budgets; ``qpos`` is
     kept so that a run can be replayed (rendered) afterwards."""
     return dict(qpos=qpos, f_tip_w=tip_force, f_ee_w=ee_force, act_force=act_force, ctrl=ctrl,
+        ctrl_mean=ctrl if ctrl_mean is None else ctrl_mean,
         meas_p=seen.p, meas_rpy=jax.lax.stop_gradient(rpy(seen.R)), meas_v=seen.v, meas_omega=seen.omega,
         meas_alpha=seen.alpha, meas_l=seen.l,
         t=t, p=meas.p, rpy=jax.lax.stop_gradient(rpy(meas.R)), v=meas.v, alpha=meas.alpha,
