@@ -61,11 +61,9 @@ def _rpy_of_quat(q):
 
 
 def _quat_of_rpy(r):
-    cr, sr = np.cos(r[..., 0] / 2), np.sin(r[..., 0] / 2)
-    cp, sp = np.cos(r[..., 1] / 2), np.sin(r[..., 1] / 2)
-    cy, sy = np.cos(r[..., 2] / 2), np.sin(r[..., 2] / 2)
-    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=-1)
+    from aerobull_jax.identify.windows import _quat_of_rpy as quat  # the same start as our windows'
+
+    return quat(r)
 
 
 class Peer:
