@@ -310,6 +310,15 @@ AXES = {a.name: a for a in (
     Axis("margin", "-", "the energy posture's share of the probe's lower bound of mu N that the lean loads",
          (0.05, 1.0), 0.01, CONFIG, _at(_task1, "margin"), apply=_set_cfg("margin"), tasks=("energy",),
          why="a margin over 1 trusts more friction than the probe's lower bound"),
+    Axis("probe_k_lower", "sd", "the energy posture's lower bound of mu: the probe's estimate less this many of its "
+         "standard deviations (a lean gain: lean_tuning tunes it)", (0.0, 6.0), 0.01, CONFIG,
+         _at(_task1, "probe_k_lower"), apply=_set_cfg("probe_k_lower"), tasks=("energy",),
+         why="past 6 sd the lower bound is about 0 on every wall, and the posture never leans"),
+    Axis("probe_unload", "-", "the energy posture's unload once the probe has called the slip: the capacity "
+         "moves to the posture's at this many probe rates (a lean gain: lean_tuning tunes it)", (1.0, 200.0), 0.1,
+         CONFIG, _at(_task1, "probe_unload"), apply=_set_cfg("probe_unload"), tasks=("energy",),
+         why="at 200 probe rates the capacity drops in one control tick; under 1 the unload is slower than "
+             "the probe that slipped"),
     Axis("m_tool", "kg", "the tool's mass at the end effector (the arm controller knows it; m_S is kept, so "
          "the plate is lighter by as much)", (0.01, 0.5), 1e-3,
          MODEL, _at(_params, "m_tool"), apply=_set_arm("m_tool")),

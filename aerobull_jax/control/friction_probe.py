@@ -32,8 +32,9 @@ probe fits ``friction = a + b asked`` by recursive least squares as it goes, wit
 ``BIAS`` being its calibrated bias (not applied to a censored probe, which had no slip), with a
 standard deviation from the fit's covariance and residual variance (scaled by ``CORRELATED``: the
 residuals are of low-passed signals), the slip's start known only to within its CUSUM excursion,
-and a calibrated relative term (``REL_SD``). The capacity flown from then on is ``margin * max(mu_hat - K_LOWER sd, 0) * push``
-(``Task1Config.margin``), reached at ``UNLOAD`` times the probe's rate. The margin is on the lean
+and a calibrated relative term (``REL_SD``). The capacity flown from then on is ``margin * max(mu_hat - k sd, 0) * push``
+(``Task1Config.margin``; k is ``Task1Config.probe_k_lower``, ``K_LOWER`` by default), reached at
+``Task1Config.probe_unload`` (``UNLOAD``) times the probe's rate: the two gains ``lean_tuning`` tunes. The margin is on the lean
 asked: the wall carries ``a + b`` times it (``friction_carried_N`` in the job's summary). A probe
 that reaches the path's end (the stroke) without a slip reports the friction there as a lower
 bound (``censored``); one that the push's end cuts short stays unfinished, and nothing is flown
@@ -77,9 +78,10 @@ T_SETTLE_S = 1.0
 #: s, after the probe's alarm the CUSUM re-arms this much later, as the posture's watch (the unload
 #: stops the probe's own slip within about 0.1 s)
 T_REARM_S = 0.2
-#: the lower bound of mu that the posture trusts: the estimate less this many sd
+#: the lower bound of mu that the posture trusts: the estimate less this many sd (``Task1Config.probe_k_lower``'s
+#: default)
 K_LOWER = 2.0
-#: the unload's rate, in the probe's rates
+#: the unload's rate, in the probe's rates (``Task1Config.probe_unload``'s default)
 UNLOAD = 40.0
 #: the stages
 WAITING, PROBING, DONE = 0, 1, 2
@@ -107,17 +109,19 @@ class ProbeState:
     mu_hat: jax.Array  # () -, the estimate (at the slip, or the path's end)
     mu_sd: jax.Array  # () -, its standard deviation
     censored: jax.Array  # () bool, no slip by the path's end: mu_hat is a lower bound
+    k_lower: jax.Array  # () sd, the lower bound's distance from the estimate (``Task1Config.probe_k_lower``)
 
     @staticmethod
     def zero():
         z = jp.zeros(())
         return ProbeState(bz=z, fric=z, normal=z, ask_o=z, ask=z, asked=z, s=z, theta=jp.array([0.0, 1.0]),
                           P=jp.diag(jp.array([100.0, 1.0])), var=jp.asarray(0.01), t_fit=z, cusum=z, slipped_after=jp.zeros((), bool), t_done=z, asked0=z,
-                          stage=jp.zeros((), jp.int32), mu_hat=z, mu_sd=z, censored=jp.zeros((), bool))
+                          stage=jp.zeros((), jp.int32), mu_hat=z, mu_sd=z, censored=jp.zeros((), bool),
+                          k_lower=jp.asarray(K_LOWER, z.dtype))
 
     def lower(self):
-        """The lower bound of mu the posture trusts: the estimate less ``K_LOWER`` sd (0 at least)."""
-        return jp.maximum(self.mu_hat - K_LOWER * self.mu_sd, 0.0)
+        """The lower bound of mu the posture trusts: the estimate less ``k_lower`` sd (0 at least)."""
+        return jp.maximum(self.mu_hat - self.k_lower * self.mu_sd, 0.0)
 
 
 def path_at(cfg, s):
@@ -193,8 +197,8 @@ def step(p, cfg, K_o, r, meas, st: ProbeState, free_flight, active):
     new = ProbeState(bz=bz, fric=fric, normal=normal, ask_o=ask_o, ask=ask, asked=st.asked, s=st.s, theta=theta,
                      P=P, var=var, t_fit=t_fit, cusum=jp.where(finish, 0.0, cusum), slipped_after=slipped_after,
                      t_done=jp.where(stage == DONE, st.t_done + dt, 0.0), asked0=asked0, stage=stage, mu_hat=mu_hat,
-                     mu_sd=mu_sd, censored=censored)
+                     mu_sd=mu_sd, censored=censored, k_lower=jp.asarray(cfg.probe_k_lower, st.k_lower.dtype))
     target = cfg.margin * new.lower() * cfg.f_push
-    rate = UNLOAD * cfg.probe_rate * dt
+    rate = cfg.probe_unload * cfg.probe_rate * dt
     s = jp.where(stage == DONE, st.s + jp.clip(target - st.s, -rate, rate), up)
     return s, dataclasses.replace(new, s=s)

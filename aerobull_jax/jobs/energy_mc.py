@@ -84,7 +84,7 @@ def paired(table: dict, margins, a90_W: float) -> dict:
         pw, lower = col("power_W", j), col("mu_lower", j)
         out[m] = {"mu": base["mu"], "power_W": pw, "power_l0_W": base["power_W"],
                   "saving_vs_l0": 1.0 - pw / base["power_W"], "saving_vs_alpha90": 1.0 - pw / a90_W,
-                  "travel_mm": col("travel_mm", j), "unloaded": col("lean_unloaded", j).astype(bool),
+                  "travel_mm": col("travel_mm", j), "slide_mm": col("slide_mm", j), "unloaded": col("lean_unloaded", j).astype(bool),
                   "probe_done": col("probe_done", j).astype(bool), "censored": col("mu_censored", j).astype(bool),
                   "mu_lower": lower, "lower_below_mu": np.isfinite(lower) & (lower < base["mu"]),
                   "fail_cause": col("fail_cause", j), "contact_lost": col("contact_lost", j).astype(bool),
@@ -116,6 +116,9 @@ def stats(p: dict, a90_W: float) -> dict:
             "censored": int(p["censored"].sum()),
             "travel_within_max": int(np.sum(te <= TRAVEL_MAX_MM)), "travel_median_mm": _q(te, 0.5),
             "travel_q99_mm": _q(te, 0.99), "travel_max_mm": _q(te, 1.0),
+            # the tip's path while its friction is at the cone's limit (the slip alone: travel less it is
+            # mostly the contact's creep inside the cone, sim.SLIDE_NOTE)
+            "slide_median_mm": _q(p["slide_mm"], 0.5), "slide_q99_mm": _q(p["slide_mm"], 0.99),
             "lean_unloaded": int(p["unloaded"].sum()), "lean_failures": int(p["lean_fail"].sum()),
             "failures_with_lean": int(p["failed"].sum()), "failures_l0": int(p["failed_l0"].sum()),
             "contact_lost_with_lean": int(p["contact_lost"].sum()),

@@ -23,7 +23,7 @@ from aerobull_jax import model as model_mod
 from aerobull_jax import sim
 from aerobull_jax.control.arm import arm_control
 from aerobull_jax.control.cascade import CascadeState, Gains, cascade, contact_gate
-from aerobull_jax.control.friction_probe import PATH_POINTS
+from aerobull_jax.control.friction_probe import K_LOWER, PATH_POINTS, UNLOAD
 from aerobull_jax.control.lean import LeanState, posture_lean
 from aerobull_jax.control.types import NO_CAP, Measurement, Reference
 from aerobull_jax.params import Params
@@ -79,6 +79,10 @@ class Task1Config:
     probe_f: jax.Array = _f(np.zeros(PATH_POINTS))  # N, the optimum's friction load at each
     probe_l: jax.Array = _f(np.zeros(PATH_POINTS))  # m, its plate position
     margin: jax.Array = _f(0.8)  # -, the share of mu's lower bound the posture loads
+    # the lean's gains (control.friction_probe; lean_tuning tunes them): the lower bound is the estimate
+    # less probe_k_lower sd, and the capacity moves to the posture's at probe_unload times the probe's rate
+    probe_k_lower: jax.Array = _f(K_LOWER)  # -, sd
+    probe_unload: jax.Array = _f(UNLOAD)  # -, in probe rates
 
     def replace(self, **kw) -> "Task1Config":
         return dataclasses.replace(self, **{k: jp.asarray(v, dtype=float) for k, v in kw.items()})
