@@ -311,9 +311,11 @@ AXES = {a.name: a for a in (
          (0.05, 1.0), 0.01, CONFIG, _at(_task1, "margin"), apply=_set_cfg("margin"), tasks=("energy",),
          why="a margin over 1 trusts more friction than the probe's lower bound"),
     Axis("probe_k_lower", "sd", "the energy posture's lower bound of mu: the probe's estimate less this many of its "
-         "standard deviations (a lean gain: lean_tuning tunes it)", (0.0, 6.0), 0.01, CONFIG,
+         "standard deviations (a lean gain: lean_tuning tunes it)", (0.5, 6.0), 0.01, CONFIG,
          _at(_task1, "probe_k_lower"), apply=_set_cfg("probe_k_lower"), tasks=("energy",),
-         why="past 6 sd the lower bound is about 0 on every wall, and the posture never leans"),
+         why="under 0.5 sd the bound is all but the estimate itself (at 0.5 it is over the wall's mu in 28% of "
+             "the Monte Carlo's held-out samples, 5% at the default 2); past 6 sd the posture gives away a tenth "
+             "of the friction it measured (the median sample's)"),
     Axis("probe_unload", "-", "the energy posture's unload once the probe has called the slip: the capacity "
          "moves to the posture's at this many probe rates (a lean gain: lean_tuning tunes it)", (1.0, 200.0), 0.1,
          CONFIG, _at(_task1, "probe_unload"), apply=_set_cfg("probe_unload"), tasks=("energy",),

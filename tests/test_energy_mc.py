@@ -132,9 +132,9 @@ def test_the_design_pairs_each_samples_flights_and_the_margin_is_the_best_safe_o
     np.testing.assert_array_equal(t["mu"][:3], t["mu"][0])
     p = energy_mc.paired(t, margins, a90_W=1500.0)
     np.testing.assert_allclose(p[0.6]["saving_vs_l0"], [0.1, 0.05, 0.01])
-    # the slide at the cone's limit beside the travel, from the margin's own rows
+    # the slide at the cone's limit beside the travel, from the margin's own rows (0.5, 0.75, 0.75 mm)
     st = energy_mc.stats(p[0.6], 1500.0)
-    assert st["slide_median_mm"] == pytest.approx(0.75) and st["slide_q99_mm"] <= st["travel_q99_mm"]
+    assert st["slide_median_mm"] == pytest.approx(0.75) and st["slide_q99_mm"] == pytest.approx(0.75)
     np.testing.assert_allclose(p[0.9]["saving_vs_alpha90"], 1.0 - np.array([800.0, 700.0, 980.0]) / 1500.0)
     # sample 1 flips with the lean and flies without it, sample 0 loses the wall with it: the lean's;
     # sample 2 fails without it too

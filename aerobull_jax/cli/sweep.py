@@ -76,7 +76,9 @@ def ranges_of(args) -> dict:
     ranges = {k: getattr(args, k) for k in RANGES if getattr(args, k) is not None}
     for k, v in _pairs(args.gains or "", "--gains").items():
         if k not in GAIN_NAMES:
-            raise UserError(f"--gains: unknown gain {k!r} (known: {', '.join(GAIN_NAMES)})")
+            row = axes.AXES.get(k)
+            hint = f"; {k} is a row of its own: {row.option} LO:HI" if row is not None else ""
+            raise UserError(f"--gains: unknown gain {k!r} (known: {', '.join(GAIN_NAMES)}){hint}")
         try:
             ranges[k] = value_range(v)
         except Exception as e:  # noqa: BLE001 - argparse's type error, as one line

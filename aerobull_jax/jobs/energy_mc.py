@@ -116,8 +116,9 @@ def stats(p: dict, a90_W: float) -> dict:
             "censored": int(p["censored"].sum()),
             "travel_within_max": int(np.sum(te <= TRAVEL_MAX_MM)), "travel_median_mm": _q(te, 0.5),
             "travel_q99_mm": _q(te, 0.99), "travel_max_mm": _q(te, 1.0),
-            # the tip's path while its friction is at the cone's limit (the slip alone: travel less it is
-            # mostly the contact's creep inside the cone, sim.SLIDE_NOTE)
+            # the tip's path while its friction is within 5% of the cone's limit (sim.SLIDE_NOTE), beside the
+            # travel: a path, not a displacement (it can exceed the travel), so only a rough split of the
+            # travel into the slip and the creep inside the cone
             "slide_median_mm": _q(p["slide_mm"], 0.5), "slide_q99_mm": _q(p["slide_mm"], 0.99),
             "lean_unloaded": int(p["unloaded"].sum()), "lean_failures": int(p["lean_fail"].sum()),
             "failures_with_lean": int(p["failed"].sum()), "failures_l0": int(p["failed_l0"].sum()),
