@@ -107,7 +107,9 @@ def theta_of(gains: dict):
 
 
 def gains_of(theta) -> dict:
-    return {k: float(v) for k, v in zip(GAINS, np.exp(np.asarray(theta, dtype=np.float64)))}
+    """Gains from log-gains, held to their rows' bounds (exp(log(0.5)) is under 0.5 in floating point)."""
+    k = np.exp(np.asarray(theta, dtype=np.float64))
+    return {g: float(np.clip(v, axes.AXES[g].lo, axes.AXES[g].hi)) for g, v in zip(GAINS, k)}
 
 
 def with_gains(pp, theta):

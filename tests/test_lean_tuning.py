@@ -85,6 +85,9 @@ def test_the_gains_reach_every_flights_configuration_and_come_back_from_their_lo
             lt.theta_of(bad)
     lo, hi = lt.theta_bounds()
     assert np.allclose(np.exp(lo), [0.5, 1.0]) and np.allclose(np.exp(hi), [6.0, 200.0])
+    # a tuner at its bounds hands back gains that the bounds accept (exp(log(0.5)) < 0.5 in float)
+    at = lt.gains_of(lo)
+    assert at == {"probe_k_lower": 0.5, "probe_unload": 1.0} and np.allclose(lt.theta_of(at), lo)
 
 
 @pytest.mark.parametrize("k_lower, unload", [(fp.K_LOWER, fp.UNLOAD), (0.5, 10.0)])
