@@ -658,8 +658,9 @@ def energy_mc():
     out += ["", f"**Held out, by wall**, at the chosen margin {m:g}:", "",
             "| wall mu | samples | saved against l = 0, median (5%-95%) | against alpha = 90 deg | minutes: "
             "lean / l = 0 / alpha = 90 | lower bound under mu | travel <= "
-            f"{d['travel_max_mm']:g} mm | travel, median / 99% [mm] | lean taken back | failed by the lean |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+            f"{d['travel_max_mm']:g} mm | travel, median / 99% [mm] | beside it, slide at the cone's limit, median / 99% [mm] | "
+            "lean taken back | failed by the lean |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for b in rows:
         n = b["samples"]
         band = "all" if b["band"] == "all" else f"{b['band'][0]:g}-{b['band'][1]:g}"
@@ -669,7 +670,8 @@ def energy_mc():
         out.append(f"| {band} | {n} | {pct(b['saving_vs_l0_median'])} ({pct(b['saving_vs_l0_q05'])} to "
                    f"{pct(b['saving_vs_l0_q95'])}; n {b['n_saving']}) | {pct(b['saving_vs_alpha90_median'])} | {mins} | "
                    f"{b['lower_below_mu']}/{b['probe_done']} | {b['travel_within_max']}/{n} | {f2(b['travel_median_mm'])} / "
-                   f"{f2(b['travel_q99_mm'])} | {b['lean_unloaded']}/{n} | {b['lean_failures']}/{n} |")
+                   f"{f2(b['travel_q99_mm'])} | {f2(b.get('slide_median_mm'))} / {f2(b.get('slide_q99_mm'))} | "
+                   f"{b['lean_unloaded']}/{n} | {b['lean_failures']}/{n} |")
     causes = {}
     for mm_ in d["heldout_margins"]:
         for k, v in d["heldout"][f"{mm_:g}"][-1]["failures_with_lean_by_cause"].items():
@@ -743,7 +745,8 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           "stability_margins": results_md("stability_margins.md"), "energy_cost": results_md("energy_cost.md"),
           "sd_law_compare": results_md("sd_law_compare.md"), "two_rate_robust": two_rate_robust, "two_rate_check": two_rate_check, "cone_compare": results_md("cone_compare.md"),
           "energy_posture": energy_posture, "energy_probe": energy_probe,
-          "energy_study": energy_study, "energy_mc": energy_mc}
+          "energy_study": energy_study, "energy_mc": energy_mc, "lean_tune": results_md("lean_tune.md"),
+          "contact_creep": results_md("contact_creep.md")}
 
 
 def render(text: str) -> str:
