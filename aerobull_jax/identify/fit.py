@@ -108,6 +108,10 @@ class Fitter:
         # split over the devices (a CPU's cores, ``devices.expose_cpu_cores``); the tangents of one
         # trace stay on one device, where they cost little more than its primal alone
         self._rj = jax.jit(jax.vmap(residual_and_jacobian, in_axes=(0, 0, None)))
+        # one trace: the same program without vmap's batching pass, whose tracing was a third of the
+        # setup (a CLI identify and the suite's: 191 s against 231 s on the 2-core CPU, same estimates to 1e-8)
+        self._rj1 = jax.jit(lambda Z, A, on: jax.tree.map(
+            lambda x: x[None], residual_and_jacobian(Z[0], jax.tree.map(lambda a: a[0], A), on)))
         self._devices = jax.devices()
         self._compiled = {}
         self.compile_s = {}  # batch size -> seconds
@@ -160,7 +164,7 @@ class Fitter:
                                                         PartitionSpec("batch")))
         if n not in self._compiled:
             t0 = time.perf_counter()
-            self._compiled[n] = self._rj.lower(Z, A, jp.asarray(True)).compile()
+            self._compiled[n] = (self._rj1 if pad == 1 else self._rj).lower(Z, A, jp.asarray(True)).compile()
             self.compile_s[n] = time.perf_counter() - t0
         compiled = self._compiled[n]
         r_struct, J_struct, _ = (jax.ShapeDtypeStruct(o.shape[1:], o.dtype) for o in compiled.out_info)
