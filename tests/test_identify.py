@@ -14,9 +14,9 @@ TRUTH = {"com_offset_x": 0.009, "com_offset_y": -0.006, "plate_mass_error": 0.04
 
 @pytest.fixture(scope="module")
 def fit(params, tmp_path_factory):
-    # one vehicle: a second flight and a batch program cost the suite 37 s (the batch path is
-    # identify_many's, with one trace; experiments/identify_peer.py checks a batch of 20 against one
-    # at a time)
+    # one vehicle: a second flight and a batch program cost the suite 37 s (one trace runs the program
+    # without vmap, fit.Fitter._rj1; the vmapped batch program is not in the suite:
+    # experiments/identify_peer.py checks a batch of 20 against one at a time)
     cfg = probe.ProbeConfig()
     run = probe.run(params, model.Variant(**TRUTH), cfg, engine="c", env=sim.Env.make(seed=7))
     path = str(tmp_path_factory.mktemp("probe") / "probe_trace.npz")

@@ -108,8 +108,9 @@ class Fitter:
         # split over the devices (a CPU's cores, ``devices.expose_cpu_cores``); the tangents of one
         # trace stay on one device, where they cost little more than its primal alone
         self._rj = jax.jit(jax.vmap(residual_and_jacobian, in_axes=(0, 0, None)))
-        # one trace: the same program without vmap's batching pass, whose tracing was a third of the
-        # setup (a CLI identify and the suite's: 191 s against 231 s on the 2-core CPU, same estimates to 1e-8)
+        # one trace (a CLI identify's, the suite's): the same program without vmap's batching pass, which
+        # took 40 of the 231 s of tracing and compiling it on the 2-core CPU (the estimates move by under
+        # 1e-3 of their standard errors: float32 rounding of another program)
         self._rj1 = jax.jit(lambda Z, A, on: jax.tree.map(
             lambda x: x[None], residual_and_jacobian(Z[0], jax.tree.map(lambda a: a[0], A), on)))
         self._devices = jax.devices()
