@@ -27,17 +27,15 @@ MUS = (0.2, 0.35, 0.5, 0.65, 0.8)
 MARGIN = 0.8
 
 
-def main(seeds: int = 4, impratio=None, push: float = 10.0):
-    import jax
-
-    from aerobull_jax import model, posture
-    from aerobull_jax.control import friction_probe
+def flights(p, push: float, impratio, seeds: int):
+    """(the energy posture's config, the cases, their rows, the last model built): the check's flights
+    with the probe at margin ``MARGIN``, ``seeds`` noise seeds on each wall of ``MUS``, the realistic
+    vehicle and its sensor noise (also ``experiments/probe_slip_onset.py``'s)."""
+    from aerobull_jax import model
     from aerobull_jax.jobs import checks, energy_posture
-    from aerobull_jax.params import Params
     from aerobull_jax.tasks import common as tcommon
     from aerobull_jax.tasks import task1
 
-    p = Params()
     cfg = energy_posture.configs(p, push, None, MARGIN)["energy"]
     gains = task1.Gains().with_gate(load_cell=False)
     cases, rows = [], []
@@ -48,6 +46,21 @@ def main(seeds: int = 4, impratio=None, push: float = 10.0):
             cases.append(tcommon.Case(b, task1.policy_params(p, v, gains, cfg), task1.initial_data(b, cfg, p),
                                       checks.make_env(seed=seed), cfg.duration))
             rows.append({"mu": mu, "seed": seed})
+    return cfg, cases, rows, b
+
+
+def main(seeds: int = 4, impratio=None, push: float = 10.0):
+    import jax
+
+    from aerobull_jax import posture
+    from aerobull_jax.control import friction_probe
+    from aerobull_jax.jobs import energy_posture
+    from aerobull_jax.params import Params
+    from aerobull_jax.tasks import common as tcommon
+    from aerobull_jax.tasks import task1
+
+    p = Params()
+    cfg, cases, rows, b = flights(p, push, impratio, seeds)
     t0 = time.perf_counter()
     traces, compile_s, run_s, finals = tcommon.run_cases(cases, p, task1.make_policy(b.idx, b.mj_model.nu),
                                                          task1.Task1State.zero(lean=True), 50.0, finals=True)

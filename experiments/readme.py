@@ -746,7 +746,9 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           "sd_law_compare": results_md("sd_law_compare.md"), "two_rate_robust": two_rate_robust, "two_rate_check": two_rate_check, "cone_compare": results_md("cone_compare.md"),
           "energy_posture": energy_posture, "energy_probe": energy_probe,
           "energy_study": energy_study, "energy_mc": energy_mc, "lean_tune": results_md("lean_tune.md"),
-          "contact_creep": results_md("contact_creep.md")}
+          "contact_creep": results_md("contact_creep.md"),
+          "probe_slip_onset": lambda: results_md("probe_slip_onset.md")() + "\n\nAt impratio 100:\n\n"
+          + results_md("probe_slip_onset_impratio100.md")()}
 
 
 def render(text: str) -> str:
