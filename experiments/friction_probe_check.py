@@ -49,6 +49,16 @@ def flights(p, push: float, impratio, seeds: int):
     return cfg, cases, rows, b
 
 
+def write(res, name, out, lines):
+    """``out`` to ``res/name.json`` and the markdown ``lines`` to ``res/name.md``, and print them (also
+    ``experiments/probe_slip_onset.py``'s)."""
+    with open(os.path.join(res, name + ".json"), "w") as f:
+        json.dump(out, f, indent=1)
+    with open(os.path.join(res, name + ".md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
 def main(seeds: int = 4, impratio=None, push: float = 10.0):
     import jax
 
@@ -125,11 +135,7 @@ def main(seeds: int = 4, impratio=None, push: float = 10.0):
     res = os.path.join(os.path.dirname(__file__), "results")
     name = ("friction_probe_check" + ("" if impratio is None else f"_impratio{impratio:g}")
             + ("" if push == 10.0 else f"_push{push:g}"))
-    with open(os.path.join(res, name + ".json"), "w") as f:
-        json.dump(out, f, indent=1)
-    with open(os.path.join(res, name + ".md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write(res, name, out, lines)
 
 
 if __name__ == "__main__":

@@ -31,7 +31,6 @@ that any detector on these sensors must beat. Kind: sanity (the model's property
 """
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -204,11 +203,7 @@ def main(impratio=None):
     out = {"impratio": impratio, "compile_s": compile_s, "run_s": run_s, "stuck_sd_mm_per_s": sdv,
            "flights": flights, "variants": variants}
     res = os.path.join(os.path.dirname(__file__), "results")
-    with open(os.path.join(res, name + ".json"), "w") as f:
-        json.dump(out, f, indent=1)
-    with open(os.path.join(res, name + ".md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    friction_probe_check.write(res, name, out, lines)
 
 
 if __name__ == "__main__":
