@@ -172,10 +172,12 @@ def _with_flight(cfg, flight):
     return _dc_replace(cfg, flight=flight) if hasattr(cfg, "flight") else flight
 
 
-def _set_cfg(field, flight=True):
+def _set_cfg(field, flight=True, whole=False):
     """apply: the task configuration's ``field`` (of its flight part: Task 1's fields, which
-    Task 2 flies too; ``flight=False``: the configuration's own)."""
+    Task 2 flies too; ``flight=False``: the configuration's own); ``whole``: rounded to a whole
+    number (a switch)."""
     def apply(b, v):
+        v = v.round() if whole else v  # a NumPy array (axes.apply's)
         cfg = b.pp.cfg
         part = _flight(cfg) if flight else cfg
         new = _dc_replace(part, **{field: _as(v, getattr(part, field))})
@@ -321,6 +323,10 @@ AXES = {a.name: a for a in (
          CONFIG, _at(_task1, "probe_unload"), apply=_set_cfg("probe_unload"), tasks=("energy",),
          why="at 200 probe rates the capacity drops in one control tick; under 1 the unload is slower than "
              "the probe that slipped"),
+    Axis("odometer", "-", "the energy posture's slip sensing: 1 the tip odometer (an optical sensor in the tip pad, "
+         "10 um of noise), 0 the motion capture, the attitude and the gyro (the seed's sensors)", (0.0, 1.0), 1.0,
+         CONFIG, _at(_task1, "odometer"), apply=_set_cfg("odometer", whole=True), tasks=("energy",), integer=True,
+         why="a switch: 0 or 1"),
     Axis("m_tool", "kg", "the tool's mass at the end effector (the arm controller knows it; m_S is kept, so "
          "the plate is lighter by as much)", (0.01, 0.5), 1e-3,
          MODEL, _at(_params, "m_tool"), apply=_set_arm("m_tool")),

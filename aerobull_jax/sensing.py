@@ -17,7 +17,14 @@ with motion capture and a MEMS flight controller:
 - attitude 0.2 deg about each axis: the fused estimate of an IMU with motion capture;
 - angular rate 0.005 rad/s: a MEMS gyroscope at 100 Hz (about 0.01 deg/s/sqrt(Hz));
 - tilt and arm encoders 0.1 deg: a 12-bit magnetic encoder; the arm rates 0.01 rad/s;
-- plate encoder 0.1 mm: a lead screw read by a motor encoder.
+- plate encoder 0.1 mm: a lead screw read by a motor encoder;
+- tip odometer 10 um: an optical displacement sensor in the frame's tip pad, facing the wall (a
+  mouse sensor: about 2 um a count at 12,000 counts per inch, a few counts of noise), which reads
+  the tip contact point's (y, z) along the wall. The model reads it at all times; only the
+  energy posture's probe and slip watch use it, and only when asked (``Task1Config.odometer``,
+  off by default), in the phases that push (a mouse sensor loses the surface once lifted). The
+  seed's vehicle has none. Its scale error (a few % of the travel) is not modelled: 0.1 mm at
+  most over the 2 mm that matter here.
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ class SensorNoise:
     l: float = 1e-4  # m, plate encoder
     q_arm: float = 0.0017  # rad, arm joint encoders
     qd_arm: float = 0.01  # rad/s, arm joint rates
+    tip: float = 1e-5  # m, tip odometer, along each wall axis
 
 
 def _rotation(w):
@@ -57,16 +65,22 @@ def _rotation(w):
     return jp.eye(3) + a * K + b * K @ K
 
 
+#: the tip odometer's noise stream, folded off the tick's key (the eight older streams stay as they are)
+TIP_STREAM = 0x71B
+
+
 def corrupt(meas: Measurement, noise: SensorNoise, scale, key) -> Measurement:
     """``meas`` with Gaussian noise of ``scale`` times ``noise`` (``scale`` 0: ``meas`` exactly)."""
     k = jax.random.split(key, 8)
+    k_tip = jax.random.fold_in(key, TIP_STREAM)
     n = lambda i, shape, s: scale * s * jax.random.normal(k[i], shape, dtype=meas.p.dtype)  # noqa: E731
     R = meas.R @ _rotation(n(2, (3,), noise.attitude))  # a small rotation in the body frame
     return dataclasses.replace(
         meas, p=meas.p + n(0, (3,), noise.p), v=meas.v + n(1, (3,), noise.v), R=R,
         omega=meas.omega + n(3, (3,), noise.omega), alpha=meas.alpha + n(4, (), noise.alpha),
         l=meas.l + n(5, (), noise.l), q_arm=meas.q_arm + n(6, (2,), noise.q_arm),
-        qd_arm=meas.qd_arm + n(7, (2,), noise.qd_arm))
+        qd_arm=meas.qd_arm + n(7, (2,), noise.qd_arm),
+        tip=meas.tip + scale * noise.tip * jax.random.normal(k_tip, (2,), dtype=meas.p.dtype))
 
 
 @jax.tree_util.register_dataclass

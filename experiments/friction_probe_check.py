@@ -10,7 +10,11 @@ when the probe ended and at the end of the push, so that the probe's slip and th
 that follows are apart; the power against the statics optimum at the wall's true mu. Writes
 ``experiments/results/friction_probe_check.{md,json}``. (2-core CPU: about 2 minutes.)
 
-    python experiments/friction_probe_check.py [--seeds 4] [--push 10] [--impratio R]
+``--odometer`` flies the probe and the watch on the tip odometer (``Task1Config.odometer``; its bias
+and sd were calibrated at 10 N and impratio 100: ``--odometer --impratio 100``); its files are
+``friction_probe_check_odometer*``.
+
+    python experiments/friction_probe_check.py [--seeds 4] [--push 10] [--impratio R] [--odometer]
 """
 
 import argparse
@@ -27,16 +31,19 @@ MUS = (0.2, 0.35, 0.5, 0.65, 0.8)
 MARGIN = 0.8
 
 
-def flights(p, push: float, impratio, seeds: int):
+def flights(p, push: float, impratio, seeds: int, odometer: bool = False):
     """(the energy posture's config, the cases, their rows, the last model built): the check's flights
     with the probe at margin ``MARGIN``, ``seeds`` noise seeds on each wall of ``MUS``, the realistic
-    vehicle and its sensor noise (also ``experiments/probe_slip_onset.py``'s)."""
+    vehicle and its sensor noise (also ``experiments/probe_slip_onset.py``'s); ``odometer``: the slip
+    sensed by the tip odometer (``Task1Config.odometer``)."""
     from aerobull_jax import model
     from aerobull_jax.jobs import checks, energy_posture
     from aerobull_jax.tasks import common as tcommon
     from aerobull_jax.tasks import task1
 
     cfg = energy_posture.configs(p, push, None, MARGIN)["energy"]
+    if odometer:
+        cfg = cfg.replace(odometer=1.0)
     gains = task1.Gains().with_gate(load_cell=False)
     cases, rows = [], []
     for mu in MUS:
@@ -59,7 +66,19 @@ def write(res, name, out, lines):
     print("\n".join(lines))
 
 
-def main(seeds: int = 4, impratio=None, push: float = 10.0):
+def name_of(impratio, push: float, odometer: bool) -> str:
+    """The results' file name (without its extension)."""
+    return ("friction_probe_check" + ("_odometer" if odometer else "") + ("" if impratio is None else f"_impratio{impratio:g}")
+            + ("" if push == 10.0 else f"_push{push:g}"))
+
+
+def calibrated(impratio, push: float, odometer: bool) -> bool:
+    """The run the probe's bias and sd were fitted to: 10 N on the MJCF's contact, or with the odometer at
+    impratio 100."""
+    return push == 10.0 and (impratio == 100.0 if odometer else impratio is None)
+
+
+def main(seeds: int = 4, impratio=None, push: float = 10.0, odometer: bool = False):
     import jax
 
     from aerobull_jax import posture
@@ -70,7 +89,10 @@ def main(seeds: int = 4, impratio=None, push: float = 10.0):
     from aerobull_jax.tasks import task1
 
     p = Params()
-    cfg, cases, rows, b = flights(p, push, impratio, seeds)
+    cfg, cases, rows, b = flights(p, push, impratio, seeds, odometer)
+    # the bias and sd that the probe applies with its sensor
+    bias, rel_sd = ((friction_probe.BIAS_ODO, friction_probe.REL_SD_ODO) if odometer else
+                    (friction_probe.BIAS, friction_probe.REL_SD))
     t0 = time.perf_counter()
     traces, compile_s, run_s, finals = tcommon.run_cases(cases, p, task1.make_policy(b.idx, b.mj_model.nu),
                                                          task1.Task1State.zero(lean=True), 50.0, finals=True)
@@ -88,7 +110,7 @@ def main(seeds: int = 4, impratio=None, push: float = 10.0):
         r.update(est)
         # the estimate before its calibrated bias correction, over the wall's mu (what BIAS is fitted to)
         r["raw_ratio"] = (None if est["mu_estimate"] is None else
-                          est["mu_estimate"] * (1.0 + friction_probe.BIAS) / r["mu"])
+                          est["mu_estimate"] * (1.0 + bias) / r["mu"])
         r.update({"covered": (None if est["mu_estimate"] is None or est["mu_censored"] else
                               bool(abs(est["mu_estimate"] - r["mu"]) <= 2 * est["mu_sd"])),
                   "lower_below_mu": est["mu_lower"] is not None and bool(est["mu_lower"] < r["mu"]),
@@ -98,18 +120,31 @@ def main(seeds: int = 4, impratio=None, push: float = 10.0):
                   "power_optimum_true_mu_W": float(opt_true.power),
                   "power_vs_optimum_true_mu": power / float(opt_true.power) - 1.0})
     wall_s = time.perf_counter() - t0
-    out = {"impratio": impratio, "push_N": push, "bias": friction_probe.BIAS, "rel_sd": friction_probe.REL_SD, "margin": MARGIN, "seeds": seeds, "probe_rate_N_per_s": float(cfg.probe_rate),
-           "compile_s": compile_s, "run_s": run_s, "wall_s": wall_s, "flights": rows}
+    out = {"impratio": impratio, "push_N": push, "bias": bias, "rel_sd": rel_sd, "margin": MARGIN, "seeds": seeds, "probe_rate_N_per_s": float(cfg.probe_rate),
+           "compile_s": compile_s, "run_s": run_s, "wall_s": wall_s, "flights": rows,
+           **({"odometer": True} if odometer else {})}
+    res = os.path.join(os.path.dirname(__file__), "results")
+    write(res, name_of(impratio, push, odometer), out, lines_of(out))
+
+
+def lines_of(out: dict) -> list:
+    """The markdown of a run's record (``main``'s ``out``)."""
+    impratio, push, seeds, rows = out["impratio"], out["push_N"], out["seeds"], out["flights"]
+    odometer, compile_s, run_s = bool(out.get("odometer", False)), out["compile_s"], out["run_s"]
     lines = ["# The friction probe in closed loop (`experiments/friction_probe_check.py`)", "",
              f"`aerobull task1 --posture energy --push {push:g}` with the probe, margin {MARGIN:g}, the realistic vehicle "
-             f"and its sensor noise; {seeds} noise seeds a wall, {len(rows)} flights in one batch "
+             f"and its sensor noise"
+             + (", the slip sensed by the tip odometer (`Task1Config.odometer` 1)" if odometer else "")
+             + f"; {seeds} noise seeds a wall, {len(rows)} flights in one batch "
              + ("" if impratio is None else f"the contact's impratio {impratio:g} (the MJCF's is 10), ")
              + f"(compile {compile_s:.0f} s, run {run_s:.0f} s). Travel is the tip's real travel along the wall since "
              "it was loaded (the engine's, creep included): at the probe's end (its slip and the creep of its ramp) "
              "and at the end of the push (with the creep of the hold). The power is against the statics optimum "
              "at the wall's true mu, which a vehicle that knew mu would fly. Kind: "
-             + ("calibrated (the probe's BIAS and REL_SD were fitted to this run's estimates)." if push == 10.0 and
-                impratio is None else "prediction (held out from the probe's calibration at 10 N)."), "",
+             + (f"calibrated (the probe's {'BIAS_ODO and REL_SD_ODO' if odometer else 'BIAS and REL_SD'} were fitted "
+                "to this run's estimates)." if calibrated(impratio, push, odometer) else
+                "prediction (held out from the probe's calibration " + ("at 10 N and impratio 100)." if odometer else
+                                                                          "at 10 N).")), "",
              "| wall mu | estimate, median (range) | sd, median | lower bound < mu | estimate within 2 sd | "
              "travel at the probe's end, median (max) | travel at the end, median (max) | unloaded | failed | "
              "power vs the optimum at the true mu, median |",
@@ -132,10 +167,7 @@ def main(seeds: int = 4, impratio=None, push: float = 10.0):
     allp = np.array([r["travel_mm"] for r in rows])
     lines += ["", f"Over all {len(rows)} flights the travel at the end was at most 2 mm in "
               f"{int(np.sum(allp <= 2.0))} ({100 * np.mean(allp <= 2.0):.0f}%)."]
-    res = os.path.join(os.path.dirname(__file__), "results")
-    name = ("friction_probe_check" + ("" if impratio is None else f"_impratio{impratio:g}")
-            + ("" if push == 10.0 else f"_push{push:g}"))
-    write(res, name, out, lines)
+    return lines
 
 
 if __name__ == "__main__":
@@ -147,6 +179,8 @@ if __name__ == "__main__":
     ap.add_argument("--impratio", type=float, default=None,
                     help="the contact's friction-to-normal impedance ratio (default: the MJCF's, 10), for the creep's "
                          "ablation; writes friction_probe_check_impratio<R>.{md,json}")
+    ap.add_argument("--odometer", action="store_true",
+                    help="the slip sensed by the tip odometer (Task1Config.odometer); writes friction_probe_check_odometer*")
     a = ap.parse_args()
     if a.seeds < 1:
         ap.error("--seeds must be at least 1")
@@ -154,4 +188,4 @@ if __name__ == "__main__":
         ap.error("--impratio must be >= 1")
     if not 1.0 <= a.push <= 20.0:
         ap.error("--push must be within [1, 20] N")
-    main(a.seeds, a.impratio, a.push)
+    main(a.seeds, a.impratio, a.push, a.odometer)

@@ -12,6 +12,7 @@ of it, call no slip that is not there, fly the margin of its lower bound, stay u
 push ends first, and watch the posture's own slip after it."""
 
 import dataclasses
+import functools
 import json
 import os
 
@@ -30,23 +31,28 @@ SLIP_SPEED = 0.05  # m/s per N of excess over mu N (the engine's slip speeds up 
 T_FREE, T_RUN = 1.0, 18.0  # s
 
 
-def _cfg():
+ODO_SD = 1e-5  # m, the tip odometer's noise (sensing.SensorNoise.tip)
+
+
+def _cfg(odometer=False):
     s = np.linspace(0.0, 9.0, fp.PATH_POINTS)
     # a path whose load is its capacity and whose plate moves 0.03 m per N (posture.path's shape)
-    return task1.Task1Config().replace(f_push=PUSH, probe_rate=0.85, probe_s=s, probe_f=s, probe_l=0.03 * s, margin=0.8)
+    return task1.Task1Config().replace(f_push=PUSH, probe_rate=0.85, probe_s=s, probe_f=s, probe_l=0.03 * s, margin=0.8,
+                                       odometer=float(odometer))
 
 
-@jax.jit
-def _fly(mu, seed, t_active=T_RUN, t_slide=1e9):
+@functools.partial(jax.jit, static_argnames="odometer")
+def _fly(mu, seed, t_active=T_RUN, t_slide=1e9, odometer=False):
     """(the final ProbeState, the capacity flown at each tick, the tip's slide in m at each tick).
-    The push ends at ``t_active`` s; from ``t_slide`` s the tip is made to slide at 2 cm/s."""
-    p, cfg = Params(), _cfg()
+    The push ends at ``t_active`` s; from ``t_slide`` s the tip is made to slide at 2 cm/s. With
+    ``odometer`` the probe reads the tip odometer (its reading: the slide down the wall, with its noise)."""
+    p, cfg = Params(), _cfg(odometer)
     dt = p.control_dt
     n = int(round(T_RUN / dt))
 
     def tick(carry, k):
         st, r, slide, key = carry
-        key, k1, k2 = jax.random.split(key, 3)
+        key, k1, k2, k3 = jax.random.split(key, 4)
         t = k * dt
         free = t < T_FREE
         carried = jp.where(free, 0.0, OFFSET + GAIN * st.asked)
@@ -60,7 +66,7 @@ def _fly(mu, seed, t_active=T_RUN, t_slide=1e9):
         slide = slide + speed * dt
         meas = Measurement(p=jp.zeros(3), R=jp.eye(3), v=v, omega=jp.zeros(3), alpha=jp.zeros(()),
                            l=fp.path_at(cfg, st.s)[1], f_n=jp.zeros(()), q_arm=jp.zeros(2), qd_arm=jp.zeros(2),
-                           f_ee=jp.zeros(()))
+                           f_ee=jp.zeros(()), tip=jp.array([0.0, -slide]) + ODO_SD * jax.random.normal(k3, (2,)))
         s, st = fp.step(p, cfg, K_O, r, meas, st, free, ~free & (t < t_active))
         st = dataclasses.replace(st, asked=fp.path_at(cfg, s)[0])  # the lean asks the path's load
         return (st, r, slide, key), (s, slide)
@@ -94,11 +100,27 @@ def test_the_probe_fits_the_stuck_tip_and_calls_the_slip_at_mu(mu):
     assert 0.0 <= np.median(raws) <= 0.03, raws
 
 
-def test_a_wall_that_holds_the_whole_path_is_a_lower_bound_with_no_false_slip():
+@pytest.mark.parametrize("mu", [0.3, 0.6])
+def test_with_the_odometer_the_probe_calls_the_slip_within_a_fifth_of_a_mm(mu):
+    # the same wall read by the tip odometer (10 um of noise): the CUSUM of its downward steps calls the
+    # slip once the tip runs past 1 mm/s and has gone 0.1 mm further: the estimate before its bias
+    # correction (BIAS_ODO) within 0.015 of mu either way (its noise moves the slip's start by a few ticks),
+    # and the slide is a tenth of the velocity CUSUM's
+    for seed in range(6):
+        st, s, slide = _fly(mu, seed, odometer=True)
+        assert int(st.stage) == fp.DONE and not bool(st.censored) and not bool(st.slipped_after)
+        raw = float(st.mu_hat) * (1.0 + fp.BIAS_ODO)
+        assert abs(raw - mu) <= 0.015, (seed, raw)
+        assert float(slide[-1]) < 0.0002, float(slide[-1])
+        assert float(st.lower()) < mu
+
+
+@pytest.mark.parametrize("odometer", [False, True])
+def test_a_wall_that_holds_the_whole_path_is_a_lower_bound_with_no_false_slip(odometer):
     # mu 1.2: the path ends at 9 N, where the tip carries 10.2 N of the 12 N the wall holds; 15 s of
-    # noise and no slip called, during the probe or after it
+    # noise and no slip called, during the probe or after it (on either sensor)
     for seed in range(3):
-        st, s, slide = _fly(1.2, seed)
+        st, s, slide = _fly(1.2, seed, odometer=odometer)
         assert int(st.stage) == fp.DONE and bool(st.censored) and not bool(st.slipped_after), seed
         assert float(slide[-1]) == 0.0
         # the stuck tip's line, seen through the observer's lag: its gain within 3%, and its offset within
@@ -119,8 +141,9 @@ def test_a_probe_the_push_cut_short_stays_unfinished():
     assert rec["mu_estimate"] is None and rec["mu_lower"] is None and 2.0 < rec["probe_capacity_N"] < 3.0
 
 
-def test_after_the_probe_its_cusum_watches_the_postures_own_slip():
-    st, _, slide = _fly(0.6, 0, t_slide=15.0)
+@pytest.mark.parametrize("odometer", [False, True])
+def test_after_the_probe_its_cusum_watches_the_postures_own_slip(odometer):
+    st, _, slide = _fly(0.6, 0, t_slide=15.0, odometer=odometer)
     assert int(st.stage) == fp.DONE and bool(st.slipped_after)
 
 
@@ -164,3 +187,53 @@ def test_the_lean_unloads_on_the_probes_later_slip_and_its_watch_acts_only_in_it
     # while the probe runs, the same 4 mm is its measurement, not a slide (the watch allows twice 2.5 mm)
     probing = dataclasses.replace(moved, probe=dataclasses.replace(base.probe, stage=jp.asarray(fp.PROBING, jp.int32)))
     assert not bool(one(probing, True)[1].unloaded)
+
+
+def test_with_the_odometer_the_watch_counts_the_travel_since_the_lean_began_probe_included():
+    from aerobull_jax.control import lean as lean_mod
+
+    p = Params()
+    cfg = _cfg(odometer=True)
+    limit = lean_mod.ODO_SLIDE_MAX_M
+
+    def meas(z):  # the odometer reads the tip z m down the wall; the motion capture sees nothing move
+        return Measurement(p=jp.array([0.0, 0.0, 1.0]), R=jp.eye(3), v=jp.zeros(3), omega=jp.zeros(3),
+                           alpha=jp.zeros(()), l=jp.zeros(()), f_n=jp.zeros(()), q_arm=jp.zeros(2),
+                           qd_arm=jp.zeros(2), f_ee=jp.zeros(()), tip=jp.array([0.0, -z]))
+
+    zero = jp.zeros(2)
+    base = dataclasses.replace(lean_mod.LeanState.zero(), tip=zero, primed=jp.ones((), bool),
+                               started=jp.ones((), bool), level=jp.ones(()), tip0=zero)
+    r = jp.array([-PUSH, 0.0, 0.0])
+
+    def settle(st, z, stage, t_done=0.0):
+        # 0.5 s at the reading z (ten of the watch's low-pass times), the probe held at ``stage``
+        for _ in range(50):
+            st = dataclasses.replace(st, probe=dataclasses.replace(
+                st.probe, stage=jp.asarray(stage, jp.int32), t_done=jp.asarray(t_done)))
+            _, st, _ = lean_mod.posture_lean(p, cfg, meas(z), st, 10.0, jp.asarray(True), r, K_O,
+                                             jp.zeros((), bool))
+        return st
+
+    # while the probe runs the threshold is not doubled: past it the lean goes, under it it stays
+    assert bool(settle(base, 1.2 * limit, fp.PROBING).unloaded)
+    assert not bool(settle(base, 0.8 * limit, fp.PROBING).unloaded)
+    # once the probe is done the anchor stays where the lean began (no re-anchoring while it settles):
+    # the probe's 0.8 of the limit and 0.4 more after it add up, and the lean goes
+    st = settle(base, 0.8 * limit, fp.PROBING)
+    assert bool(settle(st, 1.2 * limit, fp.DONE, t_done=0.5).unloaded)
+
+
+def test_the_committed_odometer_checks_kept_the_travel_and_the_lower_bound():
+    # experiments/friction_probe_check.py --odometer, at impratio 100 (where BIAS_ODO and REL_SD_ODO were
+    # calibrated) and at the MJCF's 10 (held out): every flight ends within 2 mm of travel, and every
+    # finished probe's lower bound is under the wall's mu
+    root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments", "results")
+    for name, worst_mm in (("friction_probe_check_odometer_impratio100", 1.0), ("friction_probe_check_odometer_impratio10", 2.0)):
+        with open(os.path.join(root, name + ".json")) as f:
+            d = json.load(f)
+        assert d["odometer"] and len(d["flights"]) == 20 and d["bias"] == fp.BIAS_ODO and d["rel_sd"] == fp.REL_SD_ODO
+        assert max(r["travel_mm"] for r in d["flights"]) <= worst_mm, name
+        done = [r for r in d["flights"] if r["mu_lower"] is not None]
+        assert done and all(r["mu_lower"] < r["mu"] for r in done), name
+        assert all(r["fail_cause"] == "none" for r in d["flights"]), name

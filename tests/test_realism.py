@@ -93,6 +93,28 @@ def test_the_noise_is_per_sample_reproducible_and_scaled():
     assert np.std(np.asarray(ps)) == pytest.approx(2.0 * sensing.SensorNoise().p, rel=0.05)
 
 
+def test_the_tip_odometer_reads_the_tip_with_its_own_noise_and_leaves_the_other_streams_alone():
+    built = model.build(P)
+    qpos = np.asarray(built.mj_model.qpos0, dtype=np.float64).copy()
+    qpos[built.idx.qpos_root + 3:built.idx.qpos_root + 7] = [np.cos(0.1), 0.0, np.sin(0.1), 0.0]  # pitched 0.2 rad
+    meas = sim.measure(built.idx, jp.asarray(qpos), jp.zeros(12), jp.zeros(3), jp.zeros(3), sim.tip_arm(P))
+    # the reading is the tip's contact point (x_tip, 0, h_r) from O_B, in the world, along the wall (y, z)
+    r = qpos[built.idx.qpos_root:built.idx.qpos_root + 3]
+    c, s = np.cos(0.2), np.sin(0.2)
+    np.testing.assert_allclose(meas.tip, [r[1], r[2] - s * P.x_tip + c * P.h_r], atol=1e-6)
+    # its noise is a stream of its own: the eight older ones are those of before it, key for key
+    k = jax.random.PRNGKey(7)
+    a = sensing.corrupt(meas, sensing.SensorNoise(), 1.0, k)
+    ks = jax.random.split(k, 8)
+    np.testing.assert_allclose(a.p, meas.p + sensing.SensorNoise().p * jax.random.normal(ks[0], (3,)), atol=1e-7)
+    np.testing.assert_allclose(a.l, meas.l + sensing.SensorNoise().l * jax.random.normal(ks[5], ()), atol=1e-9)
+    keys = jax.random.split(jax.random.PRNGKey(1), 4000)
+    tips = jax.vmap(lambda k: sensing.corrupt(meas, sensing.SensorNoise(), 1.0, k).tip)(keys) - meas.tip
+    assert np.std(np.asarray(tips)) == pytest.approx(sensing.SensorNoise().tip, rel=0.05)
+    assert abs(float(np.corrcoef(np.asarray(tips)[:, 1], np.asarray(jax.vmap(
+        lambda k: sensing.corrupt(meas, sensing.SensorNoise(), 1.0, k).p)(keys))[:, 2])[0, 1])) < 0.1
+
+
 def test_the_delay_line_returns_the_measurement_of_n_ticks_ago():
     meas = lambda x: sim.Measurement(p=jp.full(3, x), R=jp.eye(3), v=jp.zeros(3), omega=jp.zeros(3),  # noqa: E731
                                      alpha=jp.asarray(x), l=jp.asarray(0.0), f_n=jp.asarray(0.0),

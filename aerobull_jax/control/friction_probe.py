@@ -14,7 +14,10 @@ alarm about once in e^10 excursions) stops the probe. It sees a slide once it ru
 ``K_V``: on the engine the slip is slow at first and speeds up as the lean keeps growing past the
 limit, and the alarm came 1-4 mm into it (experiments/friction_probe_check.py). The slip began
 when the CUSUM last left zero (its change-time estimate), which is late by the slip's slow start:
-part of the estimate's bias below. After the probe the CUSUM re-arms as the posture's own slip
+part of the estimate's bias below. With the tip odometer (``Task1Config.odometer``, off by
+default; an ``axes`` row) the CUSUM runs on the odometer's downward steps instead (``K_ODO``, ``H_ODO``):
+its reading is 10 um, not 10 mm/s, so it calls the slip about 0.1 mm into it, and the estimate has
+its own calibration (``BIAS_ODO``, ``REL_SD_ODO``). After the probe the CUSUM re-arms as the posture's own slip
 watch (``slipped_after``), beside the lean's position watch.
 
 **The friction.** The momentum observer (``control.observer``: velocity, thrust commands, mass)
@@ -64,6 +67,12 @@ TAU_VAR_S = 1.0
 CORRELATED = 2.0 * TAU_S / 0.01
 #: m/s and m, the slip CUSUM's drift and threshold on the downward tip velocity
 K_V, H_M = 0.01, 0.0005
+#: m/s and m, the same with the tip odometer (``Task1Config.odometer``), on its downward steps: its
+#: reading's 10 um noise does not add up over a CUSUM's excursion (the steps telescope), so the
+#: threshold is 7 sd of a difference of two readings; the drift is 7 times the contact's creep at a
+#: 4 N hold on the MJCF's contact (0.14 mm/s at impratio 10; 0.02 mm/s at 100:
+#: experiments/results/contact_creep.md), so that the creep is not called a slip
+K_ODO, H_ODO = 0.001, 0.0001
 #: s, the fit's memory (a forgetting factor: the slope near the slip, not the probe's start,
 #: extrapolates to it)
 T_MEMORY_S = 2.0
@@ -72,6 +81,12 @@ T_MEMORY_S = 2.0
 #: experiments/friction_probe_check.py at 10 N, +4.7% and 1.4%, before the correction; the pushes of
 #: 5 and 15 N are held out to check them)
 BIAS, REL_SD = 0.047, 0.014
+#: the same with the tip odometer, calibrated the same way on the same 20 flights flown with it, on the
+#: contact at impratio 100 (experiments/friction_probe_check.py --odometer --impratio 100): -0.9% and
+#: 3.1%; at the MJCF's 10 the same flights gave -1.7% and 2.9% (held out). Its call is early (0.1
+#: mm into the slip), so the estimate is unbiased on the whole, but it runs from 5-7% under mu at 0.2
+#: to 1-4% over at 0.8: the sd is wider than the velocity CUSUM's, whose late call added its own bias
+BIAS_ODO, REL_SD_ODO = -0.009, 0.031
 #: s, after the probe the slip watch re-anchors on the measured tip for this long, while its
 #: low-pass (``Task1Config.lean_tau``, 0.3 s) catches up with the probe's slip
 T_SETTLE_S = 1.0
@@ -110,6 +125,7 @@ class ProbeState:
     mu_sd: jax.Array  # () -, its standard deviation
     censored: jax.Array  # () bool, no slip by the path's end: mu_hat is a lower bound
     k_lower: jax.Array  # () sd, the lower bound's distance from the estimate (``Task1Config.probe_k_lower``)
+    z_odo: jax.Array  # () m, the tip odometer's z last tick (its steps feed the CUSUM with ``Task1Config.odometer``)
 
     @staticmethod
     def zero():
@@ -117,7 +133,7 @@ class ProbeState:
         return ProbeState(bz=z, fric=z, normal=z, ask_o=z, ask=z, asked=z, s=z, theta=jp.array([0.0, 1.0]),
                           P=jp.diag(jp.array([100.0, 1.0])), var=jp.asarray(0.01), t_fit=z, cusum=z, slipped_after=jp.zeros((), bool), t_done=z, asked0=z,
                           stage=jp.zeros((), jp.int32), mu_hat=z, mu_sd=z, censored=jp.zeros((), bool),
-                          k_lower=jp.asarray(K_LOWER, z.dtype))
+                          k_lower=jp.asarray(K_LOWER, z.dtype), z_odo=z)
 
     def lower(self):
         """The lower bound of mu the posture trusts: the estimate less ``k_lower`` sd (0 at least)."""
@@ -153,12 +169,15 @@ def step(p, cfg, K_o, r, meas, st: ProbeState, free_flight, active):
     probing = (stage == PROBING) & active
     # the slip: a CUSUM of the tip's downward velocity, and where its excursion began; armed from the
     # probe's start (a wall that gives in the fit's warm-up is called too, with the prior's wide sd)
-    down = -tip_velocity(p, meas)[2]
+    # (or of the odometer's downward steps, with Task1Config.odometer)
+    odo = cfg.odometer > 0.5
+    down = jp.where(odo, (st.z_odo - meas.tip[1]) / dt, -tip_velocity(p, meas)[2])
+    k_v, h_m = jp.where(odo, K_ODO, K_V), jp.where(odo, H_ODO, H_M)
     watching = probing | ((st.stage == DONE) & active & (st.t_done > T_REARM_S))
-    cusum = jp.where(watching, jp.maximum(st.cusum + (down - K_V) * dt, 0.0), 0.0)
+    cusum = jp.where(watching, jp.maximum(st.cusum + (down - k_v) * dt, 0.0), 0.0)
     asked0 = jp.where(st.cusum > 0, st.asked0, st.asked)
-    slipped = probing & (cusum > H_M)
-    slipped_after = st.slipped_after | ((st.stage == DONE) & watching & (cusum > H_M))
+    slipped = probing & (cusum > h_m)
+    slipped_after = st.slipped_after | ((st.stage == DONE) & watching & (cusum > h_m))
     s_end = cfg.probe_s[-1]
     at_end = probing & (st.s >= s_end)
     finish = probing & (slipped | at_end)
@@ -184,10 +203,11 @@ def step(p, cfg, K_o, r, meas, st: ProbeState, free_flight, active):
     # of either does not overstate mu
     n_safe = jp.maximum(jp.maximum(normal, cfg.f_push), 1.0)
     # the bias is the slip's: a probe that reached the path's end without one is not corrected
-    bias = jp.where(slipped, BIAS, 0.0)
+    bias = jp.where(slipped, jp.where(odo, BIAS_ODO, BIAS), 0.0)
+    rel_sd = jp.where(odo, REL_SD_ODO, REL_SD)
     mu0 = f_hat / n_safe / (1.0 + bias)
     mu_hat = jp.where(finish, mu0, st.mu_hat)
-    mu_sd = jp.where(finish, jp.sqrt(f_var / (n_safe * (1.0 + bias)) ** 2 + (REL_SD * mu0) ** 2 + 1e-12), st.mu_sd)
+    mu_sd = jp.where(finish, jp.sqrt(f_var / (n_safe * (1.0 + bias)) ** 2 + (rel_sd * mu0) ** 2 + 1e-12), st.mu_sd)
     censored = jp.where(finish, ~slipped, st.censored)
     stage = jp.where(finish, DONE, stage)
     # the capacity: up the path while the plate keeps up; once done, to the margin of the lower bound
@@ -197,7 +217,8 @@ def step(p, cfg, K_o, r, meas, st: ProbeState, free_flight, active):
     new = ProbeState(bz=bz, fric=fric, normal=normal, ask_o=ask_o, ask=ask, asked=st.asked, s=st.s, theta=theta,
                      P=P, var=var, t_fit=t_fit, cusum=jp.where(finish, 0.0, cusum), slipped_after=slipped_after,
                      t_done=jp.where(stage == DONE, st.t_done + dt, 0.0), asked0=asked0, stage=stage, mu_hat=mu_hat,
-                     mu_sd=mu_sd, censored=censored, k_lower=jp.asarray(cfg.probe_k_lower, st.k_lower.dtype))
+                     mu_sd=mu_sd, censored=censored, k_lower=jp.asarray(cfg.probe_k_lower, st.k_lower.dtype),
+                     z_odo=meas.tip[1])
     target = cfg.margin * new.lower() * cfg.f_push
     rate = cfg.probe_unload * cfg.probe_rate * dt
     s = jp.where(stage == DONE, st.s + jp.clip(target - st.s, -rate, rate), up)

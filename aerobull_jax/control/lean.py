@@ -15,6 +15,9 @@ latch): a tip that has started to slide is not asked again. With the friction pr
 (``control.friction_probe``) the lean follows the probe's path; the watch allows twice its travel
 while the probe runs (the probe's slip is its measurement), re-anchors on the measured tip for
 ``friction_probe.T_SETTLE_S`` after it, and the probe's CUSUM, re-armed, watches beside it.
+With the tip odometer (``Task1Config.odometer``, off by default; an ``axes`` row) the watch reads it
+instead (``meas.tip``, ``ODO_TAU_S``), and counts the travel from where the lean began at one
+threshold throughout (``ODO_SLIDE_MAX_M``, the probe's slip included), as the issue scores it.
 The watch acts only while the posture's phase lasts.
 """
 
@@ -32,6 +35,11 @@ from aerobull_jax.params import Params
 
 #: m, the plate this close to its posture's l starts the lean
 READY_M = 0.002
+#: s and m, the watch's low-pass and threshold when it reads the tip odometer (``Task1Config.odometer``;
+#: else ``lean_tau`` and ``lean_slide_max``, set for the motion capture's noise): its 10 um reading needs
+#: little filtering, and the threshold is the travel since the lean began, the probe's slip included,
+#: with 0.5 mm left of the 2 mm that issue 25 allows for the unload's own
+ODO_TAU_S, ODO_SLIDE_MAX_M = 0.05, 0.0015
 
 
 @jax.tree_util.register_dataclass
@@ -59,16 +67,17 @@ def tip_on_wall(p: Params, meas: Measurement):
     return tip[1:]
 
 
-def lean(p: Params, meas: Measurement, st: LeanState, t, f, ready, active, ramp_s, slide_max, tau):
+def lean(p: Params, meas: Measurement, st: LeanState, t, f, ready, active, ramp_s, slide_max, tau, odometer=False):
     """(lean force in N, new LeanState) for one control tick at time ``t`` (s).
 
     ``f``: N, the friction load to ask (<= 0: none). It begins once ``ready`` (the plate at its
     posture) and ramps up over ``ramp_s`` s; it acts while ``active`` (the phase that holds the
     posture), and ramps down over a quarter of that once the phase ends or the slip watch trips.
     ``slide_max``: m, the filtered tip travel along the wall that unloads it; ``tau``: s, the
-    filter's time constant.
+    filter's time constant. ``odometer``: the tip is the odometer's (``meas.tip``), not the motion
+    capture's.
     """
-    now = tip_on_wall(p, meas)
+    now = jp.where(odometer, meas.tip, tip_on_wall(p, meas))
     a = p.control_dt / jp.maximum(tau, p.control_dt)
     tip = jp.where(st.primed, st.tip + a * (now - st.tip), now)  # primed on the first reading
     first = ~st.started & ready & active & (f > 0)
@@ -112,11 +121,15 @@ def posture_lean(p: Params, cfg, meas: Measurement, st: LeanState, t, active, r,
     # the position watch: while the probe runs, at twice its travel (the probe's slip is its measurement;
     # this catches a slip too slow for its CUSUM); then, from where the probe left the tip once its
     # low-pass has caught up, the posture's own slide, beside the CUSUM re-armed (slipped_after)
-    in_probe = probe.stage == friction_probe.PROBING
-    settling = (probe.stage == friction_probe.DONE) & (probe.t_done <= friction_probe.T_SETTLE_S)
+    # With the odometer the watch counts from where the lean began, the probe's slip included, at one
+    # threshold throughout: its reading is fine enough for the travel itself, which is what is scored.
+    odo = cfg.odometer > 0.5
+    in_probe = (probe.stage == friction_probe.PROBING) & ~odo
+    settling = (probe.stage == friction_probe.DONE) & (probe.t_done <= friction_probe.T_SETTLE_S) & ~odo
     st = dataclasses.replace(st, tip0=jp.where(settling, st.tip, st.tip0),
                              unloaded=st.unloaded | (active & probe.slipped_after))
-    slide_max = jp.where(in_probe, 2.0 * cfg.lean_slide_max, cfg.lean_slide_max)
-    f, st = lean(p, meas, st, t, f_target, ready, active, cfg.lean_ramp, slide_max, cfg.lean_tau)
+    slide_max = jp.where(odo, ODO_SLIDE_MAX_M, jp.where(in_probe, 2.0 * cfg.lean_slide_max, cfg.lean_slide_max))
+    tau = jp.where(odo, ODO_TAU_S, cfg.lean_tau)
+    f, st = lean(p, meas, st, t, f_target, ready, active, cfg.lean_ramp, slide_max, tau, odo)
     st = dataclasses.replace(st, probe=dataclasses.replace(probe, asked=f))
     return f, st, jp.where(st.unloaded, 0.0, l_target)

@@ -31,6 +31,7 @@ from aerobull_jax.tasks.energy_posture import WINDOW_S
 
 #: the sensor-noise scale up to which the slip watch's threshold (``Task1Config.lean_slide_max``)
 #: holds: the measured tip's noise is 2.4 mm per axis per tick at scale 1, 0.31 mm after its filter
+#: (with the tip odometer, ``Task1Config.odometer``, its CUSUM's threshold is 7 sd at scale 1)
 MAX_NOISE = 1.0
 
 

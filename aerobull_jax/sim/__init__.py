@@ -24,7 +24,7 @@ from aerobull_jax import energy  # sim.energy: callers read the energy tally's m
 from aerobull_jax.control.types import Measurement
 from aerobull_jax.sim.env import Env
 from aerobull_jax.sim.contact import (WALL_CONTACTS, _world_force, contact_dims, contact_slots, measure,
-                                     wall_force_mjx, wall_forces_c)
+                                     tip_arm, wall_force_mjx, wall_forces_c)
 from aerobull_jax.sim.health import N_PHASES, POWER, SLIDE_NOTE, Flags, Health, update_flags
 from aerobull_jax.sim.trace import MEASURED_FIELDS, REPLAY_FIELDS, TRACE_FIELDS, rpy, sample, sampling
 from aerobull_jax.sim.rollout import (SOLVER_GRADS, Policy, _rotor_thrust, _tick, compile_and_run, make_rollout,
@@ -36,6 +36,7 @@ __all__ = [
     "Measurement",
     "Env",
     "measure",
+    "tip_arm",
     "WALL_CONTACTS",
     "contact_slots",
     "_world_force",

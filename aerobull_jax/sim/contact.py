@@ -13,20 +13,29 @@ from aerobull_jax.control.types import Measurement, quat_to_mat
 from aerobull_jax.model import Built, Index
 
 
-def measure(idx: Index, qpos, qvel, tip_force, ee_force) -> Measurement:
-    """Sensor model: exact state, and the normal forces of the tip and tool load cells.
+def tip_arm(p) -> jax.Array:
+    """(3,) m, the frame tip's contact point in the body frame from O_B: ``(x_tip, 0, h_r)``."""
+    return jp.array([p.x_tip, 0.0, p.h_r])
+
+
+def measure(idx: Index, qpos, qvel, tip_force, ee_force, arm=None) -> Measurement:
+    """Sensor model: exact state, the normal forces of the tip and tool load cells, and the tip
+    odometer's reading.
 
     ``tip_force`` and ``ee_force`` are the wall's forces on the frame tip and on
     the end effector, in world axes (N). The wall normal is -x, so a normal
-    force is the -x component.
+    force is the -x component. ``arm``: (3,) m, the tip's contact point in the body frame
+    (``tip_arm``), whose (y, z) in the world the odometer reads (None: zeros, no odometer).
     """
     r = idx.qpos_root
     w = idx.qvel_root
     a, b = idx.qpos_arm, idx.qvel_arm
+    p, R = qpos[r:r + 3], quat_to_mat(qpos[r + 3:r + 7])
+    tip = jp.zeros(2, qpos.dtype) if arm is None else (p + R @ arm)[1:]
     return Measurement(
-        p=qpos[r:r + 3], R=quat_to_mat(qpos[r + 3:r + 7]), v=qvel[w:w + 3], omega=qvel[w + 3:w + 6],
+        p=p, R=R, v=qvel[w:w + 3], omega=qvel[w + 3:w + 6],
         alpha=qpos[idx.qpos_tilt], l=qpos[idx.qpos_plate], f_n=jp.maximum(-tip_force[0], 0.0),
-        q_arm=qpos[a:a + 2], qd_arm=qvel[b:b + 2], f_ee=jp.maximum(-ee_force[0], 0.0))
+        q_arm=qpos[a:a + 2], qd_arm=qvel[b:b + 2], f_ee=jp.maximum(-ee_force[0], 0.0), tip=tip)
 
 
 def body_attitude(idx: Index, qpos, qvel):

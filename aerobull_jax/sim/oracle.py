@@ -11,7 +11,7 @@ import numpy as np
 from aerobull_jax import gusts, sensing
 from aerobull_jax.model import Built
 from aerobull_jax.params import Params
-from aerobull_jax.sim.contact import WALL_CONTACTS, body_attitude, measure, wall_forces_c
+from aerobull_jax.sim.contact import WALL_CONTACTS, body_attitude, measure, tip_arm, wall_forces_c
 from aerobull_jax.sim.env import Env
 from aerobull_jax.sim.health import Flags, Health, update_flags
 from aerobull_jax.sim.rollout import Policy, _fast, _imu, _rotor_thrust, _tick, air_wrench, imu_key
@@ -71,8 +71,8 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
         return flags, sample(p, t, meas, f_tip, f_ee, act_force, info, flags, qpos_tick, seen, ctrl, ctrl_mean)
 
     @jax.jit
-    def start(env, qpos, qvel, f_tip, f_ee):
-        line = sensing.DelayLine.filled(measure(idx, qpos, qvel, f_tip, f_ee))
+    def start(p, env, qpos, qvel, f_tip, f_ee):
+        line = sensing.DelayLine.filled(measure(idx, qpos, qvel, f_tip, f_ee, tip_arm(p)))
         if two_rate:
             line = (line, sensing.DelayLine.filled(sensing.Imu(*body_attitude(idx, qpos, qvel)), sensing.MAX_IMU_DELAY))
         key, k_wind = jax.random.split(env.key)
@@ -82,7 +82,7 @@ def rollout_c(built: Built, policy: Policy, p: Params, pp, qpos0, qvel0, pstate0
     # placed once: a Python float is converted on every call (Params has 45 of them), and these
     # programs run six times a tick; a placed scalar keeps its weak type, so the programs are the same
     p_in, env, pp, mu, com = jax.device_put((p, env, pp, mu, com))
-    line, key, wind = start(env, d.qpos.copy(), d.qvel.copy(), *wall_forces_c(m, d, pairs))
+    line, key, wind = start(p_in, env, d.qpos.copy(), d.qvel.copy(), *wall_forces_c(m, d, pairs))
     pstate = pstate0
     flags = Flags.zero()
     recs = []

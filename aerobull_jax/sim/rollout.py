@@ -14,7 +14,7 @@ from aerobull_jax import aero, gusts, implicit, sensing
 from aerobull_jax.model import Built
 from aerobull_jax.params import Params
 from aerobull_jax.control.cascade import attitude_loop
-from aerobull_jax.sim.contact import body_attitude, contact_dims, contact_slots, measure, wall_force_mjx
+from aerobull_jax.sim.contact import body_attitude, contact_dims, contact_slots, measure, tip_arm, wall_force_mjx
 from aerobull_jax.sim.env import Env
 from aerobull_jax.sim.health import Flags, Health, update_flags
 from aerobull_jax.sim.trace import TRACE_FIELDS, sample
@@ -34,7 +34,7 @@ def _tick(policy, idx, p, pp, t, qpos, qvel, tip_force, ee_force, pstate, env, l
     only the motion-capture position and velocity come ``delay`` ticks late, and the encoders
     and the force gate at once."""
     k_noise, k_gust = jax.random.split(key)
-    meas = measure(idx, qpos, qvel, tip_force, ee_force)
+    meas = measure(idx, qpos, qvel, tip_force, ee_force, tip_arm(p))
     if exact:
         seen = late = meas
     else:
@@ -232,7 +232,7 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
 
         f_tip0 = wall_force_mjx(data0, tip_slot, tip_dim, elliptic=ell)
         line0 = sensing.DelayLine.filled(measure(idx, data0.qpos, data0.qvel, f_tip0,
-                                                 wall_force_mjx(data0, ee_slot, ee_dim, elliptic=ell)))
+                                                 wall_force_mjx(data0, ee_slot, ee_dim, elliptic=ell), tip_arm(p)))
         if two_rate:
             line0 = (line0, sensing.DelayLine.filled(sensing.Imu(*body_attitude(idx, data0.qpos, data0.qvel)),
                                                      sensing.MAX_IMU_DELAY))
