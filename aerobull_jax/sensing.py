@@ -20,11 +20,13 @@ with motion capture and a MEMS flight controller:
 - plate encoder 0.1 mm: a lead screw read by a motor encoder;
 - tip odometer 10 um: an optical displacement sensor in the frame's tip pad, facing the wall (a
   mouse sensor: about 2 um a count at 12,000 counts per inch, a few counts of noise), which reads
-  the tip contact point's (y, z) along the wall. The model reads it at all times; only the
-  energy posture's probe and slip watch use it, and only when asked (``Task1Config.odometer``,
-  off by default), in the phases that push (a mouse sensor loses the surface once lifted). The
-  seed's vehicle has none. Its scale error (a few % of the travel) is not modelled: 0.1 mm at
-  most over the 2 mm that matter here.
+  the tip's (y, z) along the wall (``sim.tip_arm``'s point, where the travel is scored). The model
+  is an ideal one: white noise, no drift, no scale error (a few % of the travel, 0.1 mm at most over
+  the 2 mm that matter), no loss of the surface; on the two-rate stack (the default) it is read at
+  once, as the encoders are, and on the single-rate one ``delay`` ticks late, as every reading is.
+  The model reads it at all times; only the energy posture's probe and slip watch use it, and only
+  when asked (``Task1Config.odometer``, off by default), in the phases that push (a mouse sensor
+  loses the surface once lifted). The seed's vehicle has none.
 """
 
 from __future__ import annotations

@@ -1,16 +1,17 @@
 """The energy study's held-out Monte Carlo (``aerobull energy --posture energy``'s, margin 0.8) with the
-slip sensed by the tip odometer and by the motion capture, at the energy posture's contact impratio (100,
-``tasks.energy_posture.IMPRATIO``) and at the MJCF's (10): how much of the tip's travel is the contact
-model's creep, and how much the probe's own slip.
+slip sensed by the tip odometer (``Task1Config.odometer``) and by the motion capture, against the wall
+contact's impratio (the MJCF's is 10): how much of the tip's travel is the contact model's creep, and
+how much the probe's own slip.
 
 Per impratio, one MJX sweep of the held-out draw (``jobs.energy_mc``: its seed, ranges and the plate
 at home beside each lean): each sample flies the lean with the odometer (``Task1Config.odometer`` 1),
 the lean with the motion capture (0, the seed's sensors) and the plate at home, all three on one
 noise and wind sequence. Per sensor, the statistics of ``energy_mc.by_band``. Kind: prediction
 (nothing fitted to this draw; the odometer's probe bias was calibrated on
-experiments/friction_probe_check.py's 20 flights at the posture's impratio). Writes
-``OUT/energy_mc_impratio.{md,json}`` (default experiments/results). On one GPU (the device tool), 4,096
-samples at two impratios take about 5 minutes; on the 2-core CPU, hours.
+experiments/friction_probe_check.py's 20 flights at impratio 100). Writes
+``OUT/energy_mc_impratio.{md,json}`` (default experiments/results). On one H200, 512 samples took 16, 26
+and 64 s of running at impratio 10, 30 and 100 (plus about 50 s of compiling each); on the 2-core CPU,
+hours.
 
     python experiments/energy_mc_impratio.py [--samples 4096] [--impratios 10,100] [--chunk N] [--out DIR]
     python experiments/energy_mc_impratio.py --merge A.json B.json [--out DIR]   # runs of one draw, side by side
@@ -31,6 +32,8 @@ SENSORS = ("odometer", "motion capture")  # the table's rows per sample, before 
 
 
 def main(samples: int, impratios, chunk, out: str):
+    import jax
+
     from aerobull_jax import posture, sweeps, tasks
     from aerobull_jax.jobs import energy_mc
     from aerobull_jax.params import Params
@@ -52,6 +55,7 @@ def main(samples: int, impratios, chunk, out: str):
         r = sweeps.Sweep(spec, p, chunk=chunk, task=tasks.study_task("energy"), impratio=imp).run()
         pairs = energy_mc.paired(r.table, SENSORS, a90)
         res["runs"][f"{imp:g}"] = {"wall_s": time.perf_counter() - t0, "compile_s": r.summary.get("compile_s"),
+                                    "device": str(jax.devices()[0].device_kind),
                                     "run_s": r.summary.get("run_s"), "env_steps_per_s": r.summary.get("env_steps_per_s"),
                                     "platform": r.summary.get("platform"),
                                     **{s: energy_mc.by_band(pairs[s], a90) for s in SENSORS}}

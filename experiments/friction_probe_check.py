@@ -137,12 +137,15 @@ def lines_of(out: dict) -> list:
              + (", the slip sensed by the tip odometer (`Task1Config.odometer` 1)" if odometer else "")
              + f"; {seeds} noise seeds a wall, {len(rows)} flights in one batch "
              + ("" if impratio is None else f"the contact's impratio {impratio:g} (the MJCF's is 10), ")
-             + f"(compile {compile_s:.0f} s, run {run_s:.0f} s). Travel is the tip's real travel along the wall since "
+             + f"(compile {compile_s:.0f} s, run {run_s:.0f} s{'; on ' + out['host'] if out.get('host') else ''}). "
+             "Travel is the tip's real travel along the wall since "
              "it was loaded (the engine's, creep included): at the probe's end (its slip and the creep of its ramp) "
              "and at the end of the push (with the creep of the hold). The power is against the statics optimum "
              "at the wall's true mu, which a vehicle that knew mu would fly. Kind: "
-             + (f"calibrated (the probe's {'BIAS_ODO and REL_SD_ODO' if odometer else 'BIAS and REL_SD'} were fitted "
-                "to this run's estimates)." if calibrated(impratio, push, odometer) else
+             + (("calibrated (the probe's BIAS_ODO and REL_SD_ODO were fitted to these flights' estimates, in a "
+                 "first run of them on this project's CPU)." if odometer else
+                 "calibrated (the probe's BIAS and REL_SD were fitted to this run's estimates).")
+                if calibrated(impratio, push, odometer) else
                 "prediction (held out from the probe's calibration " + ("at 10 N and impratio 100)." if odometer else
                                                                           "at 10 N).")), "",
              "| wall mu | estimate, median (range) | sd, median | lower bound < mu | estimate within 2 sd | "

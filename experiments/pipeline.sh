@@ -41,9 +41,11 @@ declare -A CMD=(
   [energy_posture_overestimated]="aerobull task1 --posture energy --push 10 --mu-assumed 1.0 --out figures/energy_posture_overestimated"
   [energy_posture_probe]="aerobull task1 --posture energy --push 10 --out figures/energy_posture_probe"
   [friction_probe_check]="python experiments/friction_probe_check.py"
-  [friction_probe_check_impratio]="python experiments/friction_probe_check.py --impratio 10"
+  [friction_probe_check_impratio]="python experiments/friction_probe_check.py --impratio 100"
+  [friction_probe_check_odometer]="python experiments/friction_probe_check.py --odometer --impratio 100"
+  [friction_probe_check_odometer_mjcf]="python experiments/friction_probe_check.py --odometer --impratio 10"
   [probe_slip_onset]="python experiments/probe_slip_onset.py"
-  [probe_slip_onset_impratio]="python experiments/probe_slip_onset.py --impratio 10"
+  [probe_slip_onset_impratio]="python experiments/probe_slip_onset.py --impratio 100"
   [contact_creep]="python experiments/contact_creep.py"
   [lean_tune]="python experiments/lean_tune.py"
   # the walls and pushes, and the Monte Carlo (4096 held-out samples, the 512-sample margin sweep): about 2
@@ -59,7 +61,8 @@ ORDER=(reproduce robust robust_guarded sd_law_compare stability_margins two_rate
        energy energy_cost cone_compare cone_derivatives probe identify sweep sweep_sensitivities sweep_task2
        sensitivity_check realism_attribution tune tune_fast_plate tune_robust energy_posture
        energy_posture_overestimated energy_posture_probe friction_probe_check friction_probe_check_impratio
-       friction_probe_check_push5 friction_probe_check_push15 probe_slip_onset probe_slip_onset_impratio
+       friction_probe_check_push5 friction_probe_check_push15 friction_probe_check_odometer
+       friction_probe_check_odometer_mjcf probe_slip_onset probe_slip_onset_impratio
        contact_creep lean_tune energy_study view)
 
 stages=("$@")

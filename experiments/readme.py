@@ -534,7 +534,7 @@ def energy_posture():
 def energy_probe():
     """The friction probe: the committed run (figures/energy_posture_probe) and the closed-loop check
     over walls and seeds: at 10 N (where its bias was calibrated), at 5 and 15 N (held out), and at
-    10 N on the MJCF's contact, which creeps more (friction_probe_check*.json)."""
+    10 N with the contact's creep ablated (friction_probe_check*.json)."""
     import numpy as np
 
     a = _load("figures/energy_posture_probe/summary.json")
@@ -559,11 +559,10 @@ def energy_probe():
             f"(from {100 * raw.min():+.1f}% to {100 * raw.max():+.1f}%); the probe divides by "
             f"1 + BIAS = {1 + cal['bias']:.3f} and adds REL_SD = {100 * cal['rel_sd']:.1f}% to its sd. "
             "The pushes of 5 and 15 N are held out (prediction).", ""]
-    for name, what in (("friction_probe_check", "10 N, the energy posture's contact (impratio 100); calibrated"),
+    for name, what in (("friction_probe_check", "10 N, the MJCF's contact (impratio 10); calibrated"),
                        ("friction_probe_check_push5", "5 N, held out; prediction"),
                        ("friction_probe_check_push15", "15 N, held out; prediction"),
-                       ("friction_probe_check_impratio10", "10 N on the MJCF's contact (impratio 10): the creep's "
-                                                           "ablation; prediction")):
+                       ("friction_probe_check_impratio100", "10 N, the creep's ablation: impratio 100")):
         d = _load(f"experiments/results/{name}.json")
         rows = d["flights"]
         out += [f"{what} ({len(rows)} flights: {d['seeds']} noise seeds on each of walls of mu "
@@ -748,8 +747,10 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           "energy_posture": energy_posture, "energy_probe": energy_probe,
           "energy_study": energy_study, "energy_mc": energy_mc, "lean_tune": results_md("lean_tune.md"),
           "contact_creep": results_md("contact_creep.md"),
-          "probe_slip_onset": lambda: results_md("probe_slip_onset.md")() + "\n\nOn the MJCF's contact (impratio 10):\n\n"
-          + results_md("probe_slip_onset_impratio10.md")(),
+          "probe_slip_onset": lambda: results_md("probe_slip_onset.md")() + "\n\nAt impratio 100:\n\n"
+          + results_md("probe_slip_onset_impratio100.md")(),
+          "odometer_check": lambda: results_md("friction_probe_check_odometer_impratio100.md")() + "\n\nOn the MJCF's "
+          "contact (impratio 10), held out:\n\n" + results_md("friction_probe_check_odometer_impratio10.md")(),
           "energy_mc_impratio": results_md("energy_mc_impratio.md")}
 
 

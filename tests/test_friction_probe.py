@@ -218,10 +218,13 @@ def test_with_the_odometer_the_watch_counts_the_travel_since_the_lean_began_prob
     # while the probe runs the threshold is not doubled: past it the lean goes, under it it stays
     assert bool(settle(base, 1.2 * limit, fp.PROBING).unloaded)
     assert not bool(settle(base, 0.8 * limit, fp.PROBING).unloaded)
-    # once the probe is done the anchor stays where the lean began (no re-anchoring while it settles):
-    # the probe's 0.8 of the limit and 0.4 more after it add up, and the lean goes
+    # once the probe is done the anchor stays where the lean began (no re-anchoring while it settles,
+    # T_SETTLE_S): the probe's 0.8 of the limit and 0.4 more after it add up, and the lean goes, on the
+    # position watch alone (the probe's CUSUM is not re-armed yet, T_REARM_S)
+    assert 0.1 < fp.T_REARM_S < fp.T_SETTLE_S
     st = settle(base, 0.8 * limit, fp.PROBING)
-    assert bool(settle(st, 1.2 * limit, fp.DONE, t_done=0.5).unloaded)
+    after = settle(st, 1.2 * limit, fp.DONE, t_done=0.1)
+    assert bool(after.unloaded) and not bool(after.probe.slipped_after)
 
 
 def test_the_committed_odometer_checks_kept_the_travel_and_the_lower_bound():

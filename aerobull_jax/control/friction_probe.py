@@ -16,8 +16,8 @@ limit, and the alarm came 1-4 mm into it (experiments/friction_probe_check.py). 
 when the CUSUM last left zero (its change-time estimate), which is late by the slip's slow start:
 part of the estimate's bias below. With the tip odometer (``Task1Config.odometer``, off by
 default; an ``axes`` row) the CUSUM runs on the odometer's downward steps instead (``K_ODO``, ``H_ODO``):
-its reading is 10 um, not 10 mm/s, so it calls the slip about 0.1 mm into it, and the estimate has
-its own calibration (``BIAS_ODO``, ``REL_SD_ODO``). After the probe the CUSUM re-arms as the posture's own slip
+its reading's noise is 10 um, not 10 mm/s, so it calls the slip once the tip has gone ``H_ODO``
+beyond its drift, and the estimate has its own calibration (``BIAS_ODO``, ``REL_SD_ODO``). After the probe the CUSUM re-arms as the posture's own slip
 watch (``slipped_after``), beside the lean's position watch.
 
 **The friction.** The momentum observer (``control.observer``: velocity, thrust commands, mass)
@@ -70,7 +70,7 @@ K_V, H_M = 0.01, 0.0005
 #: m/s and m, the same with the tip odometer (``Task1Config.odometer``), on its downward steps: its
 #: reading's 10 um noise does not add up over a CUSUM's excursion (the steps telescope), so the
 #: threshold is 7 sd of a difference of two readings; the drift is 7 times the contact's creep at a
-#: 4 N hold on the MJCF's contact (0.14 mm/s at impratio 10; 0.02 mm/s at 100:
+#: 4 N hold on the MJCF's contact (0.14 mm/s at impratio 10; 0.02 mm/s at 100; one flight each,
 #: experiments/results/contact_creep.md), so that the creep is not called a slip
 K_ODO, H_ODO = 0.001, 0.0001
 #: s, the fit's memory (a forgetting factor: the slope near the slip, not the probe's start,
@@ -81,11 +81,12 @@ T_MEMORY_S = 2.0
 #: experiments/friction_probe_check.py at 10 N, +4.7% and 1.4%, before the correction; the pushes of
 #: 5 and 15 N are held out to check them)
 BIAS, REL_SD = 0.047, 0.014
-#: the same with the tip odometer, calibrated the same way on the same 20 flights flown with it, on the
-#: contact at impratio 100 (experiments/friction_probe_check.py --odometer --impratio 100): -0.9% and
-#: 3.1%; at the MJCF's 10 the same flights gave -1.7% and 2.9% (held out). Its call is early (0.1
-#: mm into the slip), so the estimate is unbiased on the whole, but it runs from 5-7% under mu at 0.2
-#: to 1-4% over at 0.8: the sd is wider than the velocity CUSUM's, whose late call added its own bias
+#: the same with the tip odometer, fitted the same way to a first run of the same 20 flights flown with
+#: it on the contact at impratio 100 (experiments/friction_probe_check.py --odometer --impratio 100, on
+#: this project's CPU): -0.86% and 3.07%. The committed run of them (another host, jax 0.11.2) gave
+#: -0.95% and 3.09%; on the MJCF's impratio 10 (the contact held out, the walls, seeds and push the
+#: same), 17 probes of the 20 finished, at -1.7% and 2.9%. The error trends with mu, from 5-7% under at
+#: 0.2 to 1-4% over at 0.8, which REL_SD_ODO counts as scatter over these five walls
 BIAS_ODO, REL_SD_ODO = -0.009, 0.031
 #: s, after the probe the slip watch re-anchors on the measured tip for this long, while its
 #: low-pass (``Task1Config.lean_tau``, 0.3 s) catches up with the probe's slip

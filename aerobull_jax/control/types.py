@@ -23,8 +23,8 @@ class Measurement:
     q_arm: jax.Array  # (2,) rad, arm joint angles (servo encoders)
     qd_arm: jax.Array  # (2,) rad/s
     f_ee: jax.Array  # () N, normal force at the end effector (tool load cell)
-    # (2,) m, the tip odometer (``sensing``): the tip contact point's (y, z) along the wall; zero where
-    # a Measurement is built by hand (only ``sim.measure`` reads the engine's)
+    # (2,) m, the tip odometer (``sensing``): the tip's (y, z) along the wall (``sim.tip_arm``'s point);
+    # zero where a Measurement is built by hand or ``sim.measure`` is given no ``arm``
     tip: jax.Array = dataclasses.field(default_factory=lambda: jp.zeros(2))
 
 

@@ -14,7 +14,9 @@ from aerobull_jax.model import Built, Index
 
 
 def tip_arm(p) -> jax.Array:
-    """(3,) m, the frame tip's contact point in the body frame from O_B: ``(x_tip, 0, h_r)``."""
+    """(3,) m, the point of the frame at the tip sphere's front, in the body frame from O_B: ``(x_tip, 0,
+    h_r)``. The contact sits there when the vehicle is level (``r_tip`` theta from it at a pitch theta),
+    and the health flags score the tip's travel on it."""
     return jp.array([p.x_tip, 0.0, p.h_r])
 
 
@@ -24,8 +26,8 @@ def measure(idx: Index, qpos, qvel, tip_force, ee_force, arm=None) -> Measuremen
 
     ``tip_force`` and ``ee_force`` are the wall's forces on the frame tip and on
     the end effector, in world axes (N). The wall normal is -x, so a normal
-    force is the -x component. ``arm``: (3,) m, the tip's contact point in the body frame
-    (``tip_arm``), whose (y, z) in the world the odometer reads (None: zeros, no odometer).
+    force is the -x component. ``arm``: (3,) m, the tip's point in the body frame (``tip_arm``),
+    whose (y, z) in the world the odometer reads (None: zeros, no odometer).
     """
     r = idx.qpos_root
     w = idx.qvel_root
