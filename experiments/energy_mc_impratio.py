@@ -54,10 +54,9 @@ def main(samples: int, impratios, chunk, out: str):
         t0 = time.perf_counter()
         r = sweeps.Sweep(spec, p, chunk=chunk, task=tasks.study_task("energy"), impratio=imp).run()
         pairs = energy_mc.paired(r.table, SENSORS, a90)
-        res["runs"][f"{imp:g}"] = {"wall_s": time.perf_counter() - t0, "compile_s": r.summary.get("compile_s"),
-                                    "device": str(jax.devices()[0].device_kind),
-                                    "run_s": r.summary.get("run_s"), "env_steps_per_s": r.summary.get("env_steps_per_s"),
-                                    "platform": r.summary.get("platform"),
+        # the run's record as the energy study keeps its own (compile_s, run_s, env_steps_per_s, platform, ...)
+        res["runs"][f"{imp:g}"] = {"wall_s": time.perf_counter() - t0, "device": str(jax.devices()[0].device_kind),
+                                    **energy_mc._run_record(r.summary),
                                     **{s: energy_mc.by_band(pairs[s], a90) for s in SENSORS}}
     lines = lines_of(res)
     os.makedirs(out, exist_ok=True)

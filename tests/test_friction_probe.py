@@ -105,7 +105,7 @@ def test_with_the_odometer_the_probe_calls_the_slip_within_a_fifth_of_a_mm(mu):
     # the same wall read by the tip odometer (10 um of noise): the CUSUM of its downward steps calls the
     # slip once the tip runs past 1 mm/s and has gone 0.1 mm further: the estimate before its bias
     # correction (BIAS_ODO) within 0.015 of mu either way (its noise moves the slip's start by a few ticks),
-    # and the slide is a tenth of the velocity CUSUM's
+    # and the slide under 0.2 mm (the velocity CUSUM's test above allows 4 mm)
     for seed in range(6):
         st, s, slide = _fly(mu, seed, odometer=True)
         assert int(st.stage) == fp.DONE and not bool(st.censored) and not bool(st.slipped_after)
