@@ -41,9 +41,8 @@ def flights(p, push: float, impratio, seeds: int, odometer: bool = False):
     from aerobull_jax.tasks import common as tcommon
     from aerobull_jax.tasks import task1
 
-    cfg = energy_posture.configs(p, push, None, MARGIN)["energy"]
-    if odometer:
-        cfg = cfg.replace(odometer=1.0)
+    # the posture's own sensing is the odometer; without it, the motion capture (the check's first runs)
+    cfg = energy_posture.configs(p, push, None, MARGIN)["energy"].replace(odometer=1.0 if odometer else 0.0)
     gains = task1.Gains().with_gate(load_cell=False)
     cases, rows = [], []
     for mu in MUS:

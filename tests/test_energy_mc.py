@@ -76,6 +76,7 @@ def test_probe_rate_zero_is_the_plate_at_home_with_no_lean():
     p = Params()
     cfg = task.probe_config(p)
     assert float(cfg.probe_rate) == pytest.approx(task.PROBE_RATE, rel=1e-6) and float(cfg.l_fixed) == 0.0
+    assert float(cfg.odometer) == 1.0 and task.TASK.impratio == task.IMPRATIO == 100.0
 
     @jax.jit
     def fly(cfg, v):
@@ -83,7 +84,8 @@ def test_probe_rate_zero_is_the_plate_at_home_with_no_lean():
             t = k * p.control_dt
             meas = Measurement(p=jp.array([0.0, 0.0, 1.0 - v * t]), R=jp.eye(3), v=jp.array([0.0, 0.0, -v]),
                                omega=jp.zeros(3), alpha=jp.zeros(()), l=jp.zeros(()), f_n=jp.zeros(()),
-                               q_arm=jp.zeros(2), qd_arm=jp.zeros(2), f_ee=jp.zeros(()))
+                               q_arm=jp.zeros(2), qd_arm=jp.zeros(2), f_ee=jp.zeros(()),
+                               tip=jp.array([0.0, 1.0 - v * t]))  # the tip odometer (the task's slip sensing)
             f, st, l_target = lean_mod.posture_lean(p, cfg, meas, st, t, jp.ones((), bool),
                                                     jp.array([-10.0, 0.0, 0.0]), 5.0, jp.zeros((), bool))
             return st, (f, l_target)
@@ -118,6 +120,19 @@ def _table(margins, rows):
     t["mu_censored"] = np.zeros(n * k, bool)
     t["contact_lost"] = np.array([len(f) > 5 and f[5] for f in flat])
     return t
+
+
+def test_the_study_flies_the_tasks_contact_and_the_odometer_unless_told_otherwise():
+    # the lean's wall (tasks.energy_posture.IMPRATIO), not the MJCF's, for every sweep of the task; an
+    # explicit impratio still wins, and another task keeps the MJCF's
+    from aerobull_jax import sweeps, tasks
+
+    spec = sweeps.SweepSpec(table={"mu": np.array([0.4, 0.6])}, seed=0)
+    sw = sweeps.Sweep(spec, task=tasks.study_task("energy"))
+    assert sw.base.mj_model.opt.impratio == 100.0 and sw.made_with["impratio"] == 100.0
+    assert np.all(sw.samples["odometer"] == 1.0)  # the task's nominal: the tip odometer
+    assert sweeps.Sweep(spec, task=tasks.study_task("energy"), impratio=10.0).base.mj_model.opt.impratio == 10.0
+    assert sweeps.Sweep(spec).base.mj_model.opt.impratio == 10.0
 
 
 def test_the_design_pairs_each_samples_flights_and_the_margin_is_the_best_safe_one():

@@ -19,7 +19,7 @@ def add(sub):
     p.add_argument("--posture", choices=("seed", "energy"), default="seed",
                    help="seed (default): eq. (5) moves the plate to alpha = 90 deg; energy: the plate held at the "
                         "posture of least rotor power for the push, leaning on the wall's friction, with a slip watch "
-                        "(writes energy_posture.png). The vehicle measures mu itself first, with a probing ramp, "
+                        "on the tip odometer, on a wall contact of impratio 100 (writes energy_posture.png). The vehicle measures mu itself first, with a probing ramp, "
                         "unless --mu-assumed is given")
     p.add_argument("--mu-assumed", type=finite_float, default=None, metavar="MU",
                    help="with --posture energy: skip the friction probe and trust this mu (implies --no-probe)")

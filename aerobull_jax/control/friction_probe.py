@@ -14,8 +14,8 @@ alarm about once in e^10 excursions) stops the probe. It sees a slide once it ru
 ``K_V``: on the engine the slip is slow at first and speeds up as the lean keeps growing past the
 limit, and the alarm came 1-4 mm into it (experiments/friction_probe_check.py). The slip began
 when the CUSUM last left zero (its change-time estimate), which is late by the slip's slow start:
-part of the estimate's bias below. With the tip odometer (``Task1Config.odometer``, off by
-default; an ``axes`` row) the CUSUM runs on the odometer's downward steps instead (``K_ODO``, ``H_ODO``):
+part of the estimate's bias below. With the tip odometer (``Task1Config.odometer``, on in the
+energy posture; an ``axes`` row) the CUSUM runs on the odometer's downward steps instead (``K_ODO``, ``H_ODO``):
 its reading's noise is 10 um, not 10 mm/s, so it calls the slip once the tip has gone ``H_ODO``
 beyond its drift, and the estimate has its own calibration (``BIAS_ODO``, ``REL_SD_ODO``). After the probe the CUSUM re-arms as the posture's own slip
 watch (``slipped_after``), beside the lean's position watch.

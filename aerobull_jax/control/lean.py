@@ -15,7 +15,7 @@ latch): a tip that has started to slide is not asked again. With the friction pr
 (``control.friction_probe``) the lean follows the probe's path; the watch allows twice its travel
 while the probe runs (the probe's slip is its measurement), re-anchors on the measured tip for
 ``friction_probe.T_SETTLE_S`` after it, and the probe's CUSUM, re-armed, watches beside it.
-With the tip odometer (``Task1Config.odometer``, off by default; an ``axes`` row) the watch reads it
+With the tip odometer (``Task1Config.odometer``: on in the energy posture, off in Task 1; an ``axes`` row) the watch reads it
 instead (``meas.tip``, ``ODO_TAU_S``), and counts the travel from where the lean began at one
 threshold throughout (``ODO_SLIDE_MAX_M``, the probe's slip included), as the issue scores it.
 The watch acts only while the posture's phase lasts.

@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jp
 import numpy as np
 
-from aerobull_jax import implicit
+from aerobull_jax import implicit, precision
 from aerobull_jax._mjx import mjx
 from aerobull_jax.control.types import quat_to_mat
 from aerobull_jax.model import Built
@@ -189,7 +189,7 @@ def make_residual(built: Built, p: Params, n_samples: int, ticks: int = WINDOW_T
                                                                windows.ctrl, windows.R_meas)
         return jp.zeros(n_samples, e.dtype).at[cover].set(e.ravel())
 
-    return residual
+    return precision.full(residual)  # the rollout's float32 products (precision.py)
 
 
 def covered(n_samples: int, ticks: int = WINDOW_TICKS) -> np.ndarray:

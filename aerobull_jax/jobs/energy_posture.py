@@ -27,7 +27,7 @@ from aerobull_jax.jobs import checks, common
 from aerobull_jax.params import Params
 
 # the study task's (one place): the push's end over which the power is averaged (s)
-from aerobull_jax.tasks.energy_posture import WINDOW_S
+from aerobull_jax.tasks.energy_posture import TASK, WINDOW_S
 
 #: the sensor-noise scale up to which the slip watch's threshold (``Task1Config.lean_slide_max``)
 #: holds: the measured tip's noise is 2.4 mm per axis per tick at scale 1, 0.31 mm after its filter
@@ -80,7 +80,8 @@ def configs(params: Params, push: float, mu_assumed, margin: float, opt=None) ->
         # the plate at home and no lean: the same configuration with the probe off (its l_fixed is 0)
         return {"energy": energy, "l0": energy.replace(probe_rate=0.0)}
     l_opt = max(float(opt.l), 0.0)  # at the l >= 0 bound float32 may leave -1e-7, which would mean eq. (5)
-    return {"energy": task1.Task1Config().replace(f_push=push, l_fixed=l_opt, lean_f=float(opt.f)),
+    # no probe: the plan flown as it is, the watch on the tip odometer as the probe's flights
+    return {"energy": task1.Task1Config().replace(f_push=push, l_fixed=l_opt, lean_f=float(opt.f), odometer=1.0),
             "l0": task1.Task1Config().replace(f_push=push, l_fixed=0.0)}
 
 
@@ -113,7 +114,7 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed, margin: fl
         common.log(f"energy posture for {push:g} N at assumed mu {mu_assumed:g} (margin {margin:g}): l = "
                    f"{float(opt.l):.4f} m, friction load {float(opt.f):.2f} N; the wall's mu is {mu:g}")
     # both postures in one vmapped rollout, on the lean's program (at home its lean is 0)
-    built = model.build(params, variant)
+    built = model.build(params, variant, impratio=TASK.impratio)  # the lean's contact (energy_posture.IMPRATIO)
     env = checks.make_env(ideal=ideal, **env_opts)
     cases = [tcommon.Case(built, task1.policy_params(params, variant, gains, cfg),
                           task1.initial_data(built, cfg, params), env, cfg.duration) for cfg in cfgs.values()]
@@ -150,6 +151,8 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed, margin: fl
          "friction_carried_N": float(np.mean(np.asarray(tr["f_t"])[(tr["t"] >= window[0]) & (tr["t"] < window[1]), 1])),
          "lean_started": started, "lean_unloaded": unloaded, "fail_cause": m["fail_cause"], "flipped": m["flipped"],
          "contact_lost": m["contact_lost"], "engine": engine, "ideal": ideal, "env": env_opts,
+         "slip_sensor": "tip odometer" if float(cfgs["energy"].odometer) > 0.5 else "motion capture",
+         "impratio": TASK.impratio,
          "stack": task1_job.stack(params),
          "compile_s": compile_s, "run_s": run_s}
     s["saving_vs_l0_W"] = s["power_l0_W"] - s["power_W"]

@@ -44,6 +44,7 @@ def run(out: str = "figures/energy_study", params: Params = Params(), margin: fl
     from aerobull_jax.jobs import energy_posture
     from aerobull_jax.tasks import common as tcommon
     from aerobull_jax.tasks import task1
+    from aerobull_jax.tasks.energy_posture import TASK
 
     env_opts = dict(env_opts or {})
     checks.env(**{k: v for k, v in env_opts.items() if k != "seed"})
@@ -56,7 +57,7 @@ def run(out: str = "figures/energy_study", params: Params = Params(), margin: fl
         cfgs = energy_posture.configs(params, push, None, margin)
         for mu in mus:
             v = model.Variant(mu=mu)
-            b = model.build(params, v)
+            b = model.build(params, v, impratio=TASK.impratio)  # the lean's contact (energy_posture.IMPRATIO)
             for name in ("energy", "l0"):
                 cfg = cfgs[name]
                 cases.append(tcommon.Case(b, task1.policy_params(params, v, gains, cfg),

@@ -10,7 +10,7 @@ import jax.numpy as jp
 import numpy as np
 from aerobull_jax._mjx import mjx
 
-from aerobull_jax import aero, gusts, implicit, sensing
+from aerobull_jax import aero, gusts, implicit, precision, sensing
 from aerobull_jax.model import Built
 from aerobull_jax.params import Params
 from aerobull_jax.control.cascade import attitude_loop
@@ -250,7 +250,8 @@ def make_rollout(built: Built, policy: Policy, n_samples: int, ticks_per_sample:
         d, pstate, flags = carry[:3]
         return trace, (d, pstate, flags)
 
-    return rollout
+    # float32 products in float32 on a GPU too (TF32 breaks the solver at a stiff friction)
+    return precision.full(rollout)
 
 
 def with_tangent(tree, z):

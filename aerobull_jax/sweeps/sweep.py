@@ -63,7 +63,8 @@ class Sweep:
     parameters run under ``stop_gradient`` for the first ``frozen_s`` seconds.
     ``forward`` names the directions of the forward-mode program (``sweeps.derivative``:
     model quantities and gains); ``sensitivities=True`` is ``forward=SENS_PARAMS``, and the
-    table then gains a d_<metric>_d_<param> column for each model quantity.
+    table then gains a d_<metric>_d_<param> column for each model quantity. ``cone``,
+    ``impratio``: the friction cone (``impratio`` None: ``Task.impratio``, else the MJCF's).
     """
 
     def __init__(self, spec: SweepSpec, params: Params = Params(), chunk: int | None = None,
@@ -73,14 +74,14 @@ class Sweep:
                  tolerance: float | None = None, unroll: int = 1, ideal: bool = False,
                  sensitivities: bool = False, task=None, forward: tuple = (), cone: str | None = None,
                  impratio: float | None = None):
-        #: what this sweep was made with (besides the spec, the task and the devices): a study's
-        #: folder keeps it (``sweeps.rerun``), so that any of its samples can be run again
+        task = derivative._task1().TASK if task is None else task
+        impratio = task.impratio if impratio is None else impratio
+        #: what it was made with (but the spec, task and devices): a study keeps it to rerun any sample
         self.made_with = {"params": dataclasses.asdict(params), "chunk": chunk, "sample_hz": sample_hz,
                           "iterations": iterations, "ls_iterations": ls_iterations, "floor_contacts": floor_contacts,
                           "remat": remat, "solver_grad": solver_grad, "frozen_s": frozen_s, "tolerance": tolerance,
                           "unroll": unroll, "ideal": bool(ideal), "sensitivities": bool(sensitivities),
                           "forward": list(forward), "cone": cone, "impratio": impratio}
-        task = derivative._task1().TASK if task is None else task
         if ideal:
             params = params.ideal()
         forward = derivative.check_names(derivative.SENS_PARAMS if sensitivities else forward)
@@ -397,4 +398,3 @@ class Sweep:
             "task": self.task.name,
         }
         return {**out, **self.task.summary(table, ok)}
-

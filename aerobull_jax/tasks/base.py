@@ -95,6 +95,9 @@ class Task:
       flags: the columns that are health flags (booleans).
       final: ``(policy state, params) -> dict`` of JAX scalars from the policy's last state (what
         the trace does not hold, e.g. the friction probe's estimate), or None.
+      impratio: the wall contact's impratio the task flies on (MuJoCo's ratio of the friction
+        rows' impedance to the normal's: the higher, the less a held tip creeps), or None for
+        the MJCF's (10).
     """
 
     name: str
@@ -114,3 +117,4 @@ class Task:
     common_noise: bool = False
     flags: tuple = ("flipped", "slipped", "contact_lost", "nonfinite")
     final: Callable | None = None
+    impratio: float | None = None

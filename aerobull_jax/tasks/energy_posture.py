@@ -6,7 +6,9 @@ of the probe's lower bound (``control.lean``).
 A sample is one flight. Its ``probe_rate`` (an ``axes`` row, N/s) is the probe's ramp, and 0 flies
 the same push with the plate at home and no lean (``l_fixed`` = 0): so one table flies the lean and
 its baseline on the same vehicle, noise and wind (``SweepSpec.noise_group`` pairs them). ``margin``
-(a row too) is the share of mu's lower bound the posture loads.
+(a row too) is the share of mu's lower bound the posture loads. The probe and the slip watch read
+the tip odometer (``odometer``, a row: 0 is the seed's sensors), and the wall's contact is stiffer in
+friction than the MJCF's (``IMPRATIO``).
 
 Power is the rotors' electrical power (``energy.rotor_power`` of each rotor's actual thrust, the
 engine's actuator force after its lag, tallied each control tick: ``sim.Health``'s energy), averaged
@@ -37,6 +39,12 @@ T_AFTER_PROBE_S = 8.0
 WINDOW_S = 4.0
 #: -, the share of the lower bound of mu N the lean loads, unless told otherwise
 MARGIN = 0.8
+#: the wall contact's impratio for the lean (the MJCF's is 10). The lean holds friction at 80% of
+#: mu N for 8 s or more, and a soft friction row lets a held tip creep at a rate inverse to it: at 10,
+#: about 0.1 mm/s at 3.6 N, so that the odometer's watch took the lean back in 456 of 512 held-out
+#: samples; at 100, in none (experiments/results/energy_mc_impratio.md). A static friction contact
+#: does not creep below its limit; 100 is the stiffest this model's solver was measured on.
+IMPRATIO = 100.0
 
 
 @functools.lru_cache(maxsize=8)
@@ -50,7 +58,8 @@ def probe_config(params: Params = Params(), push: float = PUSH_N, margin: float 
     path = posture.path(params, push, friction_probe.PATH_POINTS)
     t_sd = max(float(path["s"][-1] / PROBE_RATE + T_AFTER_PROBE_S), task1.T_SD_S)
     return task1.Task1Config().replace(f_push=push, probe_rate=PROBE_RATE, probe_s=path["s"], probe_f=path["f"],
-                                       probe_l=path["l"], margin=margin, lean_ramp=0.5, t_sd=t_sd, l_fixed=0.0)
+                                       probe_l=path["l"], margin=margin, lean_ramp=0.5, t_sd=t_sd, l_fixed=0.0,
+                                       odometer=1.0)
 
 
 def window_power(trace) -> jp.ndarray:
@@ -128,11 +137,12 @@ def policy_params(params: Params = Params(), gains=None, cfg=None):
 
 
 def nominal() -> dict:
-    """The probe is on (``Task1Config``'s own default, 0, is the seed's Task 1 without it)."""
-    return {"probe_rate": PROBE_RATE}
+    """The probe is on, and it and the watch read the tip odometer (``Task1Config``'s own defaults, 0,
+    are the seed's Task 1 and sensors)."""
+    return {"probe_rate": PROBE_RATE, "odometer": 1.0}
 
 
 TASK = Task(name="energy", config=study_config, state0=lambda: task1.Task1State.zero(lean=True),
             make_policy=task1.make_policy, policy_params=policy_params, initial_qpos=task1.initial_qpos,
             duration=lambda cfg, samples: cfg.duration, metric_fields=METRIC_FIELDS, metrics=metrics_jax,
-            columns=COLUMNS, summary=study_summary, nominal=nominal, final=final_metrics)
+            columns=COLUMNS, summary=study_summary, nominal=nominal, final=final_metrics, impratio=IMPRATIO)

@@ -73,7 +73,8 @@ class Task1Config:
     lean_slide_max: jax.Array = _f(0.0025)  # m
     lean_tau: jax.Array = _f(0.3)  # s, the slip watch's low-pass on the measured tip
     # 1: the probe and the slip watch read the tip odometer (sensing.SensorNoise.tip); 0: the tip
-    # from the motion capture, the attitude and the gyro (the seed's sensors)
+    # from the motion capture, the attitude and the gyro (the seed's sensors; Task 1's default, and the
+    # energy posture flies 1: tasks.energy_posture)
     odometer: jax.Array = _f(0.0)  # -
     # the friction probe (control.friction_probe) before the lean: probe_rate <= 0: none (lean_f and
     # l_fixed are flown as given); the path's table (posture.path) and the margin on mu's lower bound

@@ -1,0 +1,40 @@
+"""The simulation's float32 products are traced at full precision (``aerobull_jax.precision``): on a
+Hopper GPU XLA's default is TF32, under which the contact solver went non-finite at impratio 100 in
+75 of 512 flights. A CPU run cannot show that failure, so the check is on the program itself: every
+``dot_general`` in a rollout's jaxpr, the solver's included, carries ``Precision.HIGHEST``."""
+
+import jax
+import jax.numpy as jp
+from jax.extend import core as jcore
+
+
+def _dots(jaxpr, out):
+    """The precision of every dot_general in ``jaxpr`` and its sub-jaxprs (scan, while, cond, jit)."""
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "dot_general":
+            out.append(eqn.params["precision"])
+        for v in eqn.params.values():
+            for sub in (v if isinstance(v, (tuple, list)) else (v,)):
+                if isinstance(sub, jcore.ClosedJaxpr):
+                    _dots(sub.jaxpr, out)
+                elif isinstance(sub, jcore.Jaxpr):
+                    _dots(sub, out)
+    return out
+
+
+def test_every_product_of_a_rollout_is_traced_at_full_precision(params, built):
+    from aerobull_jax import sim
+    from aerobull_jax.tasks import task1
+
+    cfg = task1.Task1Config()
+    policy = task1.make_policy(built.idx, built.mj_model.nu)
+    fn = sim.make_rollout(built, policy, 1, 1)
+    jaxpr = jax.make_jaxpr(fn)(built.mjx_model, params, task1.policy_params(params, cfg=cfg),
+                               task1.initial_data(built, cfg), task1.Task1State.zero(), sim.Env.quiet())
+    precs = _dots(jaxpr.jaxpr, [])
+    assert len(precs) > 10  # the solver's and the kinematics' products, not an empty walk
+    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
+    assert all(p == highest for p in precs), {str(p) for p in precs}
+    # the walk tells the two apart: the same product traced outside the rollout keeps JAX's default
+    plain = _dots(jax.make_jaxpr(lambda a: a @ a)(jp.eye(3)).jaxpr, [])
+    assert plain and all(p != highest for p in plain)
