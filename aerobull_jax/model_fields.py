@@ -50,7 +50,7 @@ import numpy as np
 
 from aerobull_jax import axes as table  # the quantities' bounds (this module's axes() is vmap's)
 from aerobull_jax import model as model_mod
-from aerobull_jax import precision, setconst
+from aerobull_jax import setconst
 from aerobull_jax._mjx import mjx
 from aerobull_jax.params import Params
 
@@ -242,7 +242,6 @@ def _closed_forms(mx, lay: _Layout, c: dict, n: int) -> dict:
 
 
 @functools.partial(jax.jit, static_argnums=(1,))
-@precision.full  # the mass matrices' products in float32 on a GPU too (precision.py)
 def _fields(mx, lay: _Layout, cols: dict) -> dict:
     """Every field of FIELDS but pair_friction, for one block of samples (cols: (block,) each)."""
     d0 = mjx.make_data(mx)  # at qpos0; made while tracing (make_data costs 0.1 s a call)

@@ -1,17 +1,19 @@
 """The precision of the simulation's float32 matrix products, on every platform.
 
 XLA's default for a float32 dot on an NVIDIA GPU since Ampere is TF32: its inputs keep a 10-bit
-mantissa. Measured on an H100 (jax 0.11.2), a 64 x 64 product then has a largest relative error
-of 1.9e-4, against 2.3e-7 at ``"highest"``. MJX's constraint solver forms and factors its Newton
-Hessian with such products. On a stiff friction row (impratio 30 or 100) that Hessian does not
-survive TF32: in experiments/energy_mc_impratio.py's 512-sample draw, 75 of the flights with the
-plate at home failed at impratio 100, and 7 at 30; with full float32 products none failed. The
-GPU had also run 4 times slower at impratio 100 (0.29 M env-steps/s, against 1.14 M at 10); with
-full products it ran at 1.11 M.
+mantissa. MJX's constraint solver forms and factors its Newton Hessian with such products, and on
+a stiff friction row (impratio 30 or 100) that Hessian does not survive TF32: flights go
+non-finite, and the GPU runs slower. experiments/precision_check.py flies the same
+draw at both precisions side by side on one device (experiments/results/precision_check_*.md);
+experiments/results/energy_mc_impratio_tf32.md is the run that found it.
 A CPU computes float32 dots in full float32 either way, so this changes nothing there.
 
-The precision is set while a program is traced (``jax.default_matmul_precision`` as a context),
-not in JAX's global configuration: a user's other JAX code keeps its own.
+The precision is set while a simulation is traced (``full``: ``jax.default_matmul_precision`` as
+a context), not in JAX's global configuration, so a user's other JAX code keeps its own. The
+``aerobull`` command, which owns its process, also sets it process-wide (``for_process``), so that
+what a command computes outside a rollout (the posture's BFGS, the C oracle's controller, the
+identification's fit) has full products too. A product that names its own precision keeps it
+(MJX's convex-convex collision names ``HIGH``; this model's pairs do not reach it).
 """
 
 from __future__ import annotations
@@ -22,6 +24,11 @@ import jax
 
 #: the matmul precision of every traced simulation step: float32 products in float32
 MATMUL = "highest"
+
+
+def for_process() -> None:
+    """Every float32 product this process traces, at ``MATMUL`` (JAX's global setting: for the CLI)."""
+    jax.config.update("jax_default_matmul_precision", MATMUL)
 
 
 def full(fn):

@@ -47,8 +47,9 @@ def _one(impratio):
     p = Params()
     gains = task1.Gains().with_gate(load_cell=False)
     opt = posture.optimal(p, 10.0, 0.5, 0.8)
-    known = energy_posture.configs(p, 10.0, 0.5, 0.8, opt)["energy"]
-    probe = energy_posture.configs(p, 10.0, None, 0.8)["energy"]
+    # the seed's sensors (odometer 0), as the committed table was made: the posture's default is the odometer
+    known = energy_posture.configs(p, 10.0, 0.5, 0.8, opt)["energy"].replace(odometer=0.0)
+    probe = energy_posture.configs(p, 10.0, None, 0.8)["energy"].replace(odometer=0.0)
     seed_cfg = task1.Task1Config()
     rows, cases = [], []
     for name, cfg, mu, env in (("known mu 0.5, exact sensing", known, 0.5, checks.make_env(sensor_noise=0.0)),

@@ -9,9 +9,11 @@ the lean with the motion capture (0, the seed's sensors) and the plate at home, 
 noise and wind sequence. Per sensor, the statistics of ``energy_mc.by_band``. Kind: prediction
 (nothing fitted to this draw; the odometer's probe bias was calibrated on
 experiments/friction_probe_check.py's 20 flights at impratio 100). Writes
-``OUT/energy_mc_impratio.{md,json}`` (default experiments/results). On one H200, 512 samples took 16, 26
-and 64 s of running at impratio 10, 30 and 100 (plus about 50 s of compiling each); on the 2-core CPU,
-hours.
+``OUT/energy_mc_impratio.{md,json}`` (default experiments/results). On one H100, 512 samples took 16 s
+of running at each of impratio 10, 30 and 100 (plus 35-43 s of compiling each); on the 2-core CPU,
+hours. The first runs, at d1e08f4, had the GPU's default TF32 products; their record is
+``energy_mc_impratio_tf32.{md,json}`` (on an H200: 16, 26 and 64 s, and non-finite flights at 30 and
+100, which full float32 products removed: ``aerobull_jax.precision``).
 
     python experiments/energy_mc_impratio.py [--samples 4096] [--impratios 10,100] [--chunk N] [--out DIR]
     python experiments/energy_mc_impratio.py --merge A.json B.json [--out DIR]   # runs of one draw, side by side
@@ -29,12 +31,15 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 MARGIN = 0.8
 SENSORS = ("odometer", "motion capture")  # the table's rows per sample, before the plate at home
+#: how a run's ``matmul_precision`` reads (``aerobull_jax.precision``): the runs before it was set at
+#: d1e08f4 (energy_mc_impratio_tf32.*) had the GPU's default, TF32
+PRECISION_WORDS = {"highest": "full float32", "default": "the GPU's default, TF32"}
 
 
 def main(samples: int, impratios, chunk, out: str):
     import jax
 
-    from aerobull_jax import posture, sweeps, tasks
+    from aerobull_jax import posture, precision, sweeps, tasks
     from aerobull_jax.jobs import energy_mc
     from aerobull_jax.params import Params
     from aerobull_jax.tasks import energy_posture as task
@@ -56,6 +61,7 @@ def main(samples: int, impratios, chunk, out: str):
         pairs = energy_mc.paired(r.table, SENSORS, a90)
         # the run's record as the energy study keeps its own (compile_s, run_s, env_steps_per_s, platform, ...)
         res["runs"][f"{imp:g}"] = {"wall_s": time.perf_counter() - t0, "device": str(jax.devices()[0].device_kind),
+                                    "matmul_precision": precision.MATMUL,
                                     **energy_mc._run_record(r.summary),
                                     **{s: energy_mc.by_band(pairs[s], a90) for s in SENSORS}}
     lines = lines_of(res)
@@ -90,9 +96,15 @@ def lines_of(res: dict) -> list:
                          f"{a['travel_median_mm']:.2f} mm | {a['travel_q99_mm']:.2f} mm | {a['lean_unloaded']} | "
                          f"{a['failures_with_lean']} ({a['lean_failures']}){' ' + causes if causes else ''} | "
                          f"{a['failures_l0']} | {bands} |")
+    if any(res["runs"][k].get("matmul_precision", "default") == "default" for k in order):
+        lines += ["", "These runs had the GPU's default float32 products, TF32 (before `aerobull_jax.precision`): "
+                  "every failure with the lean in the table is non-finite (the plate at home's causes were not "
+                  "recorded), and the same draw with full float32 products has no failure (`energy_mc_impratio.md`)."]
     lines += ["", "Runs: " + "; ".join(
-        f"impratio {k}: {3 * samples} flights on {res['runs'][k]['platform']}, compile {res['runs'][k]['compile_s']:.0f} s, "
-        f"run {res['runs'][k]['run_s']:.0f} s ({res['runs'][k]['env_steps_per_s']:,.0f} env-steps/s)" for k in order) + "."]
+        f"impratio {k}: {3 * samples} flights on {res['runs'][k].get('device', res['runs'][k]['platform'])} "
+        f"(float32 products: {PRECISION_WORDS[res['runs'][k].get('matmul_precision', 'default')]}), compile "
+        f"{res['runs'][k]['compile_s']:.0f} s, run {res['runs'][k]['run_s']:.0f} s "
+        f"({res['runs'][k]['env_steps_per_s']:,.0f} env-steps/s)" for k in order) + "."]
     return lines
 
 

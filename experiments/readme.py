@@ -513,7 +513,8 @@ def energy_posture():
     b = _load("figures/energy_posture_overestimated/summary.json")
     o = a["optimum"]
     lines = [f"Closed loop (`aerobull task1 --posture energy --push {a['push_N']:g} --mu-assumed {a['mu_assumed']:g}`, "
-             f"wall mu {a['mu']:g}, margin {a['margin']:g}; the realistic vehicle, one run each; power averaged over "
+             f"wall mu {a['mu']:g}, margin {a['margin']:g}; the realistic vehicle, one run each; the slip watch on the "
+             f"{a.get('slip_sensor', 'motion capture')}, the wall contact's impratio {a.get('impratio') or 10:g}; power averaged over "
              f"t = {a['power_window_s'][0]:.1f}-{a['power_window_s'][1]:.1f} s, the push's last {a['power_window_s'][1] - a['power_window_s'][0]:.0f} s):",
              "", "| | statics | closed loop |", "|---|---|---|",
              f"| plate at home (l = 0, no lean) [W] | {a['power_l0_statics_W']:.0f} | {a['power_l0_W']:.0f} |",
@@ -594,7 +595,8 @@ def energy_study():
     """The energy posture with mu probed on board, over walls and pushes (figures/energy_study)."""
     d = _load("figures/energy_study/summary.json")
     out = [f"`aerobull energy --posture energy`: {d['flights']} flights in one batch (the realistic vehicle, its "
-           f"sensor noise; margin {d['margin']:g}; one noise seed). Power averaged over the push's last "
+           f"sensor noise; margin {d['margin']:g}; one noise seed; the study task's sensing and contact, as its Monte "
+           f"Carlo: {_energy_contact()}). Power averaged over the push's last "
            f"{d['window_s']:g} s; the seed's posture is the statics' (alpha = 90 deg). Minutes of pushing per battery: "
            f"{100 * d['battery_usable']:.0f}% of {d['battery_Wh']:g} Wh drawn. Kind: prediction (the probe's bias "
            "correction is calibrated at 10 N).", "",
@@ -610,6 +612,20 @@ def energy_study():
     return "\n".join(out)
 
 
+def _energy_contact() -> str:
+    """How the committed energy study sensed the slip and which wall contact it flew (its held-out
+    sweep's record and table)."""
+    import numpy as np
+
+    rec = _load("figures/energy_study/heldout/study.json")["record"]
+    with np.load(os.path.join(ROOT, "figures/energy_study/heldout/sweep.npz")) as z:
+        odo = np.unique(z["odometer"]) if "odometer" in z.files else np.array([0.0])
+    sensed = {(1.0,): "the tip odometer", (0.0,): "the motion capture"}.get(tuple(odo), "the odometer in some samples")
+    imp = rec.get("impratio")
+    return (f"the slip sensed by {sensed}, on a wall contact of impratio "
+            f"{'10 (the MJCF' + chr(39) + 's)' if imp is None else f'{imp:g}'}")
+
+
 def energy_mc():
     """The energy posture's Monte Carlo: the margin sweep and the held-out draw by mu band
     (figures/energy_study/summary.json's monte_carlo)."""
@@ -620,7 +636,7 @@ def energy_mc():
     where = {r["platform"] for r in runs.values()}
     ranges = ", ".join(f"{k} [{lo:g}, {hi:g}]" for k, (lo, hi) in d["ranges"].items())
     out = [f"Each sample a vehicle and wall drawn uniformly from {ranges}, pushing {d['push_N']:g} N with the probe "
-           "and the lean, and with the plate at home on the same vehicle, noise and wind. Run on "
+           f"and the lean, and with the plate at home on the same vehicle, noise and wind; {_energy_contact()}. Run on "
            f"{' and '.join(sorted(where))} ({runs['margins']['count']} + {runs['heldout']['count']} flights; "
            f"{runs['margins']['run_s'] + runs['heldout']['run_s']:.0f} s of running, "
            f"{(runs['margins']['compile_s'] or 0) + (runs['heldout']['compile_s'] or 0):.0f} s of compiling). "

@@ -29,12 +29,14 @@ def test_every_product_of_a_rollout_is_traced_at_full_precision(params, built):
     cfg = task1.Task1Config()
     policy = task1.make_policy(built.idx, built.mj_model.nu)
     fn = sim.make_rollout(built, policy, 1, 1)
-    jaxpr = jax.make_jaxpr(fn)(built.mjx_model, params, task1.policy_params(params, cfg=cfg),
-                               task1.initial_data(built, cfg), task1.Task1State.zero(), sim.Env.quiet())
+    # traced inside a context of JAX's default precision: the rollout's own context must win over it
+    with jax.default_matmul_precision("default"):
+        jaxpr = jax.make_jaxpr(fn)(built.mjx_model, params, task1.policy_params(params, cfg=cfg),
+                                   task1.initial_data(built, cfg), task1.Task1State.zero(), sim.Env.quiet())
+        plain = _dots(jax.make_jaxpr(lambda a: a @ a)(jp.eye(3)).jaxpr, [])
     precs = _dots(jaxpr.jaxpr, [])
     assert len(precs) > 10  # the solver's and the kinematics' products, not an empty walk
     highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
     assert all(p == highest for p in precs), {str(p) for p in precs}
-    # the walk tells the two apart: the same product traced outside the rollout keeps JAX's default
-    plain = _dots(jax.make_jaxpr(lambda a: a @ a)(jp.eye(3)).jaxpr, [])
+    # the walk tells the two apart: a product traced outside the rollout keeps the context's precision
     assert plain and all(p != highest for p in plain)

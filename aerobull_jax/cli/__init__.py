@@ -59,7 +59,7 @@ def _join_negative_values(argv):
 
 
 def main(argv=None) -> int:
-    from aerobull_jax import devices, outdir, render
+    from aerobull_jax import devices, outdir, precision, render
 
     devices.expose_cpu_cores()  # before JAX starts: a CPU sweep shards over every core
     devices.fast_cpu_compile()  # before JAX starts too: programs compile in 0.7-0.8 of the time
@@ -82,6 +82,7 @@ def main(argv=None) -> int:
         if empty:
             raise UserError(f"--{empty[0].replace('_', '-')} needs a value ('--' is not one)")
         devices.use_compile_cache(not args.no_compile_cache)  # before JAX starts
+        precision.for_process()  # a command's every float32 product in float32, the plans' and fits' too
         checked(devices.check_platforms)  # JAX_PLATFORMS naming a missing GPU: one line
         rc = args.func(args)
         if rc in getattr(args, "publish_codes", (0,)) and getattr(args, "claim", None) is not None:

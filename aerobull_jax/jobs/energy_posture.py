@@ -29,9 +29,10 @@ from aerobull_jax.params import Params
 # the study task's (one place): the push's end over which the power is averaged (s)
 from aerobull_jax.tasks.energy_posture import TASK, WINDOW_S
 
-#: the sensor-noise scale up to which the slip watch's threshold (``Task1Config.lean_slide_max``)
-#: holds: the measured tip's noise is 2.4 mm per axis per tick at scale 1, 0.31 mm after its filter
-#: (with the tip odometer, ``Task1Config.odometer``, its CUSUM's threshold is 7 sd at scale 1)
+#: the sensor-noise scale up to which the probe's and the watch's thresholds hold: on the tip odometer
+#: (the posture's sensing), the CUSUM's 0.1 mm is 7 sd of a step at scale 1; on the seed's sensors
+#: (``Task1Config.odometer`` 0), the measured tip's noise is 2.4 mm per axis per tick at scale 1,
+#: 0.31 mm after its filter, against the watch's 2.5 mm (``Task1Config.lean_slide_max``)
 MAX_NOISE = 1.0
 
 
@@ -46,8 +47,8 @@ def check(params: Params, mu: float, push: float, mu_assumed, margin: float, sen
     if not 0.0 < margin <= 1.0:
         raise ValueError(f"--margin must be in (0, 1] (the share of mu N the lean may load), got {margin:g}")
     if sensor_noise > MAX_NOISE:
-        raise ValueError(f"--posture energy's slip watch is set for sensor noise up to x{MAX_NOISE:g} (its 2.5 mm "
-                         f"threshold against the measured tip's noise), got x{sensor_noise:g}")
+        raise ValueError(f"--posture energy's slip watch is set for sensor noise up to x{MAX_NOISE:g} (its probe's "
+                         f"and its watch's thresholds against the sensors' noise), got x{sensor_noise:g}")
 
 
 def plan(params: Params, push: float, mu_assumed: float, margin: float):
@@ -165,7 +166,7 @@ def run(out: str, params: Params, mu: float, push: float, mu_assumed, margin: fl
         s["probe_slip_after"] = bool(lean.probe.slipped_after)
     identify.save_trace(os.path.join(out, "task1_trace.npz"), tr,
                         {"task": "task1_energy", "config": identify.config_record(cfgs["energy"]), "engine": engine,
-                         "sample_hz": float(sample_hz), "ideal": bool(ideal), "env": env_opts,
+                         "sample_hz": float(sample_hz), "ideal": bool(ideal), "env": env_opts, "impratio": TASK.impratio,
                          "stack": task1_job.stack(params), "duration": float(cfgs["energy"].duration)})
     fig = plots.energy_posture(out, {k: r.trace for k, r in runs.items()}, act_rotor, s)
     s["files"] = [os.path.basename(fig), "task1_trace.npz"]

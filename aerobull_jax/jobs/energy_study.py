@@ -95,7 +95,8 @@ def run(out: str = "figures/energy_study", params: Params = Params(), margin: fl
     s = {"command": "energy_study", "posture": "energy", "margin": margin, "pushes_N": list(pushes), "mus": list(mus),
          "battery_Wh": BATTERY_WH, "battery_usable": USABLE, "window_s": energy_posture.WINDOW_S, "rows": rows,
          "ideal": ideal, "env": env_opts, "compile_s": compile_s, "run_s": run_s,
-         "flights": len(cases)}
+         "flights": len(cases), "impratio": TASK.impratio,
+         "slip_sensor": "tip odometer" if float(cfgs["energy"].odometer) > 0.5 else "motion capture"}
     fig = plots.energy_study(out, rows, pushes)
     s["files"] = [os.path.basename(fig), "energy_study.csv"]
     if mc is not None:

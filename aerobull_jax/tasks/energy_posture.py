@@ -40,10 +40,11 @@ WINDOW_S = 4.0
 #: -, the share of the lower bound of mu N the lean loads, unless told otherwise
 MARGIN = 0.8
 #: the wall contact's impratio for the lean (the MJCF's is 10). The lean holds friction at 80% of
-#: mu N for 8 s or more, and a soft friction row lets a held tip creep at a rate inverse to it: at 10,
-#: about 0.1 mm/s at 3.6 N, so that the odometer's watch took the lean back in 456 of 512 held-out
-#: samples; at 100, in none (experiments/results/energy_mc_impratio.md). A static friction contact
-#: does not creep below its limit; 100 is the stiffest this model's solver was measured on.
+#: mu N for 8 s or more, and a soft friction row lets a held tip creep, the slower the higher it is:
+#: at a 4 N hold 137 um/s at 10, 19 at 100 (experiments/results/contact_creep.md). At 10 the
+#: odometer's watch took the lean back in 456 of 512 held-out samples, at 100 in none
+#: (experiments/results/energy_mc_impratio.md). A static friction contact does not creep below its
+#: limit. At 1000 the seed's Task 1 itself changed (contact_creep), so the lean stops at 100.
 IMPRATIO = 100.0
 
 
