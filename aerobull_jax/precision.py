@@ -10,9 +10,9 @@ A CPU computes float32 dots in full float32 either way, so this changes nothing 
 
 The precision is set while a simulation is traced (``full``: ``jax.default_matmul_precision`` as
 a context), not in JAX's global configuration, so a user's other JAX code keeps its own. The
-``aerobull`` command, which owns its process, also sets it process-wide (``for_process``), so that
-what a command computes outside a rollout (the posture's BFGS, the C oracle's controller, the
-identification's fit) has full products too. A product that names its own precision keeps it
+``aerobull`` command, which owns its process, also sets it process-wide on a GPU (``for_process``),
+so that what a command computes outside a rollout (the posture's BFGS, the C oracle's controller,
+the identification's fit) has full products too. A product that names its own precision keeps it
 (MJX's convex-convex collision names ``HIGH``; this model's pairs do not reach it).
 """
 

@@ -40,3 +40,25 @@ def test_every_product_of_a_rollout_is_traced_at_full_precision(params, built):
     assert all(p == highest for p in precs), {str(p) for p in precs}
     # the walk tells the two apart: a product traced outside the rollout keeps the context's precision
     assert plain and all(p != highest for p in plain)
+
+
+def test_a_command_sets_full_products_for_its_process_and_keeps_its_compile_cache(tmp_path):
+    # the CLI sets the precision process-wide on a GPU (precision.for_process; on a CPU products are
+    # full either way) only after it has set the compile cache's variables: importing JAX before
+    # them turned the cache off for every command
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom aerobull_jax.cli import main\n"
+            "rc = main(['statics', '--out', sys.argv[1]])\nimport jax\n"
+            "print(rc, jax.config.jax_compilation_cache_dir, jax.config.jax_default_matmul_precision, "
+            "jax.default_backend())")
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache"), "MPLBACKEND": "Agg"}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    env.pop("AEROBULL_NO_COMPILE_CACHE", None)
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out")], env=env, capture_output=True,
+                         text=True, timeout=300)
+    rc, cache, prec, backend = out.stdout.strip().splitlines()[-1].split()
+    assert rc == "0" and cache == str(tmp_path / "cache" / "aerobull-jax" / "jax"), out.stderr[-500:]
+    assert prec == ("None" if backend == "cpu" else "highest")

@@ -58,8 +58,21 @@ def _join_negative_values(argv):
     return out
 
 
+def _full_products():
+    """A command's every float32 product in float32 on a GPU, the plans' and fits' too (``precision``).
+    On a CPU they are full either way, and the setting would change only the programs' text, and so
+    the compile cache's keys and the studies' recorded numerics. It imports JAX, so it comes after
+    the cache's variables are set."""
+    import jax
+
+    from aerobull_jax import precision
+
+    if jax.default_backend() != "cpu":
+        precision.for_process()
+
+
 def main(argv=None) -> int:
-    from aerobull_jax import devices, outdir, precision, render
+    from aerobull_jax import devices, outdir, render
 
     devices.expose_cpu_cores()  # before JAX starts: a CPU sweep shards over every core
     devices.fast_cpu_compile()  # before JAX starts too: programs compile in 0.7-0.8 of the time
@@ -82,8 +95,8 @@ def main(argv=None) -> int:
         if empty:
             raise UserError(f"--{empty[0].replace('_', '-')} needs a value ('--' is not one)")
         devices.use_compile_cache(not args.no_compile_cache)  # before JAX starts
-        precision.for_process()  # a command's every float32 product in float32, the plans' and fits' too
         checked(devices.check_platforms)  # JAX_PLATFORMS naming a missing GPU: one line
+        _full_products()
         rc = args.func(args)
         if rc in getattr(args, "publish_codes", (0,)) and getattr(args, "claim", None) is not None:
             try:
