@@ -545,7 +545,8 @@ def energy_probe():
                f"{a['mu_source']}.", ""]
     else:
         out = [f"One run (`aerobull task1 --posture energy --push {a['push_N']:g}`, wall mu {a['mu']:g}, margin "
-               f"{a['margin']:g}): the probe measured mu {a['mu_estimate']:.3f} +- {a['mu_sd']:.3f} (sd), lower bound "
+               f"{a['margin']:g}; the slip sensed by the {a.get('slip_sensor', 'motion capture')}, the wall contact's "
+               f"impratio {a.get('impratio') or 10:g}): the probe measured mu {a['mu_estimate']:.3f} +- {a['mu_sd']:.3f} (sd), lower bound "
                f"{a['mu_lower']:.3f}, and ended at t = {a['probe_end_s']:.1f} s; the posture then flown (l = {o['l_m']:.3f} m, "
                f"lean {o['friction_load_N']:.2f} N, against {t['friction_load_N']:.2f} N at the wall's true mu) took "
                f"{a['power_W']:.0f} W, {100 * a['power_vs_optimum']:+.1f}% of its statics optimum and "
@@ -555,8 +556,8 @@ def energy_probe():
                   f"lean unloaded {a['lean_unloaded']}, failure: {a['fail_cause']}."), ""]
     cal = _load("experiments/results/friction_probe_check.json")
     raw = np.array([r["raw_ratio"] - 1 for r in cal["flights"] if r["raw_ratio"] is not None])
-    out += [f"Calibrated at 10 N: the estimate's error before its correction, over the {len(raw)} flights of the "
-            f"first table, was {100 * raw.mean():+.1f}% on average with an sd of {100 * raw.std(ddof=1):.1f}% "
+    out += [f"The seed's sensors' probe (the velocity CUSUM, `odometer` 0), calibrated at 10 N: the estimate's "
+            f"error before its correction, over the {len(raw)} flights of the first table, was {100 * raw.mean():+.1f}% on average with an sd of {100 * raw.std(ddof=1):.1f}% "
             f"(from {100 * raw.min():+.1f}% to {100 * raw.max():+.1f}%); the probe divides by "
             f"1 + BIAS = {1 + cal['bias']:.3f} and adds REL_SD = {100 * cal['rel_sd']:.1f}% to its sd. "
             "The pushes of 5 and 15 N are held out (prediction).", ""]
@@ -618,8 +619,8 @@ def _energy_contact() -> str:
     import numpy as np
 
     rec = _load("figures/energy_study/heldout/study.json")["record"]
-    with np.load(os.path.join(ROOT, "figures/energy_study/heldout/sweep.npz")) as z:
-        odo = np.unique(z["odometer"]) if "odometer" in z.files else np.array([0.0])
+    z = _load_npz("figures/energy_study/heldout/sweep.npz")
+    odo = np.unique(z["odometer"]) if "odometer" in z else np.array([0.0])
     sensed = {(1.0,): "the tip odometer", (0.0,): "the motion capture"}.get(tuple(odo), "the odometer in some samples")
     imp = rec.get("impratio")
     return (f"the slip sensed by {sensed}, on a wall contact of impratio "
@@ -767,7 +768,11 @@ BLOCKS = {"sensitivity_check": sensitivity_check, "bench_inputs": results("bench
           + results_md("probe_slip_onset_impratio100.md")(),
           "odometer_check": lambda: results_md("friction_probe_check_odometer_impratio100.md")() + "\n\nOn the MJCF's "
           "contact (impratio 10), held out:\n\n" + results_md("friction_probe_check_odometer_impratio10.md")(),
-          "energy_mc_impratio": results_md("energy_mc_impratio.md")}
+          "energy_mc_impratio": results_md("energy_mc_impratio.md"),
+          # each run's title (its device) kept, as a bold line
+          "precision_check": lambda: "\n\n".join(
+              "**" + _load(f"experiments/results/{f}").splitlines()[0][2:] + "**\n\n" + results_md(f)()
+              for f in ("precision_check_gpu.md", "precision_check_cpu.md") if _exists(f"experiments/results/{f}"))}
 
 
 def render(text: str) -> str:
