@@ -212,7 +212,10 @@ def test_the_committed_monte_carlo_is_its_own_arithmetic():
         for k, v in spec.table.items():
             np.testing.assert_array_equal(t[k], v, err_msg=k)
         with open(os.path.join(STUDY, name, "study.json")) as f:
-            assert f'"noise_group": {len(margins) + 1}' in f.read().replace("\n", " ").replace("  ", " ")
+            text = f.read()
+            assert f'"noise_group": {len(margins) + 1}' in text.replace("\n", " ").replace("  ", " ")
+        # flown as the study task flies: the tip odometer, on the task's wall contact
+        assert json.loads(text)["record"]["impratio"] == task.IMPRATIO and np.all(t["odometer"] == 1.0)
         p = energy_mc.paired(t, margins, a90)
         if name == "margins":
             sweep = {r["margin"]: r for r in mc["margin_sweep"]}

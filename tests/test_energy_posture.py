@@ -30,6 +30,8 @@ def test_at_a_known_friction_the_closed_loop_holds_the_statics_optimum(known):
     # the plate at home, closed loop, against its own statics (rotor lag, noise, attitude control)
     assert s["power_l0_W"] == pytest.approx(s["power_l0_statics_W"], rel=0.03)
     assert s["travel_mm"] <= 2.0 and s["lean_started"] and not s["lean_unloaded"] and s["fail_cause"] == "none"
+    # the task's own contact and sensing, in the single flight as in the study (tasks.energy_posture)
+    assert s["impratio"] == 100.0 and s["slip_sensor"] == "tip odometer"
     # the wall carries most of the lean (the rest is what the P term of altitude takes back)
     assert 0.8 * s["optimum"]["friction_load_N"] <= s["friction_carried_N"] <= 1.05 * s["optimum"]["friction_load_N"]
 
