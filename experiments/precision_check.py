@@ -14,6 +14,7 @@ experiments/results).
 """
 
 import argparse
+import collections
 import os
 import sys
 import time
@@ -43,6 +44,7 @@ def main(samples: int, out: str):
     from aerobull_jax import precision, sweeps, tasks
     from aerobull_jax.jobs import energy_mc
     from aerobull_jax.params import Params
+    from aerobull_jax.sim.causes import names
 
     sys.path.insert(0, os.path.dirname(__file__))
     from friction_probe_check import write
@@ -64,13 +66,13 @@ def main(samples: int, out: str):
             tables[prec] = t
             lean = np.asarray(r.table["probe_rate"]) > 0
             failed = (t["fail_cause"] != 0) | t["contact_lost"].astype(bool)
-            causes = {c: int(np.sum(t["fail_cause"] == i)) for i, c in enumerate(_causes()) if i and np.any(t["fail_cause"] == i)}
-            res["runs"][prec] = {"wall_s": time.perf_counter() - t0, "compile_s": r.summary.get("compile_s"),
-                                 "run_s": r.summary.get("run_s"), "env_steps_per_s": r.summary.get("env_steps_per_s"),
+            causes = collections.Counter(names(t["fail_cause"][t["fail_cause"] != 0]))
+            # the run's record as the energy study keeps its own (compile_s, run_s, env_steps_per_s, ...)
+            res["runs"][prec] = {"wall_s": time.perf_counter() - t0, **energy_mc._run_record(r.summary),
                                  "failed_lean": int(np.sum(failed & lean)), "failed_l0": int(np.sum(failed & ~lean)),
-                                 "contact_lost": int(np.sum(t["contact_lost"].astype(bool))), "causes": causes,
+                                 "contact_lost": int(np.sum(t["contact_lost"].astype(bool))), "causes": dict(causes),
                                  "taken_back": int(np.sum(t["lean_unloaded"].astype(bool) & lean)),
-                                 "travel_within_2mm": int(np.sum((t["travel_mm"] <= 2.0) & lean))}
+                                 "travel_within_2mm": int(np.sum((t["travel_mm"] <= energy_mc.TRAVEL_MAX_MM) & lean))}
     finally:
         precision.MATMUL = "highest"
     a, b = tables["highest"], tables["default"]
@@ -79,12 +81,6 @@ def main(samples: int, out: str):
     res["power_max_abs_diff_W"] = float(np.max(np.abs(a["power_W"] - b["power_W"])[both])) if both.any() else None
     os.makedirs(out, exist_ok=True)
     write(out, f"precision_check_{dev.platform}", res, lines_of(res))
-
-
-def _causes():
-    from aerobull_jax.sim.causes import CAUSES
-
-    return CAUSES
 
 
 def lines_of(res: dict) -> list:
